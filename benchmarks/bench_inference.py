@@ -88,7 +88,6 @@ def main() -> None:
             seed=0,
             progress=False,
             map_result=fit,
-            split_phases=True,
         )
         info.update(info["timing"])
         idata = to_inference_data(model, mcmc, info)

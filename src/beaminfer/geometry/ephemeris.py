@@ -6,7 +6,7 @@ dates (floats) inside; astropy ``Time`` only at the boundary.
 
 Body positions come from astropy's ``get_body_barycentric_posvel`` (the
 built-in ERFA ephemeris, offline, by default; a JPL SPK kernel when one is
-named), tabulated hourly with velocities and interpolated with cubic Hermite
+named), tabulated daily with velocities and interpolated with cubic Hermite
 splines, so a transit costs one spline evaluation per sample.
 """
 
@@ -22,10 +22,13 @@ from scipy.interpolate import CubicHermiteSpline
 from ..constants import L2_DISTANCE_KM, SECONDS_PER_DAY, SPEED_OF_LIGHT_KM_S
 from ..errors import ScenarioError
 
-#: Tabulation step of the body splines (hours). Cubic Hermite interpolation of
-#: positions and velocities errs by about h^4 |d4x/dt4| / 384: for the Earth-Moon
-#: barycentre at h = 6 h that is ~1e-4 km, far below the 1e-6 rad that matters.
-TABLE_STEP_H = 6.0
+#: Tabulation step of the body splines (hours). Cubic Hermite interpolation of exact
+#: positions and velocities errs by about h^4 |d4x/dt4| / 384 (0.03 km for the Earth-Moon
+#: barycentre at one day). Against astropy's built-in ephemeris, whose velocities are not
+#: quite the derivative of its positions, the error grows with h: at 24 h it stays below
+#: 10 km for the barycentre and 50 km for Jupiter (< 1e-7 rad seen from L2), far below the
+#: 1e-6 rad that matters; at 6 h it is 2 and 11 km, at four times the tabulation cost.
+TABLE_STEP_H = 24.0
 
 
 @lru_cache(maxsize=1)
@@ -58,7 +61,7 @@ def _ephemeris_context(ephemeris: str):
 
 @dataclass(frozen=True)
 class BodyTable:
-    """Hourly barycentric ecliptic positions/velocities of one body, with a spline."""
+    """Tabulated barycentric ecliptic positions/velocities of one body, with a spline."""
 
     name: str
     jd_tdb: np.ndarray
@@ -88,12 +91,12 @@ class BodyTable:
 def tabulate_body(
     name: str, jd_start: float, jd_end: float, ephemeris: str = "builtin"
 ) -> BodyTable:
-    """Tabulate a body hourly over [jd_start, jd_end] (with a one-day margin)."""
+    """Tabulate a body every ``TABLE_STEP_H`` over [jd_start, jd_end] (with a margin)."""
     from astropy.coordinates import get_body_barycentric_posvel
     from astropy.time import Time
 
     step_d = TABLE_STEP_H / 24.0
-    jd = np.arange(jd_start - 1.0, jd_end + 1.0 + step_d, step_d)
+    jd = np.arange(jd_start - 1.0 - step_d, jd_end + 1.0 + 2 * step_d, step_d)
     rot = icrs_to_ecliptic_matrix()
     with _ephemeris_context(ephemeris):
         try:

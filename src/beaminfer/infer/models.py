@@ -27,7 +27,7 @@ from ..constants import PLANETS, RAD_PER_ARCMIN
 from ..errors import BeamInferError
 from ..scenario import Priors
 from .data import TransitData
-from .params import BEAM_NAMES
+from .params import BEAM_NAMES, reported
 from .physics import transit_model
 
 MODELS = tuple(BEAM_NAMES)
@@ -96,27 +96,32 @@ class BeamModel:
         loc_z = l_inv @ (mean - centre)
         prior_tril_z = np.linalg.cholesky((l_inv * sd**2) @ l_inv.T)
         self.whitening = tuple(jnp.asarray(a) for a in (centre, chol, loc_z, prior_tril_z))
-        p = self.unpack(jnp.asarray(centre))
-        bound = dict(p)
+        # the pruning runs in numpy: eager jax ops would each cost a dispatch and a compile
+        p = self.unpack(centre)
+        bound = {k: p[k] for k in self.beam_names}
         bound["log_sigma"] = p["log_sigma"] + np.log(widen)
-        nat = {k: bound[k] for k in self.beam_names}
         self.likelihood_arrays = []
-        for arr in self.arrays:
-            j = transit_model(nat, arr, self.x_star_nominal, self.y_star_nominal, 0.0)
-            keep = np.flatnonzero(np.asarray(j / arr["dist_corr"]) > prune_below)
+        for t, arr in zip(self.transits, self.arrays, strict=True):
+            host = {"x_t": t.x_t, "y_t": t.y_t, "dist_corr": t.dist_corr}
+            j = transit_model(bound, host, self.x_star_nominal, self.y_star_nominal, 0.0, xp=np)
+            keep = np.flatnonzero(j / t.dist_corr > prune_below)
             # pad to a multiple of PAD_TO samples so that transits of similar size share one
             # compiled sampler; padding repeats a kept sample with dist_corr = 0 and obs = 0,
             # whose model is 0 for any parameter: a constant term
             n_pad = -keep.size % PAD_TO
             idx = np.concatenate([keep, np.full(n_pad, keep[0] if keep.size else 0)])
             pad = np.arange(idx.size) >= keep.size
-            n = arr["obs"].shape[-1]
             sub = {
-                k: (v[..., idx] if hasattr(v, "shape") and v.shape and v.shape[-1] == n else v)
-                for k, v in arr.items()
+                "x_t": t.x_t[idx],
+                "y_t": t.y_t[idx],
+                "dist_corr": np.where(pad, 0.0, t.dist_corr[idx]),
+                "ring": t.ring[idx],
+                "jac": t.jac[:, idx],
+                "smear": t.smear[:, idx],
+                "obs": np.where(pad, 0.0, t.obs_mk[idx]),
             }
-            sub["dist_corr"] = jnp.where(pad, 0.0, sub["dist_corr"])
-            sub["obs"] = jnp.where(pad, 0.0, sub["obs"])
+            sub = {k: jnp.asarray(v) for k, v in sub.items()}
+            sub["sigma"] = arr["sigma"]
             self.likelihood_arrays.append(sub)
 
     @property
@@ -219,14 +224,10 @@ class BeamModel:
         return p
 
     def deterministics(self, nat, log_r_k):
-        numpyro.deterministic("sigma_arcmin", jnp.exp(nat["log_sigma"]))
-        numpyro.deterministic("x_star", self.x_star_nominal + nat["dx_arcmin"] * RAD_PER_ARCMIN)
-        numpyro.deterministic("y_star", self.y_star_nominal + nat["dy_arcmin"] * RAD_PER_ARCMIN)
-        numpyro.deterministic("r_k_mk", jnp.exp(log_r_k))
-        if "g1" in nat:
-            eta = jnp.sqrt(nat["g1"] ** 2 + nat["g2"] ** 2)
-            numpyro.deterministic("r", jnp.exp(eta))
-            numpyro.deterministic("eps_deg", jnp.degrees(0.5 * jnp.arctan2(nat["g2"], nat["g1"])))
+        for name, value in reported(
+            {**nat, "log_r_k": log_r_k}, self.x_star_nominal, self.y_star_nominal, jnp
+        ).items():
+            numpyro.deterministic(name, value)
 
     # -- flat parameter vectors (MAP fit, Hessian, Fisher) ------------------------------------
     def layout(self) -> list[tuple[str, tuple[int, ...]]]:

@@ -12,31 +12,32 @@ import jax.numpy as jnp
 from ..constants import RAD_PER_ARCMIN
 
 
-def _cosh_sinhc(eta2):
+def _cosh_sinhc(eta2, xp=jnp):
     """cosh(eta) and sinh(eta)/eta from eta^2, smooth (and differentiable) at 0."""
     small = eta2 < 1e-8
-    safe = jnp.where(small, 1.0, eta2)
-    eta = jnp.sqrt(safe)
-    cosh = jnp.where(small, 1.0 + eta2 / 2.0, jnp.cosh(eta))
-    sinhc = jnp.where(small, 1.0 + eta2 / 6.0, jnp.sinh(eta) / eta)
+    safe = xp.where(small, 1.0, eta2)
+    eta = xp.sqrt(safe)
+    cosh = xp.where(small, 1.0 + eta2 / 2.0, xp.cosh(eta))
+    sinhc = xp.where(small, 1.0 + eta2 / 6.0, xp.sinh(eta) / eta)
     return cosh, sinhc
 
 
-def beam_response(u1, u2, sigma_rad, g1, g2):
+def beam_response(u1, u2, sigma_rad, g1, g2, xp=jnp):
     """J(u) for offsets u = (x - x*, y - y*) from the beam centre."""
-    cosh, sinhc = _cosh_sinhc(g1**2 + g2**2)
+    cosh, sinhc = _cosh_sinhc(g1**2 + g2**2, xp)
     q = cosh * (u1**2 + u2**2) - sinhc * (g1 * (u1**2 - u2**2) + 2.0 * g2 * u1 * u2)
-    return jnp.exp(-0.5 * q / sigma_rad**2)
+    return xp.exp(-0.5 * q / sigma_rad**2)
 
 
 def transit_model(
-    nat, data, x_star_nominal, y_star_nominal, log_r_k, offsets_rad=None, smear_nodes=None
+    nat, data, x_star_nominal, y_star_nominal, log_r_k, offsets_rad=None, smear_nodes=None, xp=jnp
 ):
     """Model signal (mK) at the samples of one transit.
 
-    ``data`` holds jnp arrays x_t, y_t, dist_corr, ring, jac (4, n), smear (2, n);
+    ``data`` holds arrays x_t, y_t, dist_corr, ring, jac (4, n), smear (2, n);
     ``offsets_rad`` (n_rings, 2) spin-axis offsets of the pointing model;
-    ``smear_nodes`` fractions of a sample over which to average (rotation smearing).
+    ``smear_nodes`` fractions of a sample over which to average (rotation smearing);
+    ``xp`` the array module (jax.numpy for the models, numpy for quick evaluations).
     """
     x = data["x_t"]
     y = data["y_t"]
@@ -48,16 +49,16 @@ def transit_model(
         y = y + jac[2] * d1 + jac[3] * d2
     u1 = x - (x_star_nominal + nat["dx_arcmin"] * RAD_PER_ARCMIN)
     u2 = y - (y_star_nominal + nat["dy_arcmin"] * RAD_PER_ARCMIN)
-    sigma = jnp.exp(nat["log_sigma"]) * RAD_PER_ARCMIN
+    sigma = xp.exp(nat["log_sigma"]) * RAD_PER_ARCMIN
     g1 = nat.get("g1", 0.0)
     g2 = nat.get("g2", 0.0)
     if smear_nodes is None:
-        j = beam_response(u1, u2, sigma, g1, g2)
+        j = beam_response(u1, u2, sigma, g1, g2, xp)
     else:
         j = 0.0
         for f in smear_nodes:
             j = j + beam_response(
-                u1 + f * data["smear"][0], u2 + f * data["smear"][1], sigma, g1, g2
+                u1 + f * data["smear"][0], u2 + f * data["smear"][1], sigma, g1, g2, xp
             )
         j = j / len(smear_nodes)
-    return jnp.exp(log_r_k) * data["dist_corr"] * j
+    return xp.exp(log_r_k) * data["dist_corr"] * j

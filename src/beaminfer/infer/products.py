@@ -21,14 +21,18 @@ from .models import BeamModel
 
 
 def enable_compile_cache() -> None:
-    """JAX's persistent compilation cache in the user's cache directory."""
+    """JAX's persistent compilation cache, and the traced NUTS programs, in the user's
+    cache directory (``$XDG_CACHE_HOME/beaminfer``, default ``~/.cache/beaminfer``)."""
     import jax
 
-    cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "beaminfer" / "jax"
+    from .programs import set_cache_dir
+
+    root = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "beaminfer"
     try:
-        cache.mkdir(parents=True, exist_ok=True)
-        jax.config.update("jax_compilation_cache_dir", str(cache))
+        (root / "jax").mkdir(parents=True, exist_ok=True)
+        jax.config.update("jax_compilation_cache_dir", str(root / "jax"))
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+        set_cache_dir(root / "programs")
     except (OSError, AttributeError):  # pragma: no cover - read-only home, old jax
         pass
 

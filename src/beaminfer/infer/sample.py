@@ -1,15 +1,21 @@
 """NUTS posteriors of a :class:`~beaminfer.infer.models.BeamModel`, as ArviZ InferenceData.
 
-The sampler starts from the MAP fit: every chain from its own draw of the
-Laplace approximation (widened by 1.5 to stay overdispersed), with a dense
-mass matrix initialised to the Laplace covariance and then adapted in warmup.
-The posterior is near Gaussian in the natural coordinates, so warmup is short
-and trees are shallow.
+The sampler starts from the MAP fit: the model is whitened with the Laplace
+approximation (theta = MAP + L z, L L^T the MAP covariance), so NUTS sees an
+O(1), nearly isotropic posterior, and every chain starts from its own
+overdispersed draw z ~ N(0, 1.5^2). Warmup is short and trees are shallow.
+
+The chains run through NumPyro's NUTS kernel (:func:`numpyro.infer.hmc.hmc`),
+vectorized over chains, in compiled chunks of iterations (:mod:`.programs`: traced
+once per model structure, kept for the process and, with a cache directory, on
+disk). ``engine="mcmc"`` runs the same kernel through :class:`numpyro.infer.MCMC`
+instead (the benchmark compares the two).
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 
 import jax
 import numpy as np
@@ -18,14 +24,65 @@ from .. import __version__
 from ..constants import RAD_PER_ARCMIN
 from .fit import fit_map
 from .models import BeamModel
-from .params import REPORTED
+from .params import REPORTED, reported
+from .programs import STAT_NAMES
 
 DIAG_VARS = ("sigma_arcmin", "r", "eps_deg", "x_star", "y_star", "r_k_mk")
+ENGINES = ("scan", "mcmc")
 
 
-def _initial_params(n: int, chains: int, key) -> dict:
+@dataclass
+class NutsDraws:
+    """What the sampler returns: whitened draws z (chain, draw, n) and per-draw statistics."""
+
+    z: np.ndarray
+    stats: dict
+    timing: dict = field(default_factory=dict)
+
+
+def _initial_params(n: int, chains: int, seed: int) -> np.ndarray:
     """Overdispersed starts: z ~ N(0, 1.5^2) in the whitened coordinates."""
-    return {"z": 1.5 * jax.random.normal(key, (chains, n))}
+    return 1.5 * np.random.default_rng([seed, 1]).standard_normal((chains, n))
+
+
+def _run_scan(model, chains, draws, warmup, seed, z0, target_accept, progress):
+    from .programs import run_chains
+
+    z, stats, timing = run_chains(model, chains, draws, warmup, seed, z0, target_accept, progress)
+    return NutsDraws(z, stats, timing)
+
+
+def _run_mcmc(model, chains, draws, warmup, seed, z0, target_accept, progress):
+    from numpyro.infer import MCMC, NUTS
+
+    mcmc = MCMC(
+        NUTS(model, target_accept_prob=target_accept),
+        num_warmup=warmup,
+        num_samples=draws,
+        num_chains=chains,
+        chain_method="vectorized",
+        progress_bar=progress,
+    )
+    fields = (
+        "diverging",
+        "num_steps",
+        "energy",
+        "potential_energy",
+        "accept_prob",
+        "adapt_state.step_size",
+    )
+    mcmc.run(
+        jax.random.PRNGKey(seed),
+        model.likelihood_arrays,
+        model.whitening,
+        init_params={"z": z0},
+        extra_fields=fields,
+    )
+    z = np.asarray(mcmc.get_samples(group_by_chain=True)["z"])
+    ex = mcmc.get_extra_fields(group_by_chain=True)
+    stats = {name: np.asarray(ex[f]) for name, f in zip(STAT_NAMES, fields, strict=True)}
+    stats["lp"] = -stats["lp"]
+    return NutsDraws(z, stats)
 
 
 def run_nuts(
@@ -37,57 +94,59 @@ def run_nuts(
     seed: int = 0,
     progress: bool = True,
     map_result: dict | None = None,
-    chain_method: str = "vectorized",
     target_accept: float = 0.8,
-    split_phases: bool = False,
+    engine: str = "scan",
 ):
-    """Run NUTS; returns (mcmc, info) with timings and the MAP used to start."""
-    from numpyro.infer import MCMC, NUTS
-
+    """Run NUTS; returns (NutsDraws, info) with the timing and the MAP used to start."""
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
     if map_result is None:
         map_result = fit_map(model)
     vec, cov = map_result["_vec"], map_result["_cov"]
     model.whiten(vec, cov)
-    kernel = NUTS(model, target_accept_prob=target_accept)
-    mcmc = MCMC(
-        kernel,
-        num_warmup=warmup,
-        num_samples=draws,
-        num_chains=chains,
-        chain_method=chain_method,
-        progress_bar=progress,
-    )
-    key = jax.random.PRNGKey(seed)
-    k_init, k_run = jax.random.split(key)
-    init = _initial_params(len(vec), chains, k_init)
-    args = (model.likelihood_arrays, model.whitening)  # traced, not compiled in as constants
-    fields = ("diverging", "num_steps", "energy")
+    z0 = _initial_params(len(vec), chains, seed)
     t0 = time.perf_counter()
-    if split_phases:  # two traced programs: slower, but times warmup and sampling apart
-        mcmc.warmup(
-            k_run, *args, init_params=init, extra_fields=("diverging",), collect_warmup=False
-        )
-        t1 = time.perf_counter()
-        mcmc.run(mcmc.post_warmup_state.rng_key, *args, extra_fields=fields)
-        t2 = time.perf_counter()
-        timing = {"warmup_s_including_compile": t1 - t0, "sampling_s": t2 - t1}
-    else:
-        mcmc.run(k_run, *args, init_params=init, extra_fields=fields)
-        timing = {"nuts_s_including_compile": time.perf_counter() - t0}
+    runner = _run_scan if engine == "scan" else _run_mcmc
+    result = runner(model, chains, draws, warmup, seed, z0, target_accept, progress)
     info = {
         "n_likelihood_samples": int(sum(a["obs"].size for a in model.likelihood_arrays)),
-        "timing": timing,
+        "timing": result.timing or {"nuts_s_including_compile": time.perf_counter() - t0},
+        "engine": engine,
         "map": map_result,
         "seed": seed,
         "chains": chains,
         "draws": draws,
         "warmup": warmup,
     }
-    return mcmc, info
+    return result, info
 
 
-def _ring_log_likelihood(model: BeamModel, samples: dict, chains: int, draws: int) -> dict:
-    """Log-likelihood summed per ring (dims chain, draw, ring) for each transit."""
+def posterior_draws(model: BeamModel, result: NutsDraws) -> dict:
+    """Natural and reported parameters of every draw, (chain, draw, ...) numpy arrays."""
+    centre, chol = (np.asarray(a) for a in model.whitening[:2])
+    theta = centre + result.z @ chol.T
+    lead = theta.shape[:-1]
+    out, k = {}, 0
+    for name, shape in model.layout():
+        size = int(np.prod(shape)) if shape else 1
+        block = theta[..., k : k + size]
+        out[name] = block.reshape(*lead, *shape) if shape else block[..., 0]
+        k += size
+    out.update(
+        reported(
+            {**{k: out[k] for k in model.beam_names}, "log_r_k": out["log_r_k"]},
+            model.x_star_nominal,
+            model.y_star_nominal,
+            np,
+        )
+    )
+    return out
+
+
+def _ring_log_likelihood(model: BeamModel, samples: dict, chains: int) -> dict:
+    """Log-likelihood summed per ring (dims chain, draw, ring) for each transit.
+
+    ``samples`` holds (chain, draw, ...) arrays of the natural parameters."""
     import jax.scipy.stats as jst
 
     from .physics import transit_model
@@ -111,28 +170,29 @@ def _ring_log_likelihood(model: BeamModel, samples: dict, chains: int, draws: in
             return jax.ops.segment_sum(ll, arr["ring"], num_segments=t.n_rings)
 
         fn = jax.jit(jax.vmap(loglik))
-        per_chain = []
-        for c in range(chains):
-            draw = {k: v.reshape((chains, draws, *v.shape[1:]))[c] for k, v in samples.items()}
-            per_chain.append(np.asarray(fn(draw)))
-        out[f"obs_{i}"] = np.stack(per_chain)
+        names = [*model.beam_names, "log_r_k", *([f"offset_{i}"] if model.pointing else [])]
+        out[f"obs_{i}"] = np.stack(
+            [np.asarray(fn({k: samples[k][c] for k in names})) for c in range(chains)]
+        )
     return out
 
 
-def to_inference_data(model: BeamModel, mcmc, info: dict, extra_attrs: dict | None = None):
+def to_inference_data(model: BeamModel, result: NutsDraws, info: dict, extra_attrs=None):
     """ArviZ InferenceData: posterior, sample_stats, observed_data, log_likelihood (per ring)."""
     import arviz as az
-    import xarray as xr
 
-    idata = az.from_numpyro(mcmc, log_likelihood=False)
-    samples = mcmc.get_samples(group_by_chain=False)
-    idata.posterior = idata.posterior.drop_vars("z")
-    ll = _ring_log_likelihood(model, samples, info["chains"], info["draws"])
-    idata.add_groups(
-        log_likelihood=xr.Dataset(
-            {k: (("chain", "draw", f"ring_{k.split('_')[1]}"), v) for k, v in ll.items()},
-            coords={"chain": idata.posterior.chain, "draw": idata.posterior.draw},
-        )
+    posterior = posterior_draws(model, result)
+    ll = _ring_log_likelihood(model, posterior, info["chains"])
+    dims = {"log_r_k": ["transit"], "r_k_mk": ["transit"]}
+    dims.update({f"offset_{i}": [f"ring_{i}", "axis"] for i in range(model.n_transits)})
+    dims.update({f"obs_{i}": [f"ring_{i}"] for i in range(model.n_transits)})
+    dims.update({f"tod_{i}": [f"sample_{i}"] for i in range(model.n_transits)})
+    idata = az.from_dict(
+        posterior=posterior,
+        sample_stats=result.stats,
+        log_likelihood=ll,
+        observed_data={f"tod_{i}": t.obs_mk for i, t in enumerate(model.transits)},
+        dims=dims,
     )
     attrs = {
         "beaminfer_version": __version__,

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..constants import PLANETS, RAD_PER_ARCMIN, SECONDS_PER_DAY
-from ..geometry.frames import direction_cosines, pointing_jacobian, rotate_small, telescope_frame
+from ..geometry.frames import rotate_small, telescope_frame
 from ..scenario import Scenario
 from .mission import MissionGeometry
 
@@ -107,14 +107,16 @@ def sample_transit(
     lo = np.arcsin(np.clip((beam.y_star - h) / sin_t, -1, 1))
     hi = np.arcsin(np.clip((beam.y_star + h) / sin_t, -1, 1))
 
-    out = {k: [] for k in ("jd", "ring", "circle", "phi", "x", "y", "d", "J", "jac", "smear")}
     n_sub = sc.systematics.smearing_oversample if sc.systematics.smearing else 1
     sub = (np.arange(n_sub) + 0.5) / n_sub - 0.5
+    # per ring: a (10, K) float block of jd, phase, x, y, distance, J, 4 Jacobian rows,
+    # 2 smear rows (rows stay contiguous through the final concatenation), and (2, K) ints
+    floats, ints = [], []
     for i in range(len(ring_ids)):
         j = np.arange(
             math.floor((phi_g[i] + lo[i]) / dphi) - 2, math.ceil((phi_g[i] + hi[i]) / dphi) + 3
         )
-        phase = np.mod(j * dphi, 2.0 * np.pi)
+        phase = np.sort(np.mod(j * dphi, 2.0 * np.pi))  # sorted: samples come in time order
         frac = phase / (2.0 * np.pi)  # time within the circle, in spin periods
         if s.sampling == "circle":  # the planet at each circle start, linear within a circle
             t0 = rings.jd_start[i] + np.arange(n_circ + 1) * spin_period_d
@@ -125,65 +127,77 @@ def sample_transit(
                 + np.array([0.0, 1.0]) * spin_period_d
             )
         g0, d0 = geom.planet_direction(planet, t0)
-        g = g0[:-1, None, :] + (g0[1:] - g0[:-1])[:, None, :] * frac[None, :, None]
-        g /= np.linalg.norm(g, axis=-1, keepdims=True)
-        dist_all = d0[:-1, None] + (d0[1:] - d0[:-1])[:, None] * frac[None, :]
-        # frames depend on the phase only: computed once per ring, shared by its circles
-        x_t, y_t, _ = telescope_frame(rings.s[i], rings.e1[i], rings.e2[i], alpha, phase)
-        x_all = np.einsum("cpk,pk->cp", g, x_t)
-        y_all = np.einsum("cpk,pk->cp", g, y_t)
+        vectors = _phase_vectors(rings, i, alpha, phase, dphi, sub, offsets[i])
+        # g(c, p) = unit(g0[c] + frac[p] (g0[c+1] - g0[c])): every quantity below is g.v for
+        # a per-phase vector v, so it is two matrix products per ring and no (c, p, 3) array
+        a, b = g0[:-1], g0[1:] - g0[:-1]
+        norm = np.sqrt(
+            np.sum(a * a, -1)[:, None]
+            + 2.0 * np.sum(a * b, -1)[:, None] * frac
+            + np.sum(b * b, -1)[:, None] * frac**2
+        )
+        flat = vectors.reshape(-1, 3)  # (M P, 3), vector-major
+        shape = (len(a), len(vectors), phase.size)
+        dots = (a @ flat.T).reshape(shape)  # (C, M, P)
+        dots += frac * (b @ flat.T).reshape(shape)
+        dots /= norm[:, None, :]
+        x_all, y_all = dots[:, 0], dots[:, 1]
         keep = (np.abs(x_all - beam.x_star) <= h) & (np.abs(y_all - beam.y_star) <= h)
         if not keep.any():
             continue
         circ, p_idx = np.nonzero(keep)
-        g = g[circ, p_idx]
-        x, y, dist = x_all[circ, p_idx], y_all[circ, p_idx], dist_all[circ, p_idx]
-        phi = phase[p_idx]
-        jd = t0[circ] + frac[p_idx] * spin_period_d
-        jac = np.stack(pointing_jacobian(g, x_t[p_idx], y_t[p_idx], rings.e1[i], rings.e2[i]))
-        d1, d2 = offsets[i]
-        omega = d1 * rings.e2[i] - d2 * rings.e1[i]
-        resp = np.zeros(x.size)
-        for f in sub:
-            xs_t, ys_t, _ = telescope_frame(
-                rings.s[i], rings.e1[i], rings.e2[i], alpha, phase + f * dphi
-            )
-            if d1 or d2:
-                xs_t, ys_t = rotate_small(xs_t, omega), rotate_small(ys_t, omega)
-            resp += beam.response(*direction_cosines(g, xs_t[p_idx], ys_t[p_idx]))
+        kept = dots.transpose(1, 0, 2)[:, circ, p_idx]  # (M, K), contiguous rows
+        resp = np.zeros(circ.size)
+        for k in range(n_sub):
+            resp += beam.response(kept[_N_FIXED + 2 * k], kept[_N_FIXED + 2 * k + 1])
         resp /= n_sub
-        xa, ya, _ = telescope_frame(rings.s[i], rings.e1[i], rings.e2[i], alpha, phase + dphi / 2)
-        xb, yb, _ = telescope_frame(rings.s[i], rings.e1[i], rings.e2[i], alpha, phase - dphi / 2)
-        smear = np.stack([np.sum(g * (xa - xb)[p_idx], -1), np.sum(g * (ya - yb)[p_idx], -1)])
-        for k, v in zip(
-            out,
-            (jd, np.full(x.size, ring_ids[i]), circ, phi, x, y, dist, resp, jac, smear),
-            strict=True,
-        ):
-            out[k].append(v)
-    cat = {
-        k: (
-            np.concatenate(v, axis=-1)
-            if v
-            else np.zeros((4, 0) if k == "jac" else (2, 0) if k == "smear" else 0)
-        )
-        for k, v in out.items()
-    }
-    order = np.argsort(cat["jd"], kind="stable")
+        dist = d0[circ] + (d0[circ + 1] - d0[circ]) * frac[p_idx]
+        jd = t0[circ] + frac[p_idx] * spin_period_d
+        floats.append(np.vstack([jd, phase[p_idx], kept[:2], dist, resp, kept[2:_N_FIXED]]))
+        ints.append(np.stack([np.full(circ.size, ring_ids[i]), circ]))
+    f = np.concatenate(floats, axis=1) if floats else np.zeros((12, 0))
+    n = np.concatenate(ints, axis=1) if ints else np.zeros((2, 0), dtype=np.int64)
     return TransitSamples(
-        jd=cat["jd"][order],
-        ring=cat["ring"][order].astype(np.int64),
-        circle=cat["circle"][order].astype(np.int32),
-        spin_phase_rad=cat["phi"][order],
-        x_t=cat["x"][order],
-        y_t=cat["y"][order],
-        distance_km=cat["d"][order],
-        response=cat["J"][order],
-        jac=cat["jac"][:, order],
-        smear=cat["smear"][:, order],
+        jd=f[0],
+        ring=n[0].astype(np.int64),
+        circle=n[1].astype(np.int32),
+        spin_phase_rad=f[1],
+        x_t=f[2],
+        y_t=f[3],
+        distance_km=f[4],
+        response=f[5],
+        jac=f[6:10],
+        smear=f[10:12],
         ring_ids=np.asarray(ring_ids),
         pointing_offset_rad=offsets,
     )
+
+
+#: per-phase vectors before the response frames: x_T, y_T, the four Jacobian rows, smear x, y
+_N_FIXED = 8
+
+
+def _phase_vectors(rings, i, alpha, phase, dphi, sub, offset):
+    """(8 + 2 n_sub, P, 3) vectors v whose products g.v give, in order: x, y (nominal
+    frame); dx/dd1, dx/dd2, dy/dd1, dy/dd2 (pointing Jacobian, per radian); the change
+    of x and y over one sample; and x, y in the true frame (pointing error applied) at
+    each smearing sub-sample."""
+    s_, e1, e2 = rings.s[i], rings.e1[i], rings.e2[i]
+    x_t, y_t, _ = telescope_frame(s_, e1, e2, alpha, phase)
+    # x' = x + omega.(x_T x g) with omega = d1 e2 - d2 e1 (frames.pointing_jacobian):
+    # omega.(x_T x g) = g.(omega x x_T)
+    jac = [np.cross(e2, x_t), -np.cross(e1, x_t), np.cross(e2, y_t), -np.cross(e1, y_t)]
+    xa, ya, _ = telescope_frame(s_, e1, e2, alpha, phase + dphi / 2)
+    xb, yb, _ = telescope_frame(s_, e1, e2, alpha, phase - dphi / 2)
+    vecs = [x_t, y_t, *jac, xa - xb, ya - yb]
+    d1, d2 = offset
+    omega = d1 * e2 - d2 * e1
+    for f in sub:
+        xs_t, ys_t, _ = telescope_frame(s_, e1, e2, alpha, phase + f * dphi)
+        if d1 or d2:
+            xs_t, ys_t = rotate_small(xs_t, omega), rotate_small(ys_t, omega)
+        vecs += [xs_t, ys_t]
+    return np.stack(vecs)
 
 
 def disc_area_km2(planet: str, disc: str) -> float:

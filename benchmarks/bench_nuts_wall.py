@@ -1,0 +1,123 @@
+"""Wall time of NUTS 4 x (500 + 1000) on paper Jupiter I, including compilation (issue 3).
+
+Each engine runs in fresh processes, side by side in one script run:
+
+- ``cold``: an empty JAX compilation cache (the first run on a machine);
+- ``warm cache``: a second process, JAX's persistent cache filled by the first (every later
+  ``beaminfer sample`` run of a transit of similar size);
+- ``in process``: a second ``run_nuts`` in the same process (``beaminfer validate``'s workers).
+
+Engines: ``scan`` (beaminfer's default: NumPyro's NUTS kernel in one compiled ``lax.scan``
+over warmup and draws) and ``mcmc`` (the same kernel through ``numpyro.infer.MCMC``,
+vectorized chains). Every run also reports R-hat, ESS and divergences.
+
+Run: python benchmarks/bench_nuts_wall.py   (figures go to docs/benchmarks.md)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def child(tod: str, engine: str) -> None:
+    t_start = time.perf_counter()
+    from beaminfer.infer.data import load_transits
+    from beaminfer.infer.fit import fit_map
+    from beaminfer.infer.models import BeamModel
+    from beaminfer.infer.products import enable_compile_cache
+    from beaminfer.infer.sample import run_nuts, summarize, to_inference_data
+
+    enable_compile_cache()
+    t_import = time.perf_counter() - t_start
+    model = BeamModel("elliptical", load_transits([tod]))
+    t = time.perf_counter()
+    fit = fit_map(model)
+    t_map = time.perf_counter() - t
+    runs = []
+    for seed in (0, 1):
+        t = time.perf_counter()
+        res, info = run_nuts(
+            model,
+            chains=4,
+            draws=1000,
+            warmup=500,
+            seed=seed,
+            progress=False,
+            map_result=fit,
+            engine=engine,
+        )
+        wall = time.perf_counter() - t
+        _, diag = summarize(to_inference_data(model, res, info))
+        runs.append({"nuts_wall_s": wall, **diag})
+    print(json.dumps({"import_s": t_import, "map_s": t_map, "runs": runs}))
+
+
+def run_child(tod: str, engine: str, cache: str) -> dict:
+    env = dict(os.environ, XDG_CACHE_HOME=cache)
+    out = subprocess.run(
+        [sys.executable, __file__, "--child", tod, engine],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=True,
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    import jax
+
+    from beaminfer.scenario import load
+    from beaminfer.simulate.run import simulate
+
+    print(
+        f"# {time.strftime('%Y-%m-%d %H:%M')} {platform.machine()}, {os.cpu_count()} cores, "
+        f"jax {jax.__version__}"
+    )
+    with tempfile.TemporaryDirectory() as d:
+        tod = str(
+            simulate(load(ROOT / "models/paper_jupiter1_elliptical.toml"), d, progress=False)[0]
+        )
+        rows = []
+        for engine in ("scan", "mcmc"):
+            cache = tempfile.mkdtemp(dir=d)
+            cold = run_child(tod, engine, cache)
+            warm = run_child(tod, engine, cache)
+            rows.append((engine, cold, warm))
+        print(
+            "| engine | cold | warm cache | in process | MAP (warm cache) | R-hat max | "
+            "ESS bulk min | divergences |"
+        )
+        print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+        for engine, cold, warm in rows:
+            r = warm["runs"]
+            print(
+                f"| {engine} | {cold['runs'][0]['nuts_wall_s']:.2f} s | "
+                f"{r[0]['nuts_wall_s']:.2f} s | {r[1]['nuts_wall_s']:.2f} s | "
+                f"{warm['map_s']:.2f} s | {max(x['max_r_hat'] for x in r):.4f} | "
+                f"{min(x['min_ess_bulk'] for x in r):.0f} | "
+                f"{sum(x['divergences'] for x in r)} |"
+            )
+        (scan, c_s, w_s), (_, c_m, w_m) = rows
+        print(
+            "ratios mcmc/scan: cold "
+            f"{c_m['runs'][0]['nuts_wall_s'] / c_s['runs'][0]['nuts_wall_s']:.1f}x, warm cache "
+            f"{w_m['runs'][0]['nuts_wall_s'] / w_s['runs'][0]['nuts_wall_s']:.1f}x, in process "
+            f"{w_m['runs'][1]['nuts_wall_s'] / w_s['runs'][1]['nuts_wall_s']:.1f}x"
+        )
+
+
+if __name__ == "__main__":
+    if len(sys.argv) > 1 and sys.argv[1] == "--child":
+        child(sys.argv[2], sys.argv[3])
+    else:
+        main()

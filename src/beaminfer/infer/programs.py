@@ -1,0 +1,257 @@
+"""NumPyro's NUTS kernel as two compiled programs, traced once per model structure.
+
+``init(seed, z0, arrays, whitening)`` starts the chains (vectorized over the
+first axis of ``z0``); ``chunk(state, arrays, whitening)`` advances them by a
+fixed number of iterations in one ``lax.scan`` and returns the state and the
+per-iteration draws and statistics. The state travels as a flat list of arrays,
+so both programs take and give only lists, dicts and arrays. The data and the
+whitening are arguments, not constants: transits of the same padded size share
+the programs.
+
+Tracing NUTS vectorized over chains costs seconds, more than sampling a transit.
+So the programs are kept in memory for the process and, when a cache directory
+is set (:func:`set_cache_dir`, done by the commands through
+``enable_compile_cache``), serialized with :mod:`jax.export` to disk: a later
+process loads them instead of tracing, and JAX's persistent compilation cache
+then skips the XLA compilation too. The on-disk key covers the model structure,
+the sampler settings, the jax, jaxlib and numpyro versions and a hash of the
+source of the modules that define the density, so a changed model is retraced.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .models import BeamModel
+
+#: statistics returned per iteration, in order (ArviZ names)
+STAT_NAMES = ("diverging", "n_steps", "energy", "lp", "acceptance_rate", "step_size")
+#: the modules whose source defines the traced density and kernel use
+_SOURCES = ("models.py", "physics.py", "params.py", "programs.py")
+
+_MEMORY: dict[tuple, Programs] = {}
+_CACHE_DIR: list[Path | None] = [None]
+
+
+def set_cache_dir(path) -> None:
+    """Directory for serialized programs (None: keep them in memory only)."""
+    _CACHE_DIR[0] = Path(path) if path is not None else None
+
+
+@dataclass(frozen=True)
+class Programs:
+    """The compiled ``init`` and ``chunk`` programs and the chunk length."""
+
+    init: object
+    chunk: object
+    chunk_length: int
+
+
+def chunk_length(warmup: int, draws: int, max_chunks: int = 20) -> int:
+    """Iterations per chunk: at most ``max_chunks`` chunks, and if possible a divisor of
+    both ``warmup`` and ``draws`` (so that warmup and sampling can be timed apart)."""
+    n_iter = warmup + draws
+    g = math.gcd(warmup, draws)
+    aligned = [d for d in range(1, g + 1) if g % d == 0 and n_iter // d <= max_chunks]
+    if aligned:
+        return aligned[0]
+    return n_iter // max(k for k in range(1, max_chunks + 1) if n_iter % k == 0)
+
+
+def structure(model: BeamModel) -> tuple:
+    """What the traced programs depend on besides their array arguments."""
+    return (
+        model.kind,
+        model.pointing,
+        model.smearing,
+        model.smear_nodes_n,
+        model.x_star_nominal,
+        model.y_star_nominal,
+        model.n_params,
+        tuple(t.n_rings for t in model.transits),
+        tuple(tuple(a["obs"].shape) for a in model.likelihood_arrays),
+    )
+
+
+def program_args(model: BeamModel):
+    """(arrays, whitening) as the programs take them: every leaf an array."""
+    arrays = [
+        {k: jnp.asarray(v, dtype=jnp.int32 if k == "ring" else None) for k, v in a.items()}
+        for a in model.likelihood_arrays
+    ]
+    return arrays, tuple(jnp.asarray(w) for w in model.whitening)
+
+
+def _kernel(model: BeamModel, warmup: int, target_accept: float):
+    """(init over chains, sample_kernel) of NumPyro's NUTS on the model's potential."""
+    from numpyro.infer.hmc import hmc
+    from numpyro.infer.util import potential_energy
+
+    def potential_fn_gen(arrays, whitening):
+        return lambda z: potential_energy(model, (arrays, whitening), {}, {"z": z})
+
+    init_kernel, sample_kernel = hmc(potential_fn_gen=potential_fn_gen, algo="NUTS")
+
+    def init(seed, z0, arrays, whitening):
+        keys = jax.random.split(jax.random.PRNGKey(seed), z0.shape[0])
+        return jax.vmap(
+            lambda z, k: init_kernel(
+                z,
+                num_warmup=warmup,
+                target_accept_prob=target_accept,
+                model_args=(arrays, whitening),
+                rng_key=k,
+            )
+        )(z0, keys)
+
+    return init, sample_kernel
+
+
+def _trace(model: BeamModel, chains: int, length: int, warmup: int, target_accept: float):
+    def init_program(seed, z0, arrays, whitening):
+        init, _ = _kernel(model, warmup, target_accept)
+        return jax.tree.leaves(init(seed, z0, arrays, whitening))
+
+    def chunk_program(leaves, z0, arrays, whitening):
+        init, sample_kernel = _kernel(model, warmup, target_accept)
+        # tracing init (abstractly) sets the kernel's warmup settings and gives the state layout
+        seed = jax.ShapeDtypeStruct((), jnp.uint32)
+        treedef = jax.tree.structure(jax.eval_shape(init, seed, z0, arrays, whitening))
+        state = jax.tree.unflatten(treedef, leaves)
+        step = jax.vmap(lambda s: sample_kernel(s, model_args=(arrays, whitening)))
+
+        def body(state, _):
+            state = step(state)
+            return state, (
+                state.z,
+                state.diverging,
+                state.num_steps,
+                state.energy,
+                -state.potential_energy,
+                state.accept_prob,
+                state.adapt_state.step_size,
+            )
+
+        state, out = jax.lax.scan(body, state, None, length=length)
+        return jax.tree.leaves(state), out
+
+    return jax.jit(init_program), jax.jit(chunk_program)
+
+
+def _disk_key(key: tuple) -> str:
+    import jaxlib
+    import numpyro
+
+    here = Path(__file__).parent
+    h = hashlib.sha256()
+    h.update(repr((key, jax.__version__, jaxlib.__version__, numpyro.__version__)).encode())
+    h.update(repr((jax.config.jax_enable_x64, jax.default_backend())).encode())
+    for name in _SOURCES:
+        h.update((here / name).read_bytes())
+    return h.hexdigest()[:24]
+
+
+def _load(path: Path):
+    from jax import export
+
+    try:
+        return export.deserialize(bytearray(path.read_bytes())).call
+    except Exception:  # noqa: BLE001 - a stale or damaged cache entry is retraced
+        return None
+
+
+def _save(path: Path, fn, *args):
+    """Export ``fn`` for ``args`` to ``path``; return the exported program's call (the
+    program later processes load, so its compilation is the one JAX's cache keeps), or
+    None if it cannot be saved."""
+    from jax import export
+
+    from ..io import atomic_path
+
+    try:
+        blob = export.export(fn)(*args).serialize()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(path, force=True) as tmp:
+            Path(tmp).write_bytes(blob)
+    except (OSError, ImportError):  # read-only cache, or no flatbuffers: memory only
+        return None
+    return export.deserialize(blob).call
+
+
+def get_programs(
+    model: BeamModel, chains: int, draws: int, warmup: int, target_accept: float, args
+) -> Programs:
+    """The programs for this model structure and these settings (memory, disk, or traced)."""
+    length = chunk_length(warmup, draws)
+    key = (structure(model), chains, length, warmup, float(target_accept))
+    if key in _MEMORY:
+        return _MEMORY[key]
+    seed, z0, arrays, whitening = args
+    base = None
+    if _CACHE_DIR[0] is not None and os.environ.get("BEAMINFER_PROGRAM_CACHE", "1") != "0":
+        base = _CACHE_DIR[0] / f"nuts-{_disk_key(key)}"
+    init = chunk = None
+    if base is not None:
+        init, chunk = _load(base.with_suffix(".init")), _load(base.with_suffix(".chunk"))
+    if init is None or chunk is None:
+        init, chunk = _trace(model, chains, length, warmup, target_accept)
+        if base is not None:
+            leaves = jax.eval_shape(init, *args)
+            init = _save(base.with_suffix(".init"), init, *args) or init
+            chunk = _save(base.with_suffix(".chunk"), chunk, leaves, z0, arrays, whitening) or chunk
+    _MEMORY[key] = Programs(init, chunk, length)
+    return _MEMORY[key]
+
+
+def run_chains(model, chains, draws, warmup, seed, z0, target_accept, progress):
+    """Run NUTS: (z (chain, draw, n), stats of (chain, draw) arrays, timing), warmup dropped.
+
+    The timing holds ``nuts_s_including_compile`` and, when a chunk boundary falls at the
+    end of warmup, ``warmup_s_including_compile`` and ``sampling_s``.
+    """
+    t0 = time.perf_counter()
+    n_iter = warmup + draws
+    arrays, whitening = program_args(model)
+    z0 = jnp.asarray(z0)
+    args = (np.uint32(seed), z0, arrays, whitening)
+    progs = get_programs(model, chains, draws, warmup, target_accept, args)
+    length = progs.chunk_length
+    timing = {}
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=n_iter, desc=f"NUTS, {chains} chains: warmup", unit="it")
+    try:
+        leaves = progs.init(*args)
+        outs = []
+        for k in range(n_iter // length):
+            if k * length == warmup and warmup % length == 0:
+                jax.block_until_ready(leaves)
+                timing["warmup_s_including_compile"] = time.perf_counter() - t0
+            leaves, out = progs.chunk(leaves, z0, arrays, whitening)
+            outs.append(out)
+            if bar is not None:
+                if (k + 1) * length >= warmup:
+                    bar.set_description(f"NUTS, {chains} chains: sampling", refresh=False)
+                bar.update(length)
+        outs = jax.device_get(outs)
+    finally:
+        if bar is not None:
+            bar.close()
+    timing["nuts_s_including_compile"] = time.perf_counter() - t0
+    if "warmup_s_including_compile" in timing:
+        timing["sampling_s"] = (
+            timing["nuts_s_including_compile"] - timing["warmup_s_including_compile"]
+        )
+    z, *stats = (np.swapaxes(np.concatenate([o[i] for o in outs])[warmup:], 0, 1) for i in range(7))
+    return z, dict(zip(STAT_NAMES, stats, strict=True)), timing

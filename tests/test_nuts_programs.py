@@ -1,0 +1,107 @@
+"""The compiled NUTS programs: same posterior as numpyro.infer.MCMC, disk cache round trip."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from beaminfer.infer import programs
+from beaminfer.infer.data import load_transits
+from beaminfer.infer.fit import fit_map
+from beaminfer.infer.models import BeamModel
+from beaminfer.infer.sample import posterior_draws, run_nuts
+
+
+@pytest.fixture(scope="module")
+def jupiter(tods):
+    m = BeamModel("elliptical", load_transits([tods[("elliptical", "jupiter", 1)]]))
+    return m, fit_map(m)
+
+
+@pytest.fixture
+def fresh_programs(tmp_path):
+    """An empty in-memory program table and a private disk cache; restored afterwards."""
+    saved = dict(programs._MEMORY)
+    programs._MEMORY.clear()
+    programs.set_cache_dir(tmp_path / "programs")
+    yield tmp_path / "programs"
+    programs.set_cache_dir(None)
+    programs._MEMORY.clear()
+    programs._MEMORY.update(saved)
+
+
+def test_chunk_length():
+    assert programs.chunk_length(500, 1000) == 100  # warmup ends on a chunk boundary
+    assert programs.chunk_length(300, 500) == 50
+    assert programs.chunk_length(500, 1100) == 100
+    assert programs.chunk_length(499, 1001) == 75  # gcd 1: 20 equal chunks
+    assert programs.chunk_length(499, 1000) == 1499  # 1499 is prime: one chunk
+    assert programs.chunk_length(3, 4) == 1
+
+
+def test_scan_engine_matches_numpyro_mcmc(jupiter):
+    """Both engines drive the same NUTS kernel: posteriors agree within Monte Carlo error."""
+    m, fit = jupiter
+    draws = {}
+    for engine in ("scan", "mcmc"):
+        res, _ = run_nuts(
+            m,
+            chains=4,
+            draws=500,
+            warmup=300,
+            seed=4,
+            progress=False,
+            map_result=fit,
+            engine=engine,
+        )
+        assert res.z.shape == (4, 500, 6)
+        assert res.stats["diverging"].shape == (4, 500)
+        assert not res.stats["diverging"].any()
+        draws[engine] = posterior_draws(m, res)
+    for name in ("dx_arcmin", "dy_arcmin", "log_sigma", "g1", "g2", "log_r_k"):
+        a, b = (np.asarray(draws[e][name]).reshape(-1) for e in ("scan", "mcmc"))
+        sd = b.std()
+        assert abs(a.mean() - b.mean()) < 0.15 * sd, name
+        assert abs(a.std() / sd - 1) < 0.1, name
+
+
+def test_progress_bar_gives_the_same_draws(jupiter, capsys):
+    m, fit = jupiter
+    kw = dict(chains=2, draws=100, warmup=100, seed=3, map_result=fit)
+    a, _ = run_nuts(m, progress=False, **kw)
+    b, _ = run_nuts(m, progress=True, **kw)
+    np.testing.assert_array_equal(a.z, b.z)
+    assert "NUTS, 2 chains: sampling" in capsys.readouterr().err
+
+
+def test_programs_round_trip_through_the_disk_cache(jupiter, fresh_programs, monkeypatch):
+    m, fit = jupiter
+    kw = dict(chains=2, draws=100, warmup=100, seed=5, progress=False, map_result=fit)
+    first, _ = run_nuts(m, **kw)
+    saved = sorted(p.suffix for p in fresh_programs.iterdir())
+    assert saved == [".chunk", ".init"]
+
+    # a new process: nothing in memory, the programs load from disk without tracing
+    programs._MEMORY.clear()
+    traced = []
+    real_trace = programs._trace
+    monkeypatch.setattr(programs, "_trace", lambda *a: traced.append(a) or real_trace(*a))
+    again, _ = run_nuts(m, **kw)
+    assert traced == []
+    np.testing.assert_array_equal(first.z, again.z)
+
+    # damaged entries are retraced, not trusted
+    for p in fresh_programs.iterdir():
+        p.write_bytes(b"not a program")
+    programs._MEMORY.clear()
+    third, _ = run_nuts(m, **kw)
+    assert len(traced) == 1
+    np.testing.assert_array_equal(first.z, third.z)
+
+
+def test_disk_key_depends_on_the_structure(jupiter):
+    m, _ = jupiter
+    key = (programs.structure(m), 4, 100, 500, 0.8)
+    other = (programs.structure(m), 4, 100, 400, 0.8)
+    assert programs._disk_key(key) != programs._disk_key(other)
+    assert programs._disk_key(key) == programs._disk_key(key)
