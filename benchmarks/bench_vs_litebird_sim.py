@@ -1,8 +1,9 @@
 """beaminfer vs litebird_sim 0.18.0, side by side in one run (issue 2's speed targets).
 
 1. One Jupiter transit, every spin circle sampled (72 Hz at 1 rpm): beaminfer's simulation
-   (geometry, signal, noise, file) against litebird_sim generating the pointings of the same
-   time span (interpolation step 1 s).
+   (geometry, transit finder, pointing, beam, signal, noise) in memory, and again with its
+   netCDF file, against litebird_sim generating the pointings of the same time span in memory
+   (interpolation step 1 s).
 2. Pointing throughput for a full day of continuous 72 Hz samples: beaminfer's telescope
    frames (x_T, y_T, z_T for every sample) against litebird_sim's pointings.
 
@@ -25,7 +26,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def litebird(days: float) -> tuple[int, float]:
+def litebird(days: float) -> tuple[int, float, float]:
+    """(pointings, seconds of a first run, seconds of a second run in the same process)."""
     py = os.environ.get("LBS_PYTHON")
     if not py:
         raise SystemExit("set LBS_PYTHON to an interpreter with litebird_sim 0.18.0")
@@ -35,26 +37,56 @@ def litebird(days: float) -> tuple[int, float]:
         text=True,
         check=True,
     )
-    n, dt = out.stdout.split()[:2]
-    return int(n), float(dt)
+    n, first, again = out.stdout.split()[:3]
+    return int(n), float(first), float(again)
 
 
-def beaminfer_transit() -> tuple[int, float, float]:
+def beaminfer_transit() -> dict:
+    """Samples, span and seconds of Jupiter I, every circle: in memory (first and second run
+    in this process) and with the netCDF file.
+
+    In memory: the mission geometry (ephemeris tables, spin axes), the transit finder and
+    the transit's TOD Dataset (pointing, beam, signal, noise), as litebird_sim's side
+    computes its pointings in memory. Imports are excluded on both sides, including the
+    modules that xarray and astropy import lazily on first use.
+    """
+    import math
+
+    import astropy.coordinates  # noqa: F401
     import xarray as xr
 
     from beaminfer.scenario import load, with_overrides
-    from beaminfer.simulate.run import simulate
+    from beaminfer.simulate.mission import build_geometry
+    from beaminfer.simulate.run import simulate_transit
+    from beaminfer.simulate.tod import write_tod
+    from beaminfer.simulate.transits import find_transits
 
+    xr.Dataset({"a": ("n", np.zeros(3))})  # xarray's lazy imports (dask.array, ...)
     sc = with_overrides(
         load(ROOT / "models/paper_jupiter1_elliptical.toml"), scanning={"sampling": "circle"}
     )
+
+    def in_memory():
+        geom = build_geometry(sc)
+        h = math.radians(sc.scanning.patch_half_width_deg)
+        rings = find_transits(geom, "jupiter", sc.beam.x_star, h)[0]
+        return simulate_transit(sc, geom, "jupiter", 1, rings, sc.seed)
+
+    out = {}
     t = time.perf_counter()
+    ds = in_memory()
+    out["first_s"] = time.perf_counter() - t
+    out["n"], out["span_s"] = ds.sizes["sample"], float(ds.time_s.max() - ds.time_s.min())
+    del ds
+    t = time.perf_counter()
+    ds = in_memory()
+    out["again_s"] = time.perf_counter() - t
+    del ds
     with tempfile.TemporaryDirectory() as d:
-        (path,) = simulate(sc, d, force=True, progress=False)
-        ds = xr.open_dataset(path)
-        n, span_s = ds.sizes["sample"], float(ds.time_s.max() - ds.time_s.min())
-        ds.close()
-    return n, time.perf_counter() - t, span_s
+        t = time.perf_counter()
+        write_tod(in_memory(), Path(d) / "jupiter_1.nc")
+        out["file_s"] = time.perf_counter() - t
+    return out
 
 
 def beaminfer_day_pointings() -> tuple[int, float]:
@@ -79,16 +111,18 @@ def beaminfer_day_pointings() -> tuple[int, float]:
 
 def main() -> None:
     print(f"# {time.strftime('%Y-%m-%d %H:%M')}  (2-core machine; ratios, not absolutes)")
-    n_b, t_b, span = beaminfer_transit()
-    days = span / 86400.0
-    n_l, t_l = litebird(days)
+    b = beaminfer_transit()
+    days = b["span_s"] / 86400.0
+    n_l, first_l, again_l = litebird(days)
     print(
-        f"transit, every circle: beaminfer {n_b} in-patch samples with signal and noise in "
-        f"{t_b:.2f} s; litebird_sim {n_l} pointings of the same {days:.2f} d in {t_l:.2f} s; "
-        f"ratio {t_l / t_b:.1f}x"
+        f"transit, every circle, {days:.2f} d: beaminfer {b['n']} in-patch samples with "
+        f"signal and noise, in memory {b['first_s']:.2f} s (again {b['again_s']:.2f} s), with "
+        f"the netCDF file {b['file_s']:.2f} s; litebird_sim {n_l} pointings {first_l:.2f} s "
+        f"(again {again_l:.2f} s); ratios: first runs {first_l / b['first_s']:.1f}x, second "
+        f"runs {again_l / b['again_s']:.1f}x, with the file {first_l / b['file_s']:.1f}x"
     )
     n_bd, t_bd = beaminfer_day_pointings()
-    n_ld, t_ld = litebird(1.0)
+    n_ld, t_ld, _ = litebird(1.0)
     print(
         f"one day of 72 Hz pointings: beaminfer {n_bd / t_bd / 1e6:.2f} M samples/s, "
         f"litebird_sim {n_ld / t_ld / 1e6:.2f} M samples/s (setup included); "

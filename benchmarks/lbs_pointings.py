@@ -1,7 +1,8 @@
 """litebird_sim side of bench_vs_litebird_sim.py: pointings of one detector, 72 Hz, 1 rpm.
 
 Run by bench_vs_litebird_sim.py under the interpreter of an environment with
-litebird_sim 0.18.0 installed (not a beaminfer dependency). Prints samples and seconds.
+litebird_sim 0.18.0 installed (not a beaminfer dependency). Prints the samples and the
+seconds of a first and a second run in the process (imports excluded).
 """
 
 import sys
@@ -11,7 +12,7 @@ import litebird_sim as lbs
 import numpy as np
 
 
-def main(days: float, delta_time_s: float) -> None:
+def pointings(days: float, delta_time_s: float) -> tuple[int, float, list]:
     t0 = time.perf_counter()
     imo = lbs.Imo(flatfile_location=lbs.PTEP_IMO_LOCATION)  # the bundled IMO, offline
     sim = lbs.Simulation(start_time=0.0, duration_s=days * 86400.0, random_seed=1, imo=imo)
@@ -31,8 +32,14 @@ def main(days: float, delta_time_s: float) -> None:
     sim.prepare_pointings()
     pointings, _ = obs.get_pointings("all")
     dt = time.perf_counter() - t0
-    n = pointings.shape[1]
-    print(n, f"{dt:.3f}", f"{np.rad2deg(pointings[0, :3, 0]).round(3).tolist()}")
+    return pointings.shape[1], dt, np.rad2deg(pointings[0, :3, 0]).round(3).tolist()
+
+
+def main(days: float, delta_time_s: float) -> None:
+    """Prints: samples, seconds of the first run in this process, seconds of a second run."""
+    n, first, head = pointings(days, delta_time_s)
+    _, again, _ = pointings(days, delta_time_s)
+    print(n, f"{first:.3f}", f"{again:.3f}", head)
 
 
 if __name__ == "__main__":

@@ -111,7 +111,7 @@ def simulate_transit(
         "omega_4pi_sr": omega4,
         "mean_distance_km": mean_d,
         "true_r_k_mk": 1e3 * t_b * area / mean_d**2 / omega4,
-        "n_rings": int(np.unique(smp.ring).size),
+        "n_rings": int(1 + np.count_nonzero(smp.ring[1:] != smp.ring[:-1])),  # time order
     }
     if sc.beam.kind == "gaussian":
         attrs.update(

@@ -109,14 +109,22 @@ def sample_transit(
 
     n_sub = sc.systematics.smearing_oversample if sc.systematics.smearing else 1
     sub = (np.arange(n_sub) + 0.5) / n_sub - 0.5
-    # per ring: a (10, K) float block of jd, phase, x, y, distance, J, 4 Jacobian rows,
-    # 2 smear rows (rows stay contiguous through the final concatenation), and (2, K) ints
-    floats, ints = [], []
+    phases = []
     for i in range(len(ring_ids)):
         j = np.arange(
             math.floor((phi_g[i] + lo[i]) / dphi) - 2, math.ceil((phi_g[i] + hi[i]) / dphi) + 3
         )
-        phase = np.sort(np.mod(j * dphi, 2.0 * np.pi))  # sorted: samples come in time order
+        phases.append(np.sort(np.mod(j * dphi, 2.0 * np.pi)))  # sorted: time order
+    # rows of jd, phase, x, y, distance, J, 4 Jacobian rows, 2 smear rows; ring and circle
+    n_max = n_circ * sum(p.size for p in phases)
+    f = np.empty((12, n_max))
+    n = np.empty((2, n_max), dtype=np.int64)
+    # one buffer for every ring's (M, C, P) products: fresh large arrays per ring would
+    # each be a new memory mapping, and page faults would cost more than the arithmetic
+    n_vec = _N_FIXED + 2 * n_sub
+    buf = np.empty(n_vec * n_circ * max(p.size for p in phases))
+    pos = 0
+    for i, phase in enumerate(phases):
         frac = phase / (2.0 * np.pi)  # time within the circle, in spin periods
         if s.sampling == "circle":  # the planet at each circle start, linear within a circle
             t0 = rings.jd_start[i] + np.arange(n_circ + 1) * spin_period_d
@@ -127,39 +135,57 @@ def sample_transit(
                 + np.array([0.0, 1.0]) * spin_period_d
             )
         g0, d0 = geom.planet_direction(planet, t0)
-        vectors = _phase_vectors(rings, i, alpha, phase, dphi, sub, offsets[i])
-        # g(c, p) = unit(g0[c] + frac[p] (g0[c+1] - g0[c])): every quantity below is g.v for
-        # a per-phase vector v, so it is two matrix products per ring and no (c, p, 3) array
+        own_frames = n_sub > 1 or bool(np.any(offsets[i]))
+        vectors = _phase_vectors(rings, i, alpha, phase, dphi, sub, offsets[i], own_frames)
+        # g(c, p) = unit(a_c + f_p b_c), a_c = g0[c], b_c = g0[c+1] - g0[c]: every quantity
+        # below is g.v for a per-phase vector v, one matrix product per ring, (M, C, P)
         a, b = g0[:-1], g0[1:] - g0[:-1]
-        norm = np.sqrt(
+        w = np.concatenate([vectors, vectors * frac[:, None]], axis=-1).transpose(0, 2, 1)
+        dots = buf[: len(vectors) * a.shape[0] * phase.size].reshape(
+            len(vectors), a.shape[0], phase.size
+        )
+        np.matmul(np.hstack([a, b]), w, out=dots)
+        dots /= np.sqrt(
             np.sum(a * a, -1)[:, None]
             + 2.0 * np.sum(a * b, -1)[:, None] * frac
             + np.sum(b * b, -1)[:, None] * frac**2
         )
-        flat = vectors.reshape(-1, 3)  # (M P, 3), vector-major
-        shape = (len(a), len(vectors), phase.size)
-        dots = (a @ flat.T).reshape(shape)  # (C, M, P)
-        dots += frac * (b @ flat.T).reshape(shape)
-        dots /= norm[:, None, :]
-        x_all, y_all = dots[:, 0], dots[:, 1]
-        keep = (np.abs(x_all - beam.x_star) <= h) & (np.abs(y_all - beam.y_star) <= h)
-        if not keep.any():
+        keep = (np.abs(dots[0] - beam.x_star) <= h) & (np.abs(dots[1] - beam.y_star) <= h)
+        k = int(np.count_nonzero(keep))
+        if k == 0:
             continue
+        flat = dots.reshape(len(dots), -1)
+        if k == keep.size:
+            kept = flat
+        else:  # (M, K), gathered row by row into the output where it goes
+            kept = np.empty((len(dots), k)) if own_frames else None
+            for r, row in enumerate(flat):
+                dest = (
+                    kept[r] if kept is not None else f[(2, 3, 6, 7, 8, 9, 10, 11)[r], pos : pos + k]
+                )
+                np.compress(keep.ravel(), row, out=dest)
         circ, p_idx = np.nonzero(keep)
-        kept = dots.transpose(1, 0, 2)[:, circ, p_idx]  # (M, K), contiguous rows
-        resp = np.zeros(circ.size)
-        for k in range(n_sub):
-            resp += beam.response(kept[_N_FIXED + 2 * k], kept[_N_FIXED + 2 * k + 1])
-        resp /= n_sub
-        dist = d0[circ] + (d0[circ + 1] - d0[circ]) * frac[p_idx]
-        jd = t0[circ] + frac[p_idx] * spin_period_d
-        floats.append(np.vstack([jd, phase[p_idx], kept[:2], dist, resp, kept[2:_N_FIXED]]))
-        ints.append(np.stack([np.full(circ.size, ring_ids[i]), circ]))
-    f = np.concatenate(floats, axis=1) if floats else np.zeros((12, 0))
-    n = np.concatenate(ints, axis=1) if ints else np.zeros((2, 0), dtype=np.int64)
+        out = f[:, pos : pos + k]
+        out[0] = t0[circ] + frac[p_idx] * spin_period_d
+        out[1] = phase[p_idx]
+        if kept is not None:
+            out[2:4] = kept[:2]
+            out[6:12] = kept[2:_N_FIXED]
+        out[4] = d0[circ] + (d0[circ + 1] - d0[circ]) * frac[p_idx]
+        if own_frames:  # the true frame: pointing error, smearing sub-samples
+            out[5] = 0.0
+            for m in range(n_sub):
+                out[5] += beam.response(kept[_N_FIXED + 2 * m], kept[_N_FIXED + 2 * m + 1])
+            out[5] /= n_sub
+        else:
+            out[5] = beam.response(out[2], out[3])
+        n[0, pos : pos + k] = ring_ids[i]
+        n[1, pos : pos + k] = circ
+        pos += k
+    f, n = f[:, :pos], n[:, :pos]
     return TransitSamples(
         jd=f[0],
-        ring=n[0].astype(np.int64),
+        ring=n[0],
         circle=n[1].astype(np.int32),
         spin_phase_rad=f[1],
         x_t=f[2],
@@ -177,11 +203,11 @@ def sample_transit(
 _N_FIXED = 8
 
 
-def _phase_vectors(rings, i, alpha, phase, dphi, sub, offset):
-    """(8 + 2 n_sub, P, 3) vectors v whose products g.v give, in order: x, y (nominal
+def _phase_vectors(rings, i, alpha, phase, dphi, sub, offset, own_frames=True):
+    """(8 [+ 2 n_sub], P, 3) vectors v whose products g.v give, in order: x, y (nominal
     frame); dx/dd1, dx/dd2, dy/dd1, dy/dd2 (pointing Jacobian, per radian); the change
-    of x and y over one sample; and x, y in the true frame (pointing error applied) at
-    each smearing sub-sample."""
+    of x and y over one sample; with ``own_frames``, x and y in the true frame (pointing
+    error applied) at each smearing sub-sample."""
     s_, e1, e2 = rings.s[i], rings.e1[i], rings.e2[i]
     x_t, y_t, _ = telescope_frame(s_, e1, e2, alpha, phase)
     # x' = x + omega.(x_T x g) with omega = d1 e2 - d2 e1 (frames.pointing_jacobian):
@@ -190,6 +216,8 @@ def _phase_vectors(rings, i, alpha, phase, dphi, sub, offset):
     xa, ya, _ = telescope_frame(s_, e1, e2, alpha, phase + dphi / 2)
     xb, yb, _ = telescope_frame(s_, e1, e2, alpha, phase - dphi / 2)
     vecs = [x_t, y_t, *jac, xa - xb, ya - yb]
+    if not own_frames:
+        return np.stack(vecs)
     d1, d2 = offset
     omega = d1 * e2 - d2 * e1
     for f in sub:
