@@ -211,6 +211,7 @@ def to_inference_data(model: BeamModel, result: NutsDraws, info: dict, extra_att
         "chains": info["chains"],
         "draws": info["draws"],
         "warmup": info["warmup"],
+        "nuts_engine": info.get("engine", "scan"),
         **info["timing"],
         "tod_seeds": [int(t.attrs.get("seed", -1)) for t in model.transits],
         "scenario_toml": str(model.transits[0].attrs.get("scenario_toml", "")),
