@@ -116,3 +116,18 @@ def test_elliptical_model_on_circular_input(tods):
     g = np.stack([_values(idata, "g1"), _values(idata, "g2")], -1)
     mean, cov = g.mean(0), np.cov(g.T)
     assert float(mean @ np.linalg.solve(cov, mean)) < 11.8  # r = 1 inside the 99.7 % region
+
+
+def test_nuts_pointing_model_recovers_r(tods):
+    """1' pointing error: the hierarchical pointing model's posterior covers the input r."""
+    m = BeamModel("elliptical", load_transits([tods[("pointing", "jupiter", 1)]]), pointing=True)
+    res, info = run_nuts(m, chains=4, draws=500, warmup=500, seed=5, progress=False)
+    idata = to_inference_data(m, res, info)
+    _, diag = summarize(idata)
+    # 222 parameters mix more slowly than the 6 of the white-noise case: R-hat 1.003-1.009
+    # over seeds with 4 x 500 draws, so the bar here is 1.02
+    assert diag["max_r_hat"] <= 1.02
+    assert diag["divergences"] <= 0.01 * 4 * 500
+    assert idata.posterior["offset_0"].shape[2:] == (m.transits[0].n_rings, 2)
+    r = _values(idata, "r")
+    assert abs(r.mean() - 1.3) < 2 * r.std()
