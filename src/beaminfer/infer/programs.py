@@ -83,11 +83,9 @@ def structure(model: BeamModel) -> tuple:
 
 
 def program_args(model: BeamModel):
-    """(arrays, whitening) as the programs take them: every leaf an array."""
-    arrays = [
-        {k: jnp.asarray(v, dtype=jnp.int32 if k == "ring" else None) for k, v in a.items()}
-        for a in model.likelihood_arrays
-    ]
+    """(arrays, whitening) as the programs take them: every leaf an array (the noise
+    sigma, a Python float in the model, too), so that the exported signature is fixed."""
+    arrays = [{k: jnp.asarray(v) for k, v in a.items()} for a in model.likelihood_arrays]
     return arrays, tuple(jnp.asarray(w) for w in model.whitening)
 
 
