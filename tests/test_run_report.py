@@ -76,15 +76,6 @@ def run_dir(tmp_path_factory):
     return out
 
 
-def budget_importable() -> bool:
-    import importlib.util
-
-    try:
-        return importlib.util.find_spec("beaminfer.science.budget") is not None
-    except ImportError:
-        return False
-
-
 class _Collect(HTMLParser):
     def __init__(self):
         super().__init__()
@@ -146,7 +137,7 @@ def test_html_images_decode_and_are_not_blank(run_dir):
     for sec in ("provenance", "table", "diagnostics", "corner", "maps", "ppc", "budget"):
         assert sec in p.ids
     srcs = [i["src"] for i in p.imgs]
-    assert len(srcs) >= 7 + budget_importable()
+    assert len(srcs) >= 8  # seven figures and the budget's
     for src in srcs:
         assert src.startswith("data:image/png;base64,"), src[:40]  # nothing fetched online
         img = Image.open(io.BytesIO(base64.b64decode(src.split(",", 1)[1]))).convert("L")
@@ -211,24 +202,20 @@ def test_ppc_replicated_chi2_follows_chi2_distribution(run_dir):
 
 
 def test_budget_section(run_dir):
-    text = " ".join(_parse(run_dir / "report.html").text)
-    if budget_importable():
-        import csv
+    import csv
 
-        assert (run_dir / "budget.json").is_file()
-        assert "budget not available" not in text
-        html = (run_dir / "report.html").read_text()
-        with open(run_dir / "budget.csv", newline="") as fh:
-            for row in csv.DictReader(fh):
-                for v in row.values():
-                    try:
-                        x = float(v)
-                    except ValueError:
-                        continue
-                    assert f'data-value="{x!r}"' in html, (row, v)
-    else:
-        assert "budget not available" in text
-        assert json.loads((run_dir / "budget_unavailable.json").read_text())["available"] is False
+    text = " ".join(_parse(run_dir / "report.html").text)
+    assert (run_dir / "budget.json").is_file()
+    assert "budget not available" not in text
+    html = (run_dir / "report.html").read_text()
+    with open(run_dir / "budget.csv", newline="") as fh:
+        for row in csv.DictReader(fh):
+            for v in row.values():
+                try:
+                    x = float(v)
+                except ValueError:
+                    continue
+                assert f'data-value="{x!r}"' in html, (row, v)
 
 
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="chromium is not installed")

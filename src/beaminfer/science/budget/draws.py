@@ -1,0 +1,284 @@
+"""Beam posterior draws for the budget: reading posterior files, or a Laplace approximation."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ...constants import PLANETS, planet
+from ...errors import BeamInferError
+
+
+class PosteriorError(BeamInferError):
+    """A posterior file is missing, unreadable or lacks what the budget needs."""
+
+
+DISCS = ("oblate", "paper")
+
+
+@dataclass(frozen=True)
+class BeamDraws:
+    """Posterior draws of one beam fit and the metadata of its transits.
+
+    Parameters
+    ----------
+    sigma_arcmin : (n,) array
+        Draws of sigma = sqrt(sigma_+ sigma_-).
+    r_k_mk : (n, n_transits) array
+        Draws of r_k, jointly with ``sigma_arcmin`` (one column per transit).
+    events, planets, mean_distance_km : sequences, one entry per transit
+    disc : {"oblate", "paper"} or None
+        The disc convention the data (simulation) used, None when unknown.
+    label : str
+        The file the draws come from, or a name.
+    meta : dict
+        ``truth_t_b_k`` (per transit, NaN unknown), ``sim_sidelobe_fraction``,
+        ``ephemeris``, ``model``: what a simulation recorded, when known.
+    """
+
+    sigma_arcmin: np.ndarray
+    r_k_mk: np.ndarray
+    events: tuple
+    planets: tuple
+    mean_distance_km: tuple
+    disc: str | None = None
+    label: str = ""
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        sig = np.asarray(self.sigma_arcmin, dtype=float).ravel()
+        rk = np.asarray(self.r_k_mk, dtype=float)
+        rk = rk[:, None] if rk.ndim == 1 else rk
+        where = self.label or "beam draws"
+        if rk.ndim != 2 or rk.shape[0] != sig.size:
+            raise PosteriorError(
+                f"{where}: r_k_mk has shape {rk.shape}, expected ({sig.size}, n_transits)"
+            )
+        n_t = rk.shape[1]
+        for name in ("events", "planets", "mean_distance_km"):
+            if len(getattr(self, name)) != n_t:
+                raise PosteriorError(
+                    f"{where}: {len(getattr(self, name))} {name} for {n_t} transit(s) in r_k_mk"
+                )
+        if sig.size < 2:
+            raise PosteriorError(f"{where}: need at least 2 posterior draws, got {sig.size}")
+        if not (np.all(np.isfinite(sig)) and np.all(sig > 0)):
+            raise PosteriorError(f"{where}: sigma_arcmin draws must be finite and > 0")
+        if not (np.all(np.isfinite(rk)) and np.all(rk > 0)):
+            raise PosteriorError(f"{where}: r_k_mk draws must be finite and > 0")
+        for d in self.mean_distance_km:
+            if not (math.isfinite(float(d)) and float(d) > 0):
+                raise PosteriorError(f"{where}: mean_distance_km must be > 0, got {d}")
+        for p in self.planets:
+            if str(p).lower() not in PLANETS:
+                raise PosteriorError(f"{where}: unknown planet {p!r} (known: {sorted(PLANETS)})")
+        if self.disc not in (None, *DISCS):
+            raise PosteriorError(f"{where}: disc must be one of {DISCS}, got {self.disc!r}")
+        object.__setattr__(self, "sigma_arcmin", sig)
+        object.__setattr__(self, "r_k_mk", rk)
+        object.__setattr__(self, "events", tuple(str(e) for e in self.events))
+        object.__setattr__(self, "planets", tuple(str(p).lower() for p in self.planets))
+        object.__setattr__(self, "mean_distance_km", tuple(float(d) for d in self.mean_distance_km))
+
+    @property
+    def n_draws(self) -> int:
+        return self.sigma_arcmin.size
+
+    @property
+    def n_transits(self) -> int:
+        return self.r_k_mk.shape[1]
+
+
+# -- reading -------------------------------------------------------------------------------------
+def _as_list(value) -> list:
+    if isinstance(value, str):
+        return [value]
+    if isinstance(value, np.ndarray):
+        return np.atleast_1d(value).tolist()
+    if isinstance(value, list | tuple):
+        return list(value)
+    return [value]
+
+
+def disc_area_km2(planet_name: str, disc: str) -> float:
+    """pi R_eq R_pol (``"oblate"``) or pi R_eq^2 (``"paper"``, the paper's Eq. 2)."""
+    p = planet(planet_name)
+    return math.pi * p.radius_eq_km * (p.radius_pol_km if disc == "oblate" else p.radius_eq_km)
+
+
+def _disc_from_area(planet_name: str, area_km2: float) -> str | None:
+    for disc in DISCS:
+        if math.isfinite(area_km2) and abs(area_km2 / disc_area_km2(planet_name, disc) - 1) < 1e-9:
+            return disc
+    return None
+
+
+def meta_from_tod_attrs(attrs: dict) -> dict:
+    """Truth and conventions a simulated TOD records (empty values when not simulated)."""
+    sc_info = _scenario_info(str(attrs.get("scenario_toml", "")))
+    return {
+        "truth_t_b_k": float(attrs["t_b_k"]) if "t_b_k" in attrs else math.nan,
+        "sim_sidelobe_fraction": (
+            float(attrs["sidelobe_fraction"]) if "sidelobe_fraction" in attrs else None
+        ),
+        "disc": str(attrs["disc"]) if str(attrs.get("disc", "")) in DISCS else None,
+        "ephemeris": sc_info.get("ephemeris"),
+    }
+
+
+def _scenario_info(text: str) -> dict:
+    """Ephemeris, disc, sidelobe fraction and T_b from a recorded scenario text, if it parses."""
+    if not text.strip():
+        return {}
+    from ...scenario import loads
+
+    try:
+        sc = loads(text, "<scenario_toml>")
+    except BeamInferError:
+        return {}
+    return {
+        "ephemeris": sc.mission.ephemeris,
+        "disc": sc.targets.disc,
+        "sidelobe_fraction": sc.beam.sidelobe_fraction,
+        "t_b_k": {p: sc.targets.brightness_k(p) for p in sc.targets.planets},
+    }
+
+
+def _read_tod_attrs(name: str, base: Path) -> dict | None:
+    import xarray as xr
+
+    for cand in (Path(name), base / name, base / Path(name).name):
+        if cand.is_file():
+            try:
+                with xr.open_dataset(cand, engine="h5netcdf") as ds:
+                    return dict(ds.attrs)
+            except Exception:  # an unreadable TOD only loses the truth line
+                return None
+    return None
+
+
+def read_posterior(path) -> BeamDraws:
+    """Read the beam draws and transit metadata of an ArviZ posterior netCDF file.
+
+    Raises
+    ------
+    PosteriorError
+        The file is missing or unreadable, or lacks ``r_k_mk``, ``sigma_arcmin`` or
+        the transit attributes (``planets``, ``mean_distance_km``).
+    """
+    import xarray as xr
+
+    p = Path(path)
+    if not p.is_file():
+        raise PosteriorError(f"posterior file not found: {p}")
+    try:
+        post = xr.load_dataset(p, group="posterior", engine="h5netcdf")
+    except Exception as exc:  # h5py/netCDF raise many types for a bad file
+        raise PosteriorError(
+            f"{p}: not an ArviZ posterior netCDF file with a 'posterior' group "
+            f"({type(exc).__name__})"
+        ) from exc
+    if "r_k_mk" not in post:
+        raise PosteriorError(
+            f"{p}: the posterior has no r_k_mk: the T_b budget needs the planet amplitude r_k "
+            "(fit with a beaminfer model, which samples log_r_k)"
+        )
+    if "sigma_arcmin" not in post:
+        raise PosteriorError(f"{p}: the posterior has no sigma_arcmin")
+    rk = post["r_k_mk"]
+    sig = post["sigma_arcmin"]
+    for da in (rk, sig):
+        if tuple(da.dims[:2]) != ("chain", "draw"):
+            raise PosteriorError(f"{p}: {da.name} has dims {da.dims}, expected (chain, draw, ...)")
+    n = sig.sizes["chain"] * sig.sizes["draw"]
+    a = post.attrs
+    for key in ("planets", "mean_distance_km"):
+        if key not in a:
+            raise PosteriorError(f"{p}: posterior attribute {key!r} missing")
+    planets = [str(x) for x in _as_list(a["planets"])]
+    events = [str(x) for x in _as_list(a.get("events", planets))]
+    dist = [float(x) for x in _as_list(a["mean_distance_km"])]
+    areas = [float(x) for x in _as_list(a.get("disc_area_km2", [math.nan] * len(planets)))]
+    sc_info = _scenario_info(str(a.get("scenario_toml", "")))
+
+    tods = [_read_tod_attrs(str(f), p.parent) for f in _as_list(a.get("files", []))]
+    tods = tods if len(tods) == len(planets) else [None] * len(planets)
+    truth, sim_fsl, discs = [], [], []
+    for i, pl in enumerate(planets):
+        t = tods[i] or {}
+        if pl.lower() not in PLANETS:
+            raise PosteriorError(f"{p}: unknown planet {pl!r} (known: {sorted(PLANETS)})")
+        truth.append(float(t["t_b_k"]) if "t_b_k" in t else sc_info.get("t_b_k", {}).get(pl))
+        sim_fsl.append(t.get("sidelobe_fraction", sc_info.get("sidelobe_fraction")))
+        area = areas[i] if i < len(areas) else math.nan
+        discs.append(
+            _disc_from_area(pl.lower(), area)
+            or (str(t["disc"]) if str(t.get("disc", "")) in DISCS else None)
+            or sc_info.get("disc")
+        )
+    known = {d for d in discs if d}
+    if len(known) > 1:
+        raise PosteriorError(f"{p}: transits made with different disc conventions {known}")
+    fsl = {float(f) for f in sim_fsl if f is not None}
+    meta = {
+        "model": str(a.get("model", "")),
+        "truth_t_b_k": tuple(math.nan if v is None else float(v) for v in truth),
+        "truth_source": "TOD attributes" if any(tods) else ("scenario text" if sc_info else None),
+        "sim_sidelobe_fraction": fsl.pop() if len(fsl) == 1 else None,
+        "ephemeris": sc_info.get("ephemeris"),
+        "seed": int(a["seed"]) if "seed" in a else None,
+        "posterior_version": str(a.get("beaminfer_version", "")),
+    }
+    return BeamDraws(
+        sigma_arcmin=sig.values.reshape(n),
+        r_k_mk=rk.values.reshape(n, -1),
+        events=tuple(events),
+        planets=tuple(planets),
+        mean_distance_km=tuple(dist),
+        disc=known.pop() if known else None,
+        label=str(p),
+        meta=meta,
+    )
+
+
+def laplace_draws(model, map_result: dict, n_draws: int = 4000, seed: int = 0) -> BeamDraws:
+    """Beam draws from the Laplace approximation of a MAP fit (``fit_map``).
+
+    theta ~ N(MAP, H^-1) in the natural coordinates (log_sigma, log_r_k, ...):
+    the Gaussian approximation of the posterior: close to NUTS for these
+    near-Gaussian posteriors, at the cost of one fit.
+    """
+    vec = np.asarray(map_result["_vec"], dtype=float)
+    cov = np.asarray(map_result["_cov"], dtype=float)
+    rng = np.random.default_rng(seed)
+    chol = np.linalg.cholesky(cov + 1e-300 * np.eye(vec.size))
+    theta = vec + rng.standard_normal((n_draws, vec.size)) @ chol.T
+    k, idx = 0, {}
+    for name, shape in model.layout():
+        size = int(np.prod(shape)) if shape else 1
+        idx[name] = slice(k, k + size)
+        k += size
+    metas = [meta_from_tod_attrs(t.attrs) for t in model.transits]
+    discs = {m["disc"] for m in metas if m["disc"]}
+    fsl = {m["sim_sidelobe_fraction"] for m in metas if m["sim_sidelobe_fraction"] is not None}
+    return BeamDraws(
+        sigma_arcmin=np.exp(theta[:, idx["log_sigma"]]).ravel(),
+        r_k_mk=np.exp(theta[:, idx["log_r_k"]]),
+        events=tuple(t.event for t in model.transits),
+        planets=tuple(t.planet for t in model.transits),
+        mean_distance_km=tuple(t.mean_distance_km for t in model.transits),
+        disc=discs.pop() if len(discs) == 1 else None,
+        label="laplace(" + ", ".join(str(t.path) for t in model.transits) + ")",
+        meta={
+            "model": model.kind,
+            "truth_t_b_k": tuple(m["truth_t_b_k"] for m in metas),
+            "truth_source": "TOD attributes",
+            "sim_sidelobe_fraction": fsl.pop() if len(fsl) == 1 else None,
+            "ephemeris": metas[0]["ephemeris"],
+            "approximation": "Laplace (MAP + Gauss-Newton covariance)",
+            "seed": seed,
+        },
+    )
