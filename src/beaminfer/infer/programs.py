@@ -36,7 +36,7 @@ from .models import BeamModel
 #: statistics returned per iteration, in order (ArviZ names)
 STAT_NAMES = ("diverging", "n_steps", "energy", "lp", "acceptance_rate", "step_size")
 #: the modules whose source defines the traced density and kernel use
-_SOURCES = ("models.py", "physics.py", "params.py", "programs.py")
+_SOURCES = ("models.py", "physics.py", "params.py", "programs.py", "../constants.py")
 
 _MEMORY: dict[tuple, Programs] = {}
 _CACHE_DIR: list[Path | None] = [None]
@@ -145,7 +145,8 @@ def _trace(model: BeamModel, chains: int, length: int, warmup: int, target_accep
     return jax.jit(init_program), jax.jit(chunk_program)
 
 
-def _disk_key(key: tuple) -> str:
+def _disk_key(key: tuple) -> str | None:
+    """Hash of what a serialized program depends on; None if the sources cannot be read."""
     import jaxlib
     import numpyro
 
@@ -153,8 +154,11 @@ def _disk_key(key: tuple) -> str:
     h = hashlib.sha256()
     h.update(repr((key, jax.__version__, jaxlib.__version__, numpyro.__version__)).encode())
     h.update(repr((jax.config.jax_enable_x64, jax.default_backend())).encode())
-    for name in _SOURCES:
-        h.update((here / name).read_bytes())
+    try:
+        for name in _SOURCES:
+            h.update((here / name).read_bytes())
+    except OSError:  # installed without sources: no disk copy, as it could not be invalidated
+        return None
     return h.hexdigest()[:24]
 
 
@@ -196,7 +200,8 @@ def get_programs(
     seed, z0, arrays, whitening = args
     base = None
     if _CACHE_DIR[0] is not None and os.environ.get("BEAMINFER_PROGRAM_CACHE", "1") != "0":
-        base = _CACHE_DIR[0] / f"nuts-{_disk_key(key)}"
+        digest = _disk_key(key)
+        base = _CACHE_DIR[0] / f"nuts-{digest}" if digest else None
     init = chunk = None
     if base is not None:
         init, chunk = _load(base.with_suffix(".init")), _load(base.with_suffix(".chunk"))
