@@ -160,17 +160,14 @@ def sample_transit(
         else:  # (M, K), gathered row by row into the output where it goes
             kept = np.empty((len(dots), k)) if own_frames else None
             for r, row in enumerate(flat):
-                dest = (
-                    kept[r] if kept is not None else f[(2, 3, 6, 7, 8, 9, 10, 11)[r], pos : pos + k]
-                )
+                dest = kept[r] if kept is not None else f[_OUT_ROWS[r], pos : pos + k]
                 np.compress(keep.ravel(), row, out=dest)
         circ, p_idx = np.nonzero(keep)
         out = f[:, pos : pos + k]
         out[0] = t0[circ] + frac[p_idx] * spin_period_d
         out[1] = phase[p_idx]
         if kept is not None:
-            out[2:4] = kept[:2]
-            out[6:12] = kept[2:_N_FIXED]
+            out[_OUT_ROWS] = kept[:_N_FIXED]
         out[4] = d0[circ] + (d0[circ + 1] - d0[circ]) * frac[p_idx]
         if own_frames:  # the true frame: pointing error, smearing sub-samples
             out[5] = 0.0
@@ -201,6 +198,8 @@ def sample_transit(
 
 #: per-phase vectors before the response frames: x_T, y_T, the four Jacobian rows, smear x, y
 _N_FIXED = 8
+#: the output row of each of those vectors' products
+_OUT_ROWS = [2, 3, 6, 7, 8, 9, 10, 11]
 
 
 def _phase_vectors(rings, i, alpha, phase, dphi, sub, offset, own_frames=True):
