@@ -95,16 +95,14 @@ def add_parser(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .errors import OutputExistsError
+    from .io import refuse_existing
     from .science.budget import OUTPUT_NAMES, budget_from_posteriors, format_budget, write_budget
 
     presets = {"all": ("paper", "planck"), "none": ()}.get(args.preset, (args.preset,))
     out = args.out if args.out is not None else Path(args.posteriors[0]).parent
     if out.exists() and not out.is_dir():
         raise BeamInferError(f"--out: not a folder: {out}")
-    for name in OUTPUT_NAMES:  # fail before the work, not after
-        if (out / name).exists() and not args.force:
-            raise OutputExistsError(f"output exists: {out / name} (use --force to overwrite)")
+    refuse_existing([out / name for name in OUTPUT_NAMES], args.force)
     result = budget_from_posteriors(
         args.posteriors,
         calibration=args.calibration,

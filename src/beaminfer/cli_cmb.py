@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import OutputExistsError, ScenarioError
-from .io import sha256_file, write_atomic, write_json_atomic
+from .errors import ScenarioError
+from .io import refuse_existing, sha256_file, write_atomic, write_json_atomic
 
 BEAM_NAMES = ("realistic", "elliptical", "circular")
 PAPER_RMS_UK = {"elliptical-circular": 4.1, "circular-realistic": 4.7, "elliptical-realistic": 1.7}
@@ -265,10 +265,7 @@ def run(args) -> int:
     pairs = difference_pairs(names)
     fig_paths = {pr: out / FIGURE_NAMES.get(pr, f"diff_{pr[0]}_minus_{pr[1]}.png") for pr in pairs}
     products = [out / "cmb_tod.nc", out / "cmb_rms.json", *fig_paths.values()]
-    if not args.force:
-        existing = [str(q) for q in products if q.exists()]
-        if existing:
-            raise OutputExistsError(f"output exists: {existing[0]} (use --force to overwrite)")
+    refuse_existing(products, args.force)
 
     cl_path = Path(cfg["cl_file"]) if "cl_file" in cfg else default_cl_path()
     cl = load_cl(

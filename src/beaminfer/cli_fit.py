@@ -56,13 +56,12 @@ def out_dir(args) -> Path:
 
 
 def run(args) -> int:
-    from .errors import OutputExistsError
     from .infer.fit import fit_map, format_table, truth_from_attrs
     from .infer.products import build_model, enable_compile_cache, write_fit
+    from .io import refuse_existing
 
     path = out_dir(args) / f"fit_{output_stem(args)}.json"
-    if path.exists() and not args.force:
-        raise OutputExistsError(f"output exists: {path} (use --force to overwrite)")
+    refuse_existing([path], args.force)
     enable_compile_cache()
     model = build_model(
         args.tods,

@@ -176,8 +176,8 @@ def _true_grid_beam(attrs):
 # ---------------------------------------------------------------------------- run
 def run(args) -> int:
     from . import __version__
-    from .errors import BeamInferError, OutputExistsError
-    from .io import sha256_file, write_json_atomic
+    from .errors import BeamInferError
+    from .io import refuse_existing, sha256_file, write_json_atomic
     from .science.shape import (
         ACCURACY_1DB_SNR,
         bin_map,
@@ -191,10 +191,7 @@ def run(args) -> int:
         raise BeamInferError("shape: no TOD file given")
     out = Path(args.out)
     names = OUTPUTS + (COMPARE_OUTPUTS if args.compare_fit else ())
-    if not args.force:
-        for n in names:
-            if (out / n).exists():
-                raise OutputExistsError(f"output exists: {out / n} (use --force to overwrite)")
+    refuse_existing([out / n for n in names], args.force)
     if not (args.pixel_arcmin > 0 and math.isfinite(args.pixel_arcmin)):
         raise BeamInferError(f"--pixel-arcmin must be > 0, got {args.pixel_arcmin}")
     fit = read_fit(args.fit) if args.fit else None

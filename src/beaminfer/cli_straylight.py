@@ -12,8 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import OutputExistsError
-from .io import atomic_path, sha256_file, write_json_atomic
+from .io import atomic_path, refuse_existing, sha256_file, write_json_atomic
 
 FITS_TEMPLATE = "straylight_{}.fits"
 PNG_TEMPLATE = "straylight_{}.png"
@@ -114,10 +113,7 @@ def run(args) -> int:
     cfg, text = load_straylight(args.scenario, nside=args.nside, precession=args.precession)
     out = Path(args.out)
     names = [b.name for b in cfg.bodies] + [TOTAL]
-    if not args.force:
-        for p in _output_paths(out, names):
-            if p.exists():
-                raise OutputExistsError(f"output exists: {p} (use --force to overwrite)")
+    refuse_existing(_output_paths(out, names), args.force)
     out.mkdir(parents=True, exist_ok=True)
 
     pattern = cfg.pattern

@@ -17,6 +17,17 @@ from pathlib import Path
 from .errors import OutputExistsError
 
 
+def refuse_existing(paths, force: bool = False) -> None:
+    """Raise OutputExistsError for the first of ``paths`` that exists, unless ``force``.
+
+    Called before the work starts, so that an existing output fails fast, not after it."""
+    if force:
+        return
+    for p in map(Path, paths):
+        if p.exists():
+            raise OutputExistsError(f"output exists: {p} (use --force to overwrite)")
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike, *, force: bool = True) -> Iterator[Path]:
     """Yield a temporary path next to ``path``; rename it onto ``path`` on success.
@@ -25,8 +36,7 @@ def atomic_path(path: str | os.PathLike, *, force: bool = True) -> Iterator[Path
     and ``path`` is left untouched.
     """
     path = Path(path)
-    if path.exists() and not force:
-        raise OutputExistsError(f"output exists: {path} (use --force to overwrite)")
+    refuse_existing([path], force)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
     os.close(fd)

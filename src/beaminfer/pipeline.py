@@ -24,7 +24,7 @@ import numpy as np
 
 from . import __version__
 from .errors import BeamInferError, OutputExistsError
-from .io import sha256_file, write_json_atomic, write_text_atomic
+from .io import refuse_existing, sha256_file, write_json_atomic, write_text_atomic
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "models" / "paper_jupiter1_elliptical.toml"
 MANIFEST = "manifest.json"
@@ -86,9 +86,7 @@ def sample_products(
             raise BeamInferError(f"{name} must be >= {lo}, got {val}")
     stem = stem or f"{kind}{'_pointing' if pointing else ''}{'_smearing' if smearing else ''}"
     paths = sample_paths(out_dir, stem)
-    for p in paths.values():
-        if p.exists() and not force:
-            raise OutputExistsError(f"output exists: {p} (use --force to overwrite)")
+    refuse_existing(paths.values(), force)
     enable_compile_cache()
     model = build_model(tods, kind, pointing=pointing, smearing=smearing, scenario=scenario)
     fit = fit_map(model)

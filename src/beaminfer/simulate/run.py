@@ -9,9 +9,10 @@ import numpy as np
 
 from .. import __version__
 from ..constants import PLANETS
-from ..errors import BeamInferError, OutputExistsError
+from ..errors import BeamInferError
 from ..instrument.beams import GaussianBeam
 from ..instrument.noise import one_over_f_noise, white_sigma_from_net
+from ..io import refuse_existing
 from ..scenario import Scenario
 from .mission import MissionGeometry, build_geometry
 from .tod import make_dataset, write_tod
@@ -141,10 +142,7 @@ def simulate(
     out_dir = Path(out_dir)
     wanted = [(p, k) for p in sc.targets.planets for k in sc.targets.transits]
     paths = {(p, k): out_dir / f"{p}_{k}.nc" for p, k in wanted}
-    if not force:
-        for path in paths.values():
-            if path.exists():
-                raise OutputExistsError(f"output exists: {path} (use --force to overwrite)")
+    refuse_existing(paths.values(), force)
     geom = build_geometry(sc)
     h = math.radians(sc.scanning.patch_half_width_deg)
     found = {p: find_transits(geom, p, sc.beam.x_star, h) for p in sc.targets.planets}

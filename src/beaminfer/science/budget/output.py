@@ -194,15 +194,11 @@ def write_budget(result: dict, out_dir, force: bool = False) -> list[Path]:
     OutputExistsError
         One of the outputs exists and ``force`` is False (nothing is written).
     """
-    from ...errors import OutputExistsError
-    from ...io import write_atomic, write_json_atomic, write_text_atomic
+    from ...io import refuse_existing, write_atomic, write_json_atomic, write_text_atomic
 
     out = Path(out_dir)
     paths = [out / name for name in OUTPUT_NAMES]
-    if not force:
-        for p in paths:
-            if p.exists():
-                raise OutputExistsError(f"output exists: {p} (use --force to overwrite)")
+    refuse_existing(paths, force)
     fig = plot_budget(result)
     write_json_atomic(paths[0], _public(result), force=True)
     write_text_atomic(paths[1], budget_csv(result), force=True)
