@@ -23,11 +23,11 @@ def main() -> None:
     import jax.numpy as jnp
     from scipy.optimize import curve_fit
 
-    from beaminfer.infer.data import load_transits
+    from beaminfer.config.scenario import load
+    from beaminfer.formats.tod import load_transits
     from beaminfer.infer.fit import fit_map
     from beaminfer.infer.models import BeamModel
     from beaminfer.infer.sample import run_nuts, summarize, to_inference_data
-    from beaminfer.scenario import load
     from beaminfer.simulate.run import simulate
 
     print(

@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def child(tod: str, engine: str) -> None:
     t_start = time.perf_counter()
-    from beaminfer.infer.data import load_transits
+    from beaminfer.formats.tod import load_transits
     from beaminfer.infer.fit import fit_map
     from beaminfer.infer.models import BeamModel
     from beaminfer.infer.products import enable_compile_cache
@@ -76,7 +76,7 @@ def run_child(tod: str, engine: str, cache: str) -> dict:
 def main() -> None:
     import jax
 
-    from beaminfer.scenario import load
+    from beaminfer.config.scenario import load
     from beaminfer.simulate.run import simulate
 
     print(

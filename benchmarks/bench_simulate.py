@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 CASE = r"""
 import sys, time, resource, tempfile
-from beaminfer.scenario import load, with_overrides
+from beaminfer.config.scenario import load, with_overrides
 from beaminfer.simulate.run import simulate
 sc = load(sys.argv[1])
 mode = sys.argv[2]

@@ -31,9 +31,9 @@ def main() -> None:
     ap.add_argument("--out", required=True)
     a = ap.parse_args()
 
-    from beaminfer.scenario import load
-    from beaminfer.validate.ensemble import EnsembleConfig, run_ensemble
-    from beaminfer.validate.report import write_report
+    from beaminfer.config.scenario import load
+    from beaminfer.report.validation import write_report
+    from beaminfer.science.validate.ensemble import EnsembleConfig, run_ensemble
 
     cfg = EnsembleConfig(
         load(a.scenario).text,

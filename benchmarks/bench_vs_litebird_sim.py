@@ -55,10 +55,10 @@ def beaminfer_transit() -> dict:
     import astropy.coordinates  # noqa: F401
     import xarray as xr
 
-    from beaminfer.scenario import load, with_overrides
+    from beaminfer.config.scenario import load, with_overrides
+    from beaminfer.formats.tod import write_tod
     from beaminfer.simulate.mission import build_geometry
     from beaminfer.simulate.run import simulate_transit
-    from beaminfer.simulate.tod import write_tod
     from beaminfer.simulate.transits import find_transits
 
     xr.Dataset({"a": ("n", np.zeros(3))})  # xarray's lazy imports (dask.array, ...)
@@ -90,8 +90,8 @@ def beaminfer_transit() -> dict:
 
 
 def beaminfer_day_pointings() -> tuple[int, float]:
+    from beaminfer.config.scenario import load
     from beaminfer.geometry.frames import telescope_frame
-    from beaminfer.scenario import load
     from beaminfer.simulate.mission import build_geometry
 
     sc = load(ROOT / "models/paper_jupiter1_elliptical.toml")

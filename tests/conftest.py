@@ -9,6 +9,11 @@ import pytest
 
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=1")
 
+from beaminfer.runtime import enable_float64, use_agg_backend  # noqa: E402
+
+enable_float64()
+use_agg_backend()
+
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
 
@@ -20,7 +25,7 @@ def models_dir() -> Path:
 
 @pytest.fixture(scope="session")
 def paper_elliptical():
-    from beaminfer.scenario import load
+    from beaminfer.config.scenario import load
 
     return load(MODELS / "paper_jupiter1_elliptical.toml")
 
@@ -28,7 +33,7 @@ def paper_elliptical():
 @pytest.fixture(scope="session")
 def paper_geometry():
     """Mission geometry of the paper scenarios (both planets)."""
-    from beaminfer.scenario import load
+    from beaminfer.config.scenario import load
     from beaminfer.simulate.mission import build_geometry
 
     return build_geometry(load(MODELS / "paper_elliptical.toml"))
@@ -41,7 +46,7 @@ def sim_dir(tmp_path_factory):
 
 
 def simulate_one(scenario_path, out_dir, **overrides):
-    from beaminfer.scenario import load, with_overrides
+    from beaminfer.config.scenario import load, with_overrides
     from beaminfer.simulate.run import simulate
 
     sc = load(scenario_path)

@@ -32,7 +32,7 @@ DIST_ERR_BUILTIN_KM = 71700.0  # ERFA eraPlan94 vs DE200, RMS (Jupiter)
 @pytest.fixture(scope="module")
 def jupiter1(models_dir):
     """Scenario, geometry and the ring ids of Jupiter I (paper scenario, disc = paper)."""
-    from beaminfer.scenario import load
+    from beaminfer.config.scenario import load
     from beaminfer.simulate.mission import build_geometry
     from beaminfer.simulate.transits import find_transits
 
@@ -46,12 +46,11 @@ def jupiter1(models_dir):
 
 def _sim_fit(sc, geom, rings, number, seed, path, t_b_k, f_sl):
     """Simulate one transit with the given T_b and sidelobe fraction, MAP-fit it."""
-    from beaminfer.infer.data import load_transits
+    from beaminfer.config.scenario import with_overrides
+    from beaminfer.formats.tod import load_transits, write_tod
     from beaminfer.infer.fit import fit_map
     from beaminfer.infer.models import BeamModel
-    from beaminfer.scenario import with_overrides
     from beaminfer.simulate.run import simulate_transit
-    from beaminfer.simulate.tod import write_tod
 
     sc = with_overrides(sc, beam={"sidelobe_fraction": f_sl}, targets={"t_b_k": {"jupiter": t_b_k}})
     write_tod(simulate_transit(sc, geom, "jupiter", number, rings, seed), path, force=True)
@@ -330,15 +329,13 @@ def test_nuts_posterior_matches_fisher_propagation(nuts_posterior):
 
 
 def _main(argv, monkeypatch):
-    from beaminfer import cli
+    from beaminfer.cli import main
 
-    if "cli_budget" not in cli.COMMANDS:  # until the lead wires the command in
-        monkeypatch.setattr(cli, "COMMANDS", (*cli.COMMANDS, "cli_budget"))
-    return cli.main(argv)
+    return main(argv)
 
 
 def test_cli_outputs(nuts_posterior, tmp_path, monkeypatch, capsys):
-    from beaminfer.io import sha256_file
+    from beaminfer.formats.files import sha256_file
 
     path = nuts_posterior[0]
     out = tmp_path / "out"

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from beaminfer import cli_cmb
+from beaminfer.cli import cmb as cli_cmb
 from beaminfer.errors import OutputExistsError, ScenarioError
 
 FAST = """

@@ -9,7 +9,7 @@ from conftest import MODELS
 
 
 def test_physical_optics_realistic_beam_is_wired(tmp_path):
-    from beaminfer.cli_cmb import build_beams, read_cmb_config
+    from beaminfer.cli.cmb import build_beams, read_cmb_config
     from beaminfer.instrument.physical_optics import load_physical_optics, physical_optics_beam
 
     cfg, _ = read_cmb_config(MODELS / "cmb_realistic_alpha80.toml")

@@ -4,8 +4,8 @@ import healpy as hp
 import numpy as np
 import pytest
 
-from beaminfer.cmb.sky import nalm, realise_sky_alm
 from beaminfer.errors import BeamInferError
+from beaminfer.science.cmb.sky import nalm, realise_sky_alm
 
 
 def test_realisation_has_the_input_spectrum():

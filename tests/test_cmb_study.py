@@ -3,16 +3,16 @@
 import numpy as np
 import pytest
 
-from beaminfer.cmb.scan import scan_circles
-from beaminfer.cmb.spectrum import load_cl
-from beaminfer.cmb.study import (
+from beaminfer.errors import BeamInferError
+from beaminfer.science.cmb.scan import scan_circles
+from beaminfer.science.cmb.spectrum import load_cl
+from beaminfer.science.cmb.study import (
     default_beams,
     difference_pairs,
     expected_difference_rms_uk,
     gaussian_beam,
     run_study,
 )
-from beaminfer.errors import BeamInferError
 
 
 def test_scan_circles_geometry():

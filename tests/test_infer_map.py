@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from beaminfer.errors import TODError
-from beaminfer.infer.data import load_transits
+from beaminfer.formats.tod import load_transits
 from beaminfer.infer.fisher import fisher_bounds
 from beaminfer.infer.fit import fit_map, truth_from_attrs, truth_vector
 from beaminfer.infer.models import BeamModel

@@ -10,7 +10,7 @@ import arviz as az
 import numpy as np
 import pytest
 
-from beaminfer.infer.data import load_transits
+from beaminfer.formats.tod import load_transits
 from beaminfer.infer.fisher import fisher_bounds
 from beaminfer.infer.fit import fit_map, truth_from_attrs
 from beaminfer.infer.models import BeamModel

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from beaminfer.formats.tod import load_transits
 from beaminfer.infer import programs
-from beaminfer.infer.data import load_transits
 from beaminfer.infer.fit import fit_map
 from beaminfer.infer.models import BeamModel
 from beaminfer.infer.sample import posterior_draws, run_nuts

@@ -10,9 +10,9 @@ import pytest
 import xarray as xr
 from conftest import MODELS, simulate_one
 
+from beaminfer.config.scenario import load, loads
 from beaminfer.constants import RAD_PER_ARCMIN
 from beaminfer.errors import ScenarioError
-from beaminfer.scenario import load, loads
 
 SCENARIO = MODELS / "paper_realistic_alpha80.toml"
 
@@ -28,7 +28,7 @@ def realistic_tod(sim_dir):
 
 @pytest.fixture(scope="module")
 def fits(realistic_tod):
-    from beaminfer.infer.data import load_transits
+    from beaminfer.formats.tod import load_transits
     from beaminfer.infer.fit import fit_map
     from beaminfer.infer.models import BeamModel
 

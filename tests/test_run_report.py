@@ -23,12 +23,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "models" / "paper_jupiter1_elliptical.toml"
 TINY = ["--chains", "2", "--draws", "100", "--warmup", "100", "--seed", "3", "--quiet"]
-# the lead wires cli_run into beaminfer.cli; until then add it here
-RUNNER = (
-    "import sys\nfrom beaminfer import cli\n"
-    "if 'cli_run' not in cli.COMMANDS:\n    cli.COMMANDS = (*cli.COMMANDS, 'cli_run')\n"
-    "sys.exit(cli.main(sys.argv[1:]))\n"
-)
+RUNNER = "import sys\nfrom beaminfer.cli import main\nsys.exit(main(sys.argv[1:]))\n"
 STEM = "elliptical"
 PRODUCTS = [
     "scenario.toml",

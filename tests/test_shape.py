@@ -13,14 +13,14 @@ from conftest import MODELS, simulate_one
 
 from beaminfer.constants import ARCMIN_PER_RAD, RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError, OutputExistsError, TODError
-from beaminfer.io import sha256_file
+from beaminfer.formats.files import sha256_file
 from beaminfer.science.shape import ACCURACY_1DB_SNR, bin_map, normalise_tod
 
 REALISTIC = MODELS / "paper_realistic_alpha80.toml"
 
 
 def run_shape(argv) -> int:
-    from beaminfer import cli_shape
+    from beaminfer.cli import shape as cli_shape
 
     p = argparse.ArgumentParser()
     cli_shape.add_parser(p.add_subparsers())
@@ -59,7 +59,7 @@ def realistic(tmp_path_factory, sim_dir):
         simulate_one(REALISTIC, path.parent)
     ds = xr.load_dataset(path, engine="h5netcdf")
     paths = {("t1", "r1"): path}
-    from beaminfer.simulate.tod import write_tod
+    from beaminfer.formats.tod import write_tod
 
     for k, (t, r) in enumerate([(t, r) for t in ("t1", "t2", "t3") for r in ("r1", "r2")]):
         if (t, r) in paths:
@@ -165,8 +165,8 @@ def test_noise_levels_match_the_paper(realistic):
 
 
 def test_noisy_map_agrees_with_the_true_beam_within_its_noise(realistic):
+    from beaminfer.config.scenario import load
     from beaminfer.instrument.realistic import load_grid_beam
-    from beaminfer.scenario import load
 
     a = xr.open_dataset(realistic[("t1", "r1")], engine="h5netcdf").attrs
     beam = load_grid_beam(load(REALISTIC))
@@ -195,7 +195,7 @@ def test_noisy_map_agrees_with_the_true_beam_within_its_noise(realistic):
 
 
 def test_same_optics_aligns_two_beams(realistic, tmp_path):
-    from beaminfer.scenario import load, with_overrides
+    from beaminfer.config.scenario import load, with_overrides
 
     sc = load(REALISTIC)
     sc2 = with_overrides(sc, beam={"y_star": sc.beam.y_star - 0.4 * math.pi / 180}, seed=7)
@@ -224,8 +224,8 @@ def test_same_optics_aligns_two_beams(realistic, tmp_path):
 def test_compare_fit_and_fit_normalisation(realistic, tmp_path):
     from astropy.io import fits
 
+    from beaminfer.config.scenario import load
     from beaminfer.instrument.realistic import load_grid_beam
-    from beaminfer.scenario import load
 
     tod = realistic[("t1", "r1")]
     a = xr.open_dataset(tod, engine="h5netcdf").attrs

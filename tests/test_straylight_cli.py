@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from astropy.io import fits
 
-from beaminfer import cli_straylight
+from beaminfer.cli import straylight as cli_straylight
 from beaminfer.errors import OutputExistsError, ScenarioError
-from beaminfer.straylight.config import load_straylight, parse_straylight
-from beaminfer.straylight.grasp_cut import CutPattern, polar_cuts_from_gain, write_cut_file
-from beaminfer.straylight.pattern import ParametricPattern
+from beaminfer.science.straylight.config import load_straylight, parse_straylight
+from beaminfer.science.straylight.grasp_cut import CutPattern, polar_cuts_from_gain, write_cut_file
+from beaminfer.science.straylight.pattern import ParametricPattern
 
 SCENARIO = """\
 [instrument]  # other tables belong to the main scenario loader and are ignored here

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from beaminfer.errors import BeamInferError
-from beaminfer.straylight.grasp_cut import (
+from beaminfer.science.straylight.grasp_cut import (
     CutFileError,
     CutPattern,
     GraspCut,
@@ -12,7 +12,7 @@ from beaminfer.straylight.grasp_cut import (
     read_cut_file,
     write_cut_file,
 )
-from beaminfer.straylight.pattern import ParametricPattern
+from beaminfer.science.straylight.pattern import ParametricPattern
 
 # Two polar cuts (phi = 0 and 90 deg), theta from -180 to 180 in 90 deg steps,
 # E_theta and E_phi (ICOMP 1), far field (NCOMP 2). One number in Fortran style

@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
+from beaminfer.config.scenario import load, with_overrides
 from beaminfer.geometry.frames import (
     direction_cosines,
     pointing_jacobian,
     rotate_small,
     telescope_frame,
 )
-from beaminfer.scenario import load, with_overrides
 from beaminfer.simulate.mission import build_geometry
 from beaminfer.simulate.run import make_beam
 from beaminfer.simulate.transits import (

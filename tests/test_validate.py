@@ -14,9 +14,9 @@ import pytest
 from conftest import MODELS
 from scipy import stats
 
-from beaminfer.validate import ranks as rk
-from beaminfer.validate.ensemble import EnsembleConfig, rank_statistics, run_ensemble
-from beaminfer.validate.report import analyse, write_report
+from beaminfer.report.validation import analyse, write_report
+from beaminfer.science.validate import ranks as rk
+from beaminfer.science.validate.ensemble import EnsembleConfig, rank_statistics, run_ensemble
 
 TINY_PRIORS = """
 [priors]
@@ -245,7 +245,7 @@ def test_halved_likelihood_noise_fails_and_correct_model_passes(tmp_path):
 def test_cli_rejects_bad_scheduler_and_mode(tmp_path):
     import argparse
 
-    from beaminfer import cli_validate
+    from beaminfer.cli import validate as cli_validate
     from beaminfer.errors import BeamInferError
 
     parser = argparse.ArgumentParser()

@@ -13,6 +13,7 @@ results. IV, A&A 594, A4, 2016: Jupiter 144.9 +- 0.2 K (stat.); Saturn disc
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 ARCMIN_PER_RAD = 10800.0 / 3.141592653589793
@@ -22,6 +23,18 @@ AU_KM = 149597870.7
 #: Sun-Earth L2 distance beyond the Earth on the anti-Sun line (about 1.5e6 km).
 L2_DISTANCE_KM = 1.5e6
 SECONDS_PER_DAY = 86400.0
+#: FWHM of a Gaussian in units of its sigma, 2 sqrt(2 ln 2).
+FWHM_PER_SIGMA = 2.0 * math.sqrt(2.0 * math.log(2.0))
+
+# -- defaults shared by the commands and the library --------------------------------------
+#: NUTS: chains, draws per chain, warmup iterations per chain.
+NUTS_CHAINS = 4
+NUTS_DRAWS = 1000
+NUTS_WARMUP = 500
+#: The convergence bar: split R-hat at most R_HAT_MAX, bulk and tail ESS at least
+#: ESS_MIN, and no divergent transition (Vehtari et al. 2021).
+R_HAT_MAX = 1.01
+ESS_MIN = 400.0
 
 
 @dataclass(frozen=True)
@@ -46,7 +59,7 @@ PLANETS: dict[str, Planet] = {
 
 def planet(name: str) -> Planet:
     """Look up a planet by (case-insensitive) name; a clear error if unknown."""
-    from .errors import ScenarioError
+    from beaminfer.errors import ScenarioError
 
     key = str(name).strip().lower()
     if key not in PLANETS:

@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline
 
-from ..constants import L2_DISTANCE_KM, SECONDS_PER_DAY, SPEED_OF_LIGHT_KM_S
-from ..errors import ScenarioError
+from beaminfer.constants import L2_DISTANCE_KM, SECONDS_PER_DAY, SPEED_OF_LIGHT_KM_S
+from beaminfer.errors import ScenarioError
 
 #: Tabulation step of the body splines (hours). Cubic Hermite interpolation of exact
 #: positions and velocities errs by about h^4 |d4x/dt4| / 384 (0.03 km for the Earth-Moon

@@ -15,35 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..constants import RAD_PER_ARCMIN
-from .ephemeris import Orbit
+from beaminfer.config.scenario import ScanLaw
+from beaminfer.constants import RAD_PER_ARCMIN
+from beaminfer.geometry.ephemeris import Orbit
 
 ECLIPTIC_NORTH = np.array([0.0, 0.0, 1.0])
-
-
-@dataclass(frozen=True)
-class ScanLaw:
-    """Parameters of the spin-axis law (see the scenario's ``[scanning]`` table)."""
-
-    alpha_deg: float = 90.0
-    spin_rate_rpm: float = 1.0
-    pointing_period_h: float = 2.0
-    #: "antisolar": s is the anti-solar direction at the start of each ring;
-    #: "fixed_step": s steps by ``repointing_step_arcmin`` in longitude per ring,
-    #: from the anti-solar direction at the mission start.
-    spin_axis_law: str = "antisolar"
-    repointing_step_arcmin: float = 5.0
-    precession_amplitude_deg: float = 0.0
-    precession_period_days: float = 182.625
-    precession_phase_deg: float = 0.0
-
-    @property
-    def spin_period_s(self) -> float:
-        return 60.0 / self.spin_rate_rpm
-
-    @property
-    def circles_per_ring(self) -> int:
-        return int(round(self.pointing_period_h * 3600.0 / self.spin_period_s))
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,5 @@
 """Inference: NumPyro beam models, MAP fits with Hessian errors, NUTS posteriors, Fisher bounds.
 
-Importing this package switches JAX to float64 (positions to 1e-6 rad matter).
+JAX must run in float64 (:func:`beaminfer.runtime.enable_float64`); the commands and
+the tests switch it on.
 """
-
-import jax
-
-jax.config.update("jax_enable_x64", True)

@@ -11,8 +11,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from .fit import propagate
-from .models import BeamModel
+from beaminfer.infer.fit import propagate
+from beaminfer.infer.models import BeamModel
 
 
 def fisher_matrix(model: BeamModel, vec) -> np.ndarray:
@@ -21,7 +21,7 @@ def fisher_matrix(model: BeamModel, vec) -> np.ndarray:
     With the pointing model the per-ring offsets' Gaussian prior is added (their
     mean is degenerate with the centroid, so the likelihood alone is singular).
     """
-    from .fit import _compiled_residuals
+    from beaminfer.infer.fit import _compiled_residuals
 
     _, jac_fn = _compiled_residuals(model)
     jac = np.asarray(jac_fn(jnp.asarray(vec)))[: model.n_data]  # the data rows, no prior

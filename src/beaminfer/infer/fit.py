@@ -11,11 +11,11 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.optimize import least_squares
 
-from .. import __version__
-from ..constants import RAD_PER_ARCMIN
-from ..errors import BeamInferError
-from .models import BeamModel
-from .params import REPORTED
+from beaminfer import __version__
+from beaminfer.constants import RAD_PER_ARCMIN
+from beaminfer.errors import BeamInferError
+from beaminfer.infer.models import BeamModel
+from beaminfer.infer.params import REPORTED
 
 
 def reported_vector_fn(model: BeamModel):

@@ -23,12 +23,12 @@ import numpy as np
 import numpyro
 import numpyro.distributions as dist
 
-from ..constants import PLANETS, RAD_PER_ARCMIN
-from ..errors import BeamInferError
-from ..scenario import Priors
-from .data import TransitData
-from .params import BEAM_NAMES, reported
-from .physics import transit_model
+from beaminfer.config.scenario import Priors
+from beaminfer.constants import PLANETS, RAD_PER_ARCMIN
+from beaminfer.errors import BeamInferError
+from beaminfer.formats.tod import TransitData
+from beaminfer.infer.params import BEAM_NAMES, reported
+from beaminfer.infer.physics import transit_model
 
 MODELS = tuple(BEAM_NAMES)
 #: The sampler's likelihood arrays are padded to a multiple of this many samples.

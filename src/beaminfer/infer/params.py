@@ -11,7 +11,7 @@ sigma_arcmin, r = exp(sqrt(g1^2 + g2^2)) >= 1, eps_deg = 1/2 atan2(g2, g1) in
 
 from __future__ import annotations
 
-from ..constants import RAD_PER_ARCMIN
+from beaminfer.constants import RAD_PER_ARCMIN
 
 BEAM_NAMES = {
     "elliptical": ("dx_arcmin", "dy_arcmin", "log_sigma", "g1", "g2"),

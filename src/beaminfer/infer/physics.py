@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from ..constants import RAD_PER_ARCMIN
+from beaminfer.constants import RAD_PER_ARCMIN
 
 
 def _cosh_sinhc(eta2, xp=jnp):

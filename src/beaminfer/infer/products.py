@@ -7,40 +7,33 @@ the input TOD files (with checksums) and the seeds.
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
-from ..errors import BeamInferError
-from ..io import atomic_path, sha256_file, write_json_atomic, write_text_atomic
-from ..scenario import Priors, loads
-from .data import load_transits
-from .models import BeamModel
+from beaminfer import __version__
+from beaminfer.config.scenario import Priors, loads
+from beaminfer.errors import BeamInferError
+from beaminfer.formats.files import atomic_path, sha256_file, write_json_atomic, write_text_atomic
+from beaminfer.formats.tod import load_transits
+from beaminfer.infer.models import BeamModel
 
 
 def enable_compile_cache() -> None:
-    """JAX's persistent compilation cache, and the traced NUTS programs, in the user's
-    cache directory (``$XDG_CACHE_HOME/beaminfer``, default ``~/.cache/beaminfer``)."""
-    import jax
+    """JAX's persistent compilation cache and the traced NUTS programs in the user's cache
+    folder (:func:`beaminfer.runtime.cache_root`)."""
+    from beaminfer.infer.programs import set_cache_dir
+    from beaminfer.runtime import enable_compile_cache as enable_jax_cache
 
-    from .programs import set_cache_dir
-
-    root = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "beaminfer"
-    try:
-        (root / "jax").mkdir(parents=True, exist_ok=True)
-        jax.config.update("jax_compilation_cache_dir", str(root / "jax"))
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    root = enable_jax_cache()
+    if root is not None:
         set_cache_dir(root / "programs")
-    except (OSError, AttributeError):  # pragma: no cover - read-only home, old jax
-        pass
 
 
 def priors_for(transits, scenario_path: str | None) -> Priors:
     """Priors from --scenario, else from the scenario text carried by the TOD, else defaults."""
     if scenario_path:
-        from ..scenario import load
+        from beaminfer.config.scenario import load
 
         return load(scenario_path).priors
     text = str(transits[0].attrs.get("scenario_toml", ""))

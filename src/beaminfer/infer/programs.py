@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .models import BeamModel
+from beaminfer.infer.models import BeamModel
 
 #: statistics returned per iteration, in order (ArviZ names)
 STAT_NAMES = ("diverging", "n_steps", "energy", "lp", "acceptance_rate", "step_size")
@@ -177,7 +177,7 @@ def _save(path: Path, fn, *args):
     None if it cannot be saved."""
     from jax import export
 
-    from ..io import atomic_path
+    from beaminfer.formats.files import atomic_path
 
     try:
         blob = export.export(fn)(*args).serialize()

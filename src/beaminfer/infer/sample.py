@@ -20,12 +20,12 @@ from dataclasses import dataclass, field
 import jax
 import numpy as np
 
-from .. import __version__
-from ..constants import RAD_PER_ARCMIN
-from .fit import fit_map
-from .models import BeamModel
-from .params import REPORTED, reported
-from .programs import STAT_NAMES
+from beaminfer import __version__
+from beaminfer.constants import RAD_PER_ARCMIN
+from beaminfer.infer.fit import fit_map
+from beaminfer.infer.models import BeamModel
+from beaminfer.infer.params import REPORTED, reported
+from beaminfer.infer.programs import STAT_NAMES
 
 DIAG_VARS = ("sigma_arcmin", "r", "eps_deg", "x_star", "y_star", "r_k_mk")
 ENGINES = ("scan", "mcmc")
@@ -46,7 +46,7 @@ def _initial_params(n: int, chains: int, seed: int) -> np.ndarray:
 
 
 def _run_scan(model, chains, draws, warmup, seed, z0, target_accept, progress):
-    from .programs import run_chains
+    from beaminfer.infer.programs import run_chains
 
     z, stats, timing = run_chains(model, chains, draws, warmup, seed, z0, target_accept, progress)
     return NutsDraws(z, stats, timing)
@@ -149,7 +149,7 @@ def _ring_log_likelihood(model: BeamModel, samples: dict, chains: int) -> dict:
     ``samples`` holds (chain, draw, ...) arrays of the natural parameters."""
     import jax.scipy.stats as jst
 
-    from .physics import transit_model
+    from beaminfer.infer.physics import transit_model
 
     out = {}
     for i, (t, arr) in enumerate(zip(model.transits, model.arrays, strict=True)):

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..constants import RAD_PER_ARCMIN
+from beaminfer.constants import RAD_PER_ARCMIN
 
 
 def gaussian_response(x, y, x_star, y_star, sigma_plus_rad, sigma_minus_rad, eps_rad, xp=np):

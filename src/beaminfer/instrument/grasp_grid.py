@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import BeamInferError
-from ..io import write_atomic
+from beaminfer.errors import BeamInferError
+from beaminfer.formats.files import write_atomic
 
 __all__ = [
     "GraspGridError",

@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from ..constants import ARCMIN_PER_RAD
-from ..errors import BeamInferError
+from beaminfer.constants import ARCMIN_PER_RAD
+from beaminfer.errors import BeamInferError
 
 __all__ = [
     "BeamError",
@@ -313,7 +313,7 @@ class GridBeam:
         The grid coordinates are the offsets (u, v); x* and y* go in header lines
         ``x_star = ...``, ``y_star = ...`` that `from_grasp` reads back.
         """
-        from .grasp_grid import GraspGrid, GraspGridSet, write_grasp_grid
+        from beaminfer.instrument.grasp_grid import GraspGrid, GraspGridSet, write_grasp_grid
 
         f = np.zeros(self.power.shape + (2,), dtype=np.complex128)
         f[..., 0] = np.sqrt(self.power)
@@ -371,7 +371,7 @@ class GridBeam:
         box of the file's points, with the file's finest angular step; points of that
         box outside the file's coverage get 0.
         """
-        from .grasp_grid import grid_to_uv, read_grasp_grid
+        from beaminfer.instrument.grasp_grid import grid_to_uv, read_grasp_grid
 
         g = read_grasp_grid(path)
         if not 0 <= set_index < g.nset:
@@ -462,7 +462,7 @@ def _resample_native(igrid, x, y, p, ua, va, method):
     """Power on the regular (ua, va) grid from a grid regular in GRASP coordinates (x, y)."""
     from scipy.interpolate import RegularGridInterpolator
 
-    from .grasp_grid import uv_to_grid
+    from beaminfer.instrument.grasp_grid import uv_to_grid
 
     if x[0] > x[-1]:
         x, p = x[::-1], p[::-1, :]

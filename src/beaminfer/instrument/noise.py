@@ -69,7 +69,6 @@ def one_over_f_noise(
     f_min = f_min_hz if f_min_hz is not None else 1.0 / span
     lam, var = ou_components(sigma_mk, sample_rate_hz, f_knee_hz, slope, f_min)
     dt = np.diff(t, prepend=t[0])
-    jax.config.update("jax_enable_x64", True)
 
     def combine(left, right):
         a_l, b_l = left

@@ -32,9 +32,9 @@ from typing import Any
 
 import numpy as np
 
-from ..constants import RAD_PER_ARCMIN, SPEED_OF_LIGHT_KM_S
-from ..errors import ScenarioError
-from .grid_beam import BeamError, GridBeam, _peak_fit
+from beaminfer.constants import RAD_PER_ARCMIN, SPEED_OF_LIGHT_KM_S
+from beaminfer.errors import ScenarioError
+from beaminfer.instrument.grid_beam import BeamError, GridBeam, _peak_fit
 
 __all__ = [
     "ZERNIKE_TERMS",

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 def build_report(run_dir, **kwargs):
     """See :func:`beaminfer.report.html.build_report`."""
-    from .html import build_report as _build
+    from beaminfer.report.html import build_report as _build
 
     return _build(run_dir, **kwargs)
 

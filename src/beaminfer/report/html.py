@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
-from ..io import write_atomic, write_text_atomic
+from beaminfer import __version__
+from beaminfer.formats.files import write_atomic, write_text_atomic
 
 SCALE = {"x_star": 100.0, "y_star": 100.0}  # shown x 1e2, as in the paper's Table 2
 CSS = """
@@ -201,16 +201,16 @@ def csv_table(path, table_id: str) -> str:
 
 
 def _beam(sigma, r, eps, x, y):
-    from ..instrument.beams import GaussianBeam
+    from beaminfer.instrument.beams import GaussianBeam
 
     return GaussianBeam(float(sigma), max(float(r), 1.0), float(eps), float(x), float(y))
 
 
 def build_report(run_dir, *, manifest: dict | None = None) -> list[Path]:
     """Write ``report.html`` and the PNG figures into ``run_dir``; returns the paths."""
-    from ..infer.fit import truth_from_attrs
-    from ..pipeline import MANIFEST, load_run_model, sample_paths
-    from . import plots
+    from beaminfer.infer.fit import truth_from_attrs
+    from beaminfer.report import plots
+    from beaminfer.workflow.pipeline import MANIFEST, load_run_model, sample_paths
 
     d = Path(run_dir)
     manifest = manifest if manifest is not None else _load(d / MANIFEST)

@@ -7,15 +7,12 @@ import logging
 import math
 import warnings
 
-import matplotlib
+import matplotlib.pyplot as plt
+import matplotlib.tri
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import matplotlib.tri  # noqa: E402
-import numpy as np  # noqa: E402
-
-from ..constants import RAD_PER_ARCMIN  # noqa: E402
-from ..instrument.beams import GaussianBeam  # noqa: E402
+from beaminfer.constants import RAD_PER_ARCMIN
+from beaminfer.instrument.beams import GaussianBeam
 
 LABELS = {
     "sigma_arcmin": r"$\sigma$ [arcmin]",

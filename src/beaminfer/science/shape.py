@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..constants import ARCMIN_PER_RAD, RAD_PER_ARCMIN
-from ..errors import BeamInferError, TODError
+from beaminfer.constants import ARCMIN_PER_RAD, RAD_PER_ARCMIN
+from beaminfer.errors import BeamInferError, TODError
 
 __all__ = [
     "NormalisedSamples",
@@ -125,7 +125,7 @@ def read_fit(path) -> dict:
 
 
 def _fit_index(fit: dict, tod_path: str) -> int:
-    from ..io import sha256_file
+    from beaminfer.formats.files import sha256_file
 
     sha = sha256_file(tod_path)
     for i, inp in enumerate(fit.get("inputs", [])):
@@ -139,7 +139,7 @@ def _fit_index(fit: dict, tod_path: str) -> int:
 
 def normalise_tod(path, fit: dict | None = None) -> NormalisedSamples:
     """Read a TOD and turn its samples into beam values (see the module notes)."""
-    from ..simulate.tod import read_tod
+    from beaminfer.formats.tod import read_tod
 
     ds = read_tod(path)
     good = ds.flags.values == 0

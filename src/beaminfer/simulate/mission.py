@@ -6,9 +6,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry.ephemeris import BodyTable, Orbit, apparent_direction, tabulate_body
-from ..geometry.scanning import Rings, ScanLaw, n_rings, spin_axes
-from ..scenario import Scenario
+from beaminfer.config.scenario import ScanLaw, Scenario
+from beaminfer.geometry.ephemeris import BodyTable, Orbit, apparent_direction, tabulate_body
+from beaminfer.geometry.scanning import Rings, n_rings, spin_axes
 
 
 @dataclass(frozen=True)

@@ -7,16 +7,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
-from ..constants import PLANETS
-from ..errors import BeamInferError
-from ..instrument.beams import GaussianBeam
-from ..instrument.noise import one_over_f_noise, white_sigma_from_net
-from ..io import refuse_existing
-from ..scenario import Scenario
-from .mission import MissionGeometry, build_geometry
-from .tod import make_dataset, write_tod
-from .transits import (
+from beaminfer import __version__
+from beaminfer.config.scenario import Scenario
+from beaminfer.constants import PLANETS
+from beaminfer.errors import BeamInferError
+from beaminfer.formats.files import refuse_existing
+from beaminfer.formats.tod import make_dataset, write_tod
+from beaminfer.instrument.beams import GaussianBeam
+from beaminfer.instrument.noise import one_over_f_noise, white_sigma_from_net
+from beaminfer.simulate.mission import MissionGeometry, build_geometry
+from beaminfer.simulate.transits import (
     disc_area_km2,
     find_transits,
     omega_4pi_sr,
@@ -34,7 +34,7 @@ def make_beam(sc: Scenario):
     b = sc.beam
     if b.kind == "gaussian":
         return GaussianBeam(b.sigma_arcmin, b.r, b.eps_deg, b.x_star, b.y_star)
-    from ..instrument.realistic import load_grid_beam
+    from beaminfer.instrument.realistic import load_grid_beam
 
     return load_grid_beam(sc)
 
@@ -125,7 +125,7 @@ def simulate_transit(
             }
         )
     else:
-        from ..instrument.realistic import grid_beam_attrs
+        from beaminfer.instrument.realistic import grid_beam_attrs
 
         attrs["grid_file"] = sc.beam.grid_file
         attrs.update(grid_beam_attrs(beam))

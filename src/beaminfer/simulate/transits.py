@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..constants import PLANETS, RAD_PER_ARCMIN, SECONDS_PER_DAY
-from ..geometry.frames import rotate_small, telescope_frame
-from ..scenario import Scenario
-from .mission import MissionGeometry
+from beaminfer.config.scenario import Scenario
+from beaminfer.constants import PLANETS, RAD_PER_ARCMIN, SECONDS_PER_DAY
+from beaminfer.geometry.frames import rotate_small, telescope_frame
+from beaminfer.simulate.mission import MissionGeometry
 
 #: Rings further apart than this many periods belong to different transits.
 TRANSIT_GAP_RINGS = 5

@@ -22,7 +22,7 @@ correlation the posterior carries (negative: the data fix the flux r_k Omega_mai
 better than either). See docs/budget.md.
 """
 
-from .compute import (
+from beaminfer.science.budget.compute import (
     EPHEMERIS_DISTANCE_ERR_KM,
     LABELS,
     PRESETS,
@@ -31,8 +31,20 @@ from .compute import (
     budget_from_posteriors,
     tb_budget,
 )
-from .draws import DISCS, BeamDraws, PosteriorError, laplace_draws, read_posterior
-from .output import OUTPUT_NAMES, budget_csv, format_budget, plot_budget, write_budget
+from beaminfer.science.budget.draws import (
+    DISCS,
+    BeamDraws,
+    PosteriorError,
+    laplace_draws,
+    read_posterior,
+)
+from beaminfer.science.budget.output import (
+    OUTPUT_NAMES,
+    budget_csv,
+    format_budget,
+    plot_budget,
+    write_budget,
+)
 
 __all__ = [
     "DISCS",

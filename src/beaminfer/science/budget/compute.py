@@ -9,10 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ... import __version__
-from ...constants import PLANETS, RAD_PER_ARCMIN, planet
-from ...errors import BeamInferError
-from .draws import DISCS, BeamDraws, disc_area_km2, read_posterior
+from beaminfer import __version__
+from beaminfer.constants import PLANETS, RAD_PER_ARCMIN, planet
+from beaminfer.errors import BeamInferError
+from beaminfer.science.budget.draws import DISCS, BeamDraws, disc_area_km2, read_posterior
 
 
 class BudgetError(BeamInferError):
@@ -548,7 +548,7 @@ def _posterior_entry(d: BeamDraws) -> dict:
 
 def budget_from_posteriors(paths, **options) -> dict:
     """Read posterior files and run :func:`tb_budget`; records each file's SHA-256."""
-    from ...io import sha256_file
+    from beaminfer.formats.files import sha256_file
 
     paths = [Path(p) for p in ([paths] if isinstance(paths, str | Path) else paths)]
     if not paths:

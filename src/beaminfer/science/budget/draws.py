@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ...constants import PLANETS, planet
-from ...errors import BeamInferError
+from beaminfer.constants import PLANETS, planet
+from beaminfer.errors import BeamInferError
 
 
 class PosteriorError(BeamInferError):
@@ -133,7 +133,7 @@ def _scenario_info(text: str) -> dict:
     """Ephemeris, disc, sidelobe fraction and T_b from a recorded scenario text, if it parses."""
     if not text.strip():
         return {}
-    from ...scenario import loads
+    from beaminfer.config.scenario import loads
 
     try:
         sc = loads(text, "<scenario_toml>")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .compute import LABELS
+from beaminfer.science.budget.compute import LABELS
 
 
 # -- output --------------------------------------------------------------------------------------
@@ -194,7 +194,12 @@ def write_budget(result: dict, out_dir, force: bool = False) -> list[Path]:
     OutputExistsError
         One of the outputs exists and ``force`` is False (nothing is written).
     """
-    from ...io import refuse_existing, write_atomic, write_json_atomic, write_text_atomic
+    from beaminfer.formats.files import (
+        refuse_existing,
+        write_atomic,
+        write_json_atomic,
+        write_text_atomic,
+    )
 
     out = Path(out_dir)
     paths = [out / name for name in OUTPUT_NAMES]

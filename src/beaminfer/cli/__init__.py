@@ -1,0 +1,65 @@
+"""The ``beaminfer`` command line.
+
+Each sub-command lives in its own module ``beaminfer.cli.<name>`` exposing
+``add_parser(subparsers)``; this module only collects them. User errors
+(:class:`~beaminfer.errors.BeamInferError`) print one line and exit with 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from beaminfer import __version__
+from beaminfer.errors import BeamInferError
+
+#: Sub-command modules, in the order ``--help`` lists them.
+COMMANDS = (
+    "run",
+    "simulate",
+    "fit",
+    "sample",
+    "budget",
+    "shape",
+    "validate",
+    "straylight",
+    "cmb",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="beaminfer",
+        description="In-flight beam reconstruction from planet transits "
+        "(Burigana et al. 2000 and beyond).",
+    )
+    parser.add_argument("--version", action="version", version=f"beaminfer {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        importlib.import_module(f"beaminfer.cli.{name}").add_parser(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    from beaminfer.runtime import enable_float64, use_agg_backend
+
+    enable_float64()
+    use_agg_backend()
+    try:
+        return int(args.func(args) or 0)
+    except BeamInferError as exc:
+        print(f"beaminfer {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"beaminfer {args.command}: interrupted; no partial output was left", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,78 @@
+"""``beaminfer fit``: MAP / least-squares beam fit with Hessian errors and chi2/DOF."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_common(p) -> None:
+    p.add_argument(
+        "tods",
+        nargs="+",
+        help="TOD netCDF file(s); several = a joint fit sharing the beam, each with its own r_k",
+    )
+    p.add_argument(
+        "--model", choices=("elliptical", "circular"), default="elliptical", help="beam model"
+    )
+    p.add_argument(
+        "--pointing",
+        action="store_true",
+        help="fit one spin-axis offset (2 components) per pointing period",
+    )
+    p.add_argument(
+        "--smearing", action="store_true", help="model rotation smearing within each sample"
+    )
+    p.add_argument(
+        "--scenario",
+        default=None,
+        help="take the [priors] of this scenario (default: the TOD's own scenario)",
+    )
+    p.add_argument("--out", default=None, help="output directory (default: the first TOD's)")
+    p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "fit",
+        help="MAP fit of a beam model with Hessian errors and chi2/DOF",
+        description="Regularised least-squares (MAP) fit of the elliptical or circular beam "
+        "model to one or more transit TODs. Prints a table like the paper's Table 2 and "
+        "writes fit_<model>[_pointing].json (values, Hessian errors, chi2, DOF, inputs).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    add_common(p)
+    p.set_defaults(func=run)
+
+
+def output_stem(args) -> str:
+    return (
+        f"{args.model}{'_pointing' if args.pointing else ''}{'_smearing' if args.smearing else ''}"
+    )
+
+
+def out_dir(args) -> Path:
+    return Path(args.out) if args.out else Path(args.tods[0]).parent
+
+
+def run(args) -> int:
+    from beaminfer.formats.files import refuse_existing
+    from beaminfer.infer.fit import fit_map, format_table, truth_from_attrs
+    from beaminfer.infer.products import build_model, enable_compile_cache, write_fit
+
+    path = out_dir(args) / f"fit_{output_stem(args)}.json"
+    refuse_existing([path], args.force)
+    enable_compile_cache()
+    model = build_model(
+        args.tods,
+        args.model,
+        pointing=args.pointing,
+        smearing=args.smearing,
+        scenario=args.scenario,
+    )
+    result = fit_map(model)
+    table = format_table(result, truth_from_attrs(model))
+    print(table)
+    write_fit(result, model, path, table, force=args.force)
+    print(path)
+    return 0

@@ -1,0 +1,302 @@
+"""Scenario files: load a TOML scenario into frozen, validated dataclasses.
+
+A scenario fixes everything a simulation needs (mission, scanning, beam,
+targets, noise, systematics, seed) and the priors of the inference. Unknown
+keys, wrong types and values that make no physical sense raise
+:class:`~beaminfer.errors.ScenarioError` naming the key. The keys, units and
+defaults are documented in ``docs/scenarios.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from beaminfer.config.schema import build, parse_toml, read_toml, require
+from beaminfer.constants import PLANETS
+from beaminfer.errors import ScenarioError
+
+#: Tables owned by other commands; the core loader keeps them as raw dicts.
+EXTENSION_TABLES = ("straylight", "cmb", "validate", "realistic_beam", "budget")
+
+
+@dataclass(frozen=True)
+class ScanLaw:
+    """Parameters of the spin-axis law (see the scenario's ``[scanning]`` table)."""
+
+    alpha_deg: float = 90.0
+    spin_rate_rpm: float = 1.0
+    pointing_period_h: float = 2.0
+    #: "antisolar": s is the anti-solar direction at the start of each ring;
+    #: "fixed_step": s steps by ``repointing_step_arcmin`` in longitude per ring,
+    #: from the anti-solar direction at the mission start.
+    spin_axis_law: str = "antisolar"
+    repointing_step_arcmin: float = 5.0
+    precession_amplitude_deg: float = 0.0
+    precession_period_days: float = 182.625
+    precession_phase_deg: float = 0.0
+
+    @property
+    def spin_period_s(self) -> float:
+        return 60.0 / self.spin_rate_rpm
+
+    @property
+    def circles_per_ring(self) -> int:
+        return int(round(self.pointing_period_h * 3600.0 / self.spin_period_s))
+
+
+@dataclass(frozen=True)
+class Mission:
+    start: str = "2006-01-01T00:00:00"  # TDB; see docs/scenarios.md
+    duration_days: float = 365.25
+    ephemeris: str = "builtin"
+    light_time: bool = True
+    aberration: bool = False
+    l2_distance_km: float = 1.5e6
+    lissajous_amplitude_y_km: float = 0.0
+    lissajous_amplitude_z_km: float = 0.0
+    lissajous_period_days: float = 180.0
+
+
+@dataclass(frozen=True)
+class Scanning(ScanLaw):
+    """The spin-axis law (:class:`~beaminfer.geometry.scanning.ScanLaw`) and the sampling."""
+
+    sampling: str = "ring"  # "ring" (phase-binned rings) or "circle" (every spin circle)
+    sample_step_arcmin: float = 5.0  # along the boresight circle
+    patch_half_width_deg: float = 4.15
+
+    def law(self) -> ScanLaw:
+        names = {f.name for f in dataclasses.fields(ScanLaw)}
+        return ScanLaw(**{k: v for k, v in dataclasses.asdict(self).items() if k in names})
+
+    @property
+    def sample_rate_hz(self) -> float:
+        """Samples per second implied by the along-scan step at this spin rate."""
+        step_rad = math.radians(self.sample_step_arcmin / 60.0) / math.sin(
+            math.radians(self.alpha_deg)
+        )
+        return (2.0 * math.pi / step_rad) * self.spin_rate_rpm / 60.0
+
+
+@dataclass(frozen=True)
+class Beam:
+    kind: str = "gaussian"  # "gaussian" or "grid"
+    sigma_arcmin: float = 14.01381
+    r: float = 1.0
+    eps_deg: float = 0.0
+    x_star: float = -5.76035e-2
+    y_star: float = 7.91971e-2
+    sidelobe_fraction: float = 0.0
+    grid_file: str = ""  # GRASP .grd or physical-optics TOML, for kind = "grid"
+
+
+@dataclass(frozen=True)
+class Targets:
+    planets: tuple[str, ...] = ("jupiter",)
+    transits: tuple[int, ...] = (1,)
+    disc: str = "oblate"  # "oblate": pi R_eq R_pol; "paper": pi R_eq^2 (the paper's Eq. 2)
+    t_b_k: dict = field(default_factory=dict)  # per planet; default the paper's values
+
+    def brightness_k(self, name: str) -> float:
+        return float(self.t_b_k.get(name, PLANETS[name].t_b_paper_k))
+
+
+@dataclass(frozen=True)
+class Noise:
+    white_sigma_mk: float = 0.17  # per output sample; ignored when net_uk_sqrt_s is set
+    net_uk_sqrt_s: float = 0.0
+    radiometers: int = 1
+    f_knee_hz: float = 0.0  # 0: no 1/f noise
+    slope: float = 1.0
+
+
+@dataclass(frozen=True)
+class Systematics:
+    pointing_error: str = "none"  # "none", "uniform" (magnitude U(0, a)), "gaussian" (sd a/axis)
+    pointing_error_arcmin: float = 1.0
+    smearing: bool = False
+    smearing_oversample: int = 9
+
+
+@dataclass(frozen=True)
+class Priors:
+    """Inference priors (see docs/inference.md). NaN centres take the design values."""
+
+    sigma_median_arcmin: float = 14.0
+    sigma_log_sd: float = 0.2
+    centroid_sd_arcmin: float = 5.0
+    centroid_x_star: float = float("nan")
+    centroid_y_star: float = float("nan")
+    ln_r_sd: float = 0.3
+    r_k_log_sd: float = 1.0
+    pointing_scale_arcmin: float = 1.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    seed: int
+    mission: Mission
+    scanning: Scanning
+    beam: Beam
+    targets: Targets
+    noise: Noise
+    systematics: Systematics
+    priors: Priors
+    extensions: dict[str, Any]
+    text: str
+    path: str
+
+
+_SECTIONS = {
+    "mission": Mission,
+    "scanning": Scanning,
+    "beam": Beam,
+    "targets": Targets,
+    "noise": Noise,
+    "systematics": Systematics,
+    "priors": Priors,
+}
+_TOP = {"name", "description", "seed", *(_SECTIONS), *EXTENSION_TABLES}
+
+
+def _check(cond: bool, msg: str) -> None:
+    require(cond, msg)
+
+
+def validate(sc: Scenario) -> None:
+    """Physical sanity of every value; raises ScenarioError naming the key."""
+    m, s, b, t, n, y, p = (
+        sc.mission,
+        sc.scanning,
+        sc.beam,
+        sc.targets,
+        sc.noise,
+        sc.systematics,
+        sc.priors,
+    )
+    from astropy.time import Time
+
+    try:
+        Time(m.start, scale="tdb")
+    except ValueError as exc:
+        raise ScenarioError(f"mission.start: not a date: {m.start!r}") from exc
+    _check(m.duration_days > 0, "mission.duration_days must be > 0")
+    _check(m.l2_distance_km >= 0, "mission.l2_distance_km must be >= 0")
+    _check(m.lissajous_period_days > 0, "mission.lissajous_period_days must be > 0")
+    _check(0.0 < s.alpha_deg < 180.0, f"scanning.alpha_deg must lie in (0, 180), got {s.alpha_deg}")
+    _check(s.spin_rate_rpm > 0, "scanning.spin_rate_rpm must be > 0")
+    _check(s.pointing_period_h > 0, "scanning.pointing_period_h must be > 0")
+    _check(
+        s.spin_axis_law in ("antisolar", "fixed_step"),
+        "scanning.spin_axis_law must be 'antisolar' or 'fixed_step'",
+    )
+    _check(s.sampling in ("ring", "circle"), "scanning.sampling must be 'ring' or 'circle'")
+    _check(s.sample_step_arcmin > 0, "scanning.sample_step_arcmin must be > 0")
+    _check(0 < s.patch_half_width_deg < 30, "scanning.patch_half_width_deg must lie in (0, 30)")
+    _check(0 <= s.precession_amplitude_deg < 90, "scanning.precession_amplitude_deg in [0, 90)")
+    _check(s.precession_period_days > 0, "scanning.precession_period_days must be > 0")
+    _check(b.kind in ("gaussian", "grid"), "beam.kind must be 'gaussian' or 'grid'")
+    _check(b.sigma_arcmin > 0, f"beam.sigma_arcmin must be > 0, got {b.sigma_arcmin}")
+    _check(b.r >= 1.0, f"beam.r must be >= 1 (r = sigma_+/sigma_-), got {b.r}")
+    _check(
+        b.x_star**2 + b.y_star**2 < 0.25, "beam.x_star, beam.y_star: beam centre too far off axis"
+    )
+    _check(0 <= b.sidelobe_fraction < 1, "beam.sidelobe_fraction must lie in [0, 1)")
+    _check(b.kind != "grid" or bool(b.grid_file), "beam.grid_file is required for kind = 'grid'")
+    _check(len(t.planets) > 0, "targets.planets must not be empty")
+    for name in t.planets:
+        _check(
+            name in PLANETS, f"targets.planets: unknown planet {name!r} (known: {sorted(PLANETS)})"
+        )
+    for name, tb in t.t_b_k.items():
+        _check(name in PLANETS, f"targets.t_b_k: unknown planet {name!r}")
+        _check(isinstance(tb, int | float) and tb > 0, f"targets.t_b_k.{name} must be > 0")
+    _check(
+        all(isinstance(k, int) and k >= 1 for k in t.transits),
+        "targets.transits: transit numbers are integers >= 1",
+    )
+    _check(t.disc in ("oblate", "paper"), "targets.disc must be 'oblate' or 'paper'")
+    _check(n.white_sigma_mk >= 0, "noise.white_sigma_mk must be >= 0")
+    _check(n.net_uk_sqrt_s >= 0, "noise.net_uk_sqrt_s must be >= 0")
+    _check(n.radiometers >= 1, "noise.radiometers must be >= 1")
+    _check(n.f_knee_hz >= 0, "noise.f_knee_hz must be >= 0")
+    _check(0 < n.slope < 2, "noise.slope must lie in (0, 2)")
+    _check(
+        y.pointing_error in ("none", "uniform", "gaussian"),
+        "systematics.pointing_error must be 'none', 'uniform' or 'gaussian'",
+    )
+    _check(y.pointing_error_arcmin >= 0, "systematics.pointing_error_arcmin must be >= 0")
+    _check(y.smearing_oversample >= 1, "systematics.smearing_oversample must be >= 1")
+    _check(sc.seed >= 0, "seed must be >= 0")
+    for k in (
+        "sigma_median_arcmin",
+        "sigma_log_sd",
+        "centroid_sd_arcmin",
+        "ln_r_sd",
+        "r_k_log_sd",
+        "pointing_scale_arcmin",
+    ):
+        _check(getattr(p, k) > 0, f"priors.{k} must be > 0")
+
+
+def read_extension_table(path, name: str) -> tuple[dict, str]:
+    """The raw ``[name]`` table of a scenario file ({} when absent) and the file's text.
+
+    For the commands that own a table of their own (``EXTENSION_TABLES``); they build it
+    with :func:`beaminfer.config.schema.build`.
+    """
+    doc, text = read_toml(path)
+    table = doc.get(name, {})
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{path}: {name!r} must be a table")
+    return table, text
+
+
+def loads(text: str, path: str = "<string>") -> Scenario:
+    """Parse and validate scenario TOML text."""
+    raw = parse_toml(text, str(path))
+    for k in raw:
+        if k not in _TOP:
+            raise ScenarioError(f"unknown key {k!r} in {path} (known: {', '.join(sorted(_TOP))})")
+    parts = {n: build(cls, raw.get(n, {}), n, str(path)) for n, cls in _SECTIONS.items()}
+    seed = raw.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise ScenarioError(f"seed: expected an integer, got {seed!r}")
+    sc = Scenario(
+        name=str(raw.get("name", Path(path).stem)),
+        description=str(raw.get("description", "")),
+        seed=seed,
+        extensions={k: raw[k] for k in EXTENSION_TABLES if k in raw},
+        text=text,
+        path=str(path),
+        **parts,
+    )
+    validate(sc)
+    return sc
+
+
+def load(path) -> Scenario:
+    """Load and validate a scenario file."""
+    p = Path(path)
+    if not p.is_file():
+        raise ScenarioError(f"scenario file not found: {p}")
+    return loads(p.read_text(), str(p))
+
+
+def with_overrides(sc: Scenario, **sections) -> Scenario:
+    """A copy of ``sc`` with fields replaced, e.g. ``beam={'r': 1.0}``; re-validated."""
+    new = {}
+    for name, changes in sections.items():
+        if name == "seed":
+            new["seed"] = changes
+            continue
+        new[name] = dataclasses.replace(getattr(sc, name), **changes)
+    out = dataclasses.replace(sc, **new)
+    validate(out)
+    return out

@@ -1,0 +1,216 @@
+"""The transit TOD: an xarray Dataset on a ``sample`` dimension, stored as netCDF.
+
+Variables (sample dimension unless noted): ``time_s`` (s since the mission
+start, TDB), ``ring`` (pointing-period index since the mission start),
+``circle`` (spin circle within the ring; 0 in ring mode), ``spin_phase_rad``,
+``x_t`` / ``y_t`` (planet direction cosines in the nominal telescope frame),
+``distance_km``, ``signal_mk``, ``noise_mk``, ``total_mk``, ``flags`` (0 =
+good), ``jac_x_d1``, ``jac_x_d2``, ``jac_y_d1``, ``jac_y_d2`` (d(x, y) per
+radian of spin-axis offset along e1, e2), ``smear_x``, ``smear_y`` (change of
+x, y over one sample); on the ``ring_id`` dimension: ``pointing_offset_d1_arcmin``,
+``pointing_offset_d2_arcmin`` (the true offsets). Attributes hold the true
+parameters, the scenario text, the seed and the package version.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from beaminfer import __version__
+from beaminfer.errors import TODError
+from beaminfer.formats.files import atomic_path
+
+REQUIRED_VARS = ("time_s", "ring", "x_t", "y_t", "distance_km", "total_mk", "flags")
+REQUIRED_ATTRS = (
+    "planet",
+    "noise_sigma_mk",
+    "mean_distance_km",
+    "x_star_nominal",
+    "y_star_nominal",
+)
+FORMAT_NAME = "beaminfer-transit-tod"
+FORMAT_VERSION = 1
+
+
+def make_dataset(samples, signal_mk, noise_mk, attrs: dict):
+    """Assemble the TOD Dataset of one transit."""
+    import xarray as xr
+
+    n = samples.jd.size
+    flags = np.zeros(n, dtype=np.uint8)
+    data = {
+        "time_s": (
+            "sample",
+            (samples.jd - attrs["jd_start_tdb"]) * 86400.0,
+            {"units": "s", "long_name": "time since mission start (TDB)"},
+        ),
+        "ring": ("sample", samples.ring, {"long_name": "pointing period index"}),
+        "circle": ("sample", samples.circle, {"long_name": "spin circle within the ring"}),
+        "spin_phase_rad": ("sample", samples.spin_phase_rad, {"units": "rad"}),
+        "x_t": ("sample", samples.x_t, {"long_name": "planet direction cosine on x_T"}),
+        "y_t": ("sample", samples.y_t, {"long_name": "planet direction cosine on y_T"}),
+        "distance_km": ("sample", samples.distance_km, {"units": "km"}),
+        "signal_mk": ("sample", signal_mk, {"units": "mK", "long_name": "planet signal"}),
+        "noise_mk": ("sample", noise_mk, {"units": "mK"}),
+        "total_mk": ("sample", signal_mk + noise_mk, {"units": "mK"}),
+        "flags": ("sample", flags, {"flag_meanings": "good", "flag_values": 0}),
+        "jac_x_d1": ("sample", samples.jac[0], {"units": "1/rad"}),
+        "jac_x_d2": ("sample", samples.jac[1], {"units": "1/rad"}),
+        "jac_y_d1": ("sample", samples.jac[2], {"units": "1/rad"}),
+        "jac_y_d2": ("sample", samples.jac[3], {"units": "1/rad"}),
+        "smear_x": ("sample", samples.smear[0]),
+        "smear_y": ("sample", samples.smear[1]),
+        "pointing_offset_d1_arcmin": ("ring_id", samples.pointing_offset_rad[:, 0] * 10800 / np.pi),
+        "pointing_offset_d2_arcmin": ("ring_id", samples.pointing_offset_rad[:, 1] * 10800 / np.pi),
+    }
+    ds = xr.Dataset(data, coords={"ring_id": samples.ring_ids})
+    ds.attrs.update(
+        {
+            "format": FORMAT_NAME,
+            "format_version": FORMAT_VERSION,
+            "beaminfer_version": __version__,
+            **attrs,
+        }
+    )
+    return ds
+
+
+def _clean_attrs(attrs: dict) -> dict:
+    out = {}
+    for k, v in attrs.items():
+        if isinstance(v, bool):
+            out[k] = int(v)
+        elif v is None:
+            out[k] = ""
+        else:
+            out[k] = v
+    return out
+
+
+def write_tod(ds, path, *, force: bool = False) -> Path:
+    """Write a TOD Dataset atomically as netCDF (h5netcdf engine)."""
+    ds = ds.copy()
+    ds.attrs = _clean_attrs(ds.attrs)
+    with atomic_path(path, force=force) as tmp:
+        ds.to_netcdf(tmp, engine="h5netcdf")
+    return Path(path)
+
+
+def read_tod(path):
+    """Read and validate a TOD file; raises TODError naming the problem."""
+    import xarray as xr
+
+    p = Path(path)
+    if not p.is_file():
+        raise TODError(f"TOD file not found: {p}")
+    try:
+        ds = xr.load_dataset(p, engine="h5netcdf")
+    except Exception as exc:  # h5py/netCDF raise many types for a corrupt file
+        raise TODError(f"{p}: not a readable netCDF TOD file ({type(exc).__name__})") from exc
+    check_tod(ds, p)
+    return ds
+
+
+def check_tod(ds, where) -> None:
+    """Raise TODError naming the first problem of a TOD Dataset (``where``: its origin)."""
+    p = where
+    if ds.attrs.get("format") != FORMAT_NAME:
+        raise TODError(f"{p}: not a beaminfer transit TOD (attribute 'format' missing or wrong)")
+    for v in REQUIRED_VARS:
+        if v not in ds:
+            raise TODError(f"{p}: missing variable {v!r}")
+    for a in REQUIRED_ATTRS:
+        if a not in ds.attrs:
+            raise TODError(f"{p}: missing attribute {a!r}")
+    if ds.sizes.get("sample", 0) == 0:
+        raise TODError(f"{p}: no samples")
+    for v in REQUIRED_VARS:
+        if not np.all(np.isfinite(ds[v].values)):
+            n_bad = int(np.sum(~np.isfinite(ds[v].values)))
+            raise TODError(f"{p}: variable {v!r} has {n_bad} NaN/inf values")
+    if not float(ds.attrs["noise_sigma_mk"]) > 0:
+        raise TODError(f"{p}: noise_sigma_mk must be > 0 to fit")
+
+
+@dataclass(frozen=True)
+class TransitData:
+    """One transit's fit inputs (flagged samples removed)."""
+
+    path: str
+    event: str
+    planet: str
+    x_t: np.ndarray
+    y_t: np.ndarray
+    dist_corr: np.ndarray  # (<d>/d)^2
+    obs_mk: np.ndarray
+    sigma_mk: float
+    ring: np.ndarray  # 0..n_rings-1
+    ring_id: np.ndarray  # global ring numbers, one per local ring
+    jac: np.ndarray  # (4, n)
+    smear: np.ndarray  # (2, n)
+    mean_distance_km: float
+    attrs: dict
+
+    @property
+    def n(self) -> int:
+        return self.obs_mk.size
+
+    @property
+    def n_rings(self) -> int:
+        return self.ring_id.size
+
+
+    @classmethod
+    def from_dataset(cls, ds, path: str = "<memory>") -> TransitData:
+        """The fit inputs of a TOD Dataset, checked as :func:`read_tod` checks a file.
+
+        Parameters
+        ----------
+        ds : xarray.Dataset
+            A transit TOD (see the module docstring for its variables).
+        path : str
+            Where it came from, for error messages and provenance.
+        """
+        check_tod(ds, path)
+        good = ds.flags.values == 0
+        d = ds.distance_km.values[good]
+        mean_d = float(ds.attrs["mean_distance_km"])
+        ring_id, ring = np.unique(ds.ring.values[good], return_inverse=True)
+        zeros = np.zeros(int(good.sum()))
+
+        def var(name):
+            return ds[name].values[good] if name in ds else zeros
+
+        return cls(
+            path=str(path),
+            event=str(ds.attrs.get("event", ds.attrs["planet"])),
+            planet=str(ds.attrs["planet"]),
+            x_t=ds.x_t.values[good],
+            y_t=ds.y_t.values[good],
+            dist_corr=(mean_d / d) ** 2,
+            obs_mk=ds.total_mk.values[good],
+            sigma_mk=float(ds.attrs["noise_sigma_mk"]),
+            ring=ring.astype(np.int32),
+            ring_id=ring_id,
+            jac=np.stack([var(k) for k in ("jac_x_d1", "jac_x_d2", "jac_y_d1", "jac_y_d2")]),
+            smear=np.stack([var("smear_x"), var("smear_y")]),
+            mean_distance_km=mean_d,
+            attrs=dict(ds.attrs),
+        )
+
+
+def load_transit(source) -> TransitData:
+    """A :class:`TransitData` from a TOD file path or an in-memory Dataset."""
+    import xarray as xr
+
+    if isinstance(source, xr.Dataset):
+        return TransitData.from_dataset(source)
+    return TransitData.from_dataset(read_tod(source), str(source))
+
+
+def load_transits(sources) -> list[TransitData]:
+    """:func:`load_transit` of each of ``sources`` (paths or Datasets)."""
+    return [load_transit(s) for s in sources]

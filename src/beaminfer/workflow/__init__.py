@@ -1,0 +1,1 @@
+"""Workflows: the run directory and manifest, its steps, interruption."""
