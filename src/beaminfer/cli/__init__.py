@@ -29,6 +29,7 @@ COMMANDS = (
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``beaminfer`` parser with every sub-command of :data:`COMMANDS`."""
     parser = argparse.ArgumentParser(
         prog="beaminfer",
         description="In-flight beam reconstruction from planet transits "
@@ -42,6 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """Run one command; returns its exit code (2 for a user error, 130 when interrupted)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

@@ -41,15 +41,19 @@ class ScanLaw:
 
     @property
     def spin_period_s(self) -> float:
+        """One spin period in seconds."""
         return 60.0 / self.spin_rate_rpm
 
     @property
     def circles_per_ring(self) -> int:
+        """Spin circles in one pointing period (rounded)."""
         return int(round(self.pointing_period_h * 3600.0 / self.spin_period_s))
 
 
 @dataclass(frozen=True)
 class Mission:
+    """The ``[mission]`` table: start (TDB), duration, L2 orbit, ephemeris."""
+
     start: str = "2006-01-01T00:00:00"  # TDB; see docs/scenarios.md
     duration_days: float = 365.25
     ephemeris: str = "builtin"
@@ -70,6 +74,7 @@ class Scanning(ScanLaw):
     patch_half_width_deg: float = 4.15
 
     def law(self) -> ScanLaw:
+        """The spin-axis law alone (the sampling fields dropped)."""
         names = {f.name for f in dataclasses.fields(ScanLaw)}
         return ScanLaw(**{k: v for k, v in dataclasses.asdict(self).items() if k in names})
 
@@ -84,6 +89,8 @@ class Scanning(ScanLaw):
 
 @dataclass(frozen=True)
 class Beam:
+    """The ``[beam]`` table: the true beam (Eq. 1 parameters, or a grid file)."""
+
     kind: str = "gaussian"  # "gaussian" or "grid"
     sigma_arcmin: float = 14.01381
     r: float = 1.0
@@ -96,17 +103,22 @@ class Beam:
 
 @dataclass(frozen=True)
 class Targets:
+    """The ``[targets]`` table: planets, transit numbers, disc model, T_b per planet."""
+
     planets: tuple[str, ...] = ("jupiter",)
     transits: tuple[int, ...] = (1,)
     disc: str = "oblate"  # "oblate": pi R_eq R_pol; "paper": pi R_eq^2 (the paper's Eq. 2)
     t_b_k: dict = field(default_factory=dict)  # per planet; default the paper's values
 
     def brightness_k(self, name: str) -> float:
+        """The brightness temperature (K) simulated for planet ``name``."""
         return float(self.t_b_k.get(name, PLANETS[name].t_b_paper_k))
 
 
 @dataclass(frozen=True)
 class Noise:
+    """The ``[noise]`` table: white level (or NET), radiometers, 1/f knee and slope."""
+
     white_sigma_mk: float = 0.17  # per output sample; ignored when net_uk_sqrt_s is set
     net_uk_sqrt_s: float = 0.0
     radiometers: int = 1
@@ -116,6 +128,8 @@ class Noise:
 
 @dataclass(frozen=True)
 class Systematics:
+    """The ``[systematics]`` table: pointing errors and rotation smearing."""
+
     pointing_error: str = "none"  # "none", "uniform" (magnitude U(0, a)), "gaussian" (sd a/axis)
     pointing_error_arcmin: float = 1.0
     smearing: bool = False
@@ -138,6 +152,8 @@ class Priors:
 
 @dataclass(frozen=True)
 class Scenario:
+    """A loaded, validated scenario: its tables, the raw extension tables and its text."""
+
     name: str
     description: str
     seed: int
@@ -163,6 +179,19 @@ _SECTIONS = {
     "priors": Priors,
 }
 _TOP = {"name", "description", "seed", *(_SECTIONS), *EXTENSION_TABLES}
+
+
+#: The patch half-width must reach this many major-axis sigmas of a Gaussian beam: the
+#: -25 dB contour, 10 ** (-2.5) = exp(-x ** 2 / 2), is at x = 3.39.
+PATCH_BEAM_SIGMAS = 3.4
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _is_integer(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
 
 
 def _check(cond: bool, msg: str) -> None:
@@ -193,6 +222,12 @@ def validate(sc: Scenario) -> None:
     _check(s.spin_rate_rpm > 0, "scanning.spin_rate_rpm must be > 0")
     _check(s.pointing_period_h > 0, "scanning.pointing_period_h must be > 0")
     _check(
+        s.circles_per_ring >= 1,
+        f"scanning: one spin period ({s.spin_period_s:.4g} s at spin_rate_rpm = "
+        f"{s.spin_rate_rpm}) is longer than the pointing period ({s.pointing_period_h} h): "
+        "a ring would hold no complete circle",
+    )
+    _check(
         s.spin_axis_law in ("antisolar", "fixed_step"),
         "scanning.spin_axis_law must be 'antisolar' or 'fixed_step'",
     )
@@ -208,18 +243,39 @@ def validate(sc: Scenario) -> None:
         b.x_star**2 + b.y_star**2 < 0.25, "beam.x_star, beam.y_star: beam centre too far off axis"
     )
     _check(0 <= b.sidelobe_fraction < 1, "beam.sidelobe_fraction must lie in [0, 1)")
+    if b.kind == "gaussian":
+        # the patch must hold the main beam down to about -25 dB (3.4 sigma_+) around its
+        # centre, else the fit sees only the core and returns a wrong, confident width
+        sigma_major_arcmin = b.sigma_arcmin * math.sqrt(b.r)
+        _check(
+            s.patch_half_width_deg * 60.0 >= PATCH_BEAM_SIGMAS * sigma_major_arcmin,
+            f"beam.sigma_arcmin = {b.sigma_arcmin} (major-axis sigma "
+            f"{sigma_major_arcmin:.4g}') is too wide for scanning.patch_half_width_deg = "
+            f"{s.patch_half_width_deg}: the patch must reach {PATCH_BEAM_SIGMAS} sigma "
+            f"(the -25 dB contour), i.e. patch_half_width_deg >= "
+            f"{PATCH_BEAM_SIGMAS * sigma_major_arcmin / 60.0:.3g}",
+        )
     _check(b.kind != "grid" or bool(b.grid_file), "beam.grid_file is required for kind = 'grid'")
     _check(len(t.planets) > 0, "targets.planets must not be empty")
     for name in t.planets:
         _check(
-            name in PLANETS, f"targets.planets: unknown planet {name!r} (known: {sorted(PLANETS)})"
+            isinstance(name, str) and name in PLANETS,
+            f"targets.planets: unknown planet {name!r} (known: {sorted(PLANETS)})",
         )
     for name, tb in t.t_b_k.items():
         _check(name in PLANETS, f"targets.t_b_k: unknown planet {name!r}")
-        _check(isinstance(tb, int | float) and tb > 0, f"targets.t_b_k.{name} must be > 0")
+        _check(
+            _is_number(tb) and math.isfinite(tb) and tb > 0,
+            f"targets.t_b_k.{name} must be a temperature in K > 0, got {tb!r}",
+        )
+    _check(len(t.transits) > 0, "targets.transits must not be empty (e.g. [1])")
     _check(
-        all(isinstance(k, int) and k >= 1 for k in t.transits),
-        "targets.transits: transit numbers are integers >= 1",
+        all(_is_integer(k) and k >= 1 for k in t.transits),
+        f"targets.transits: transit numbers are integers >= 1, got {list(t.transits)!r}",
+    )
+    _check(
+        len(set(t.transits)) == len(t.transits) and len(set(t.planets)) == len(t.planets),
+        "targets.planets and targets.transits must not repeat an entry",
     )
     _check(t.disc in ("oblate", "paper"), "targets.disc must be 'oblate' or 'paper'")
     _check(n.white_sigma_mk >= 0, "noise.white_sigma_mk must be >= 0")
@@ -283,10 +339,8 @@ def loads(text: str, path: str = "<string>") -> Scenario:
 
 def load(path) -> Scenario:
     """Load and validate a scenario file."""
-    p = Path(path)
-    if not p.is_file():
-        raise ScenarioError(f"scenario file not found: {p}")
-    return loads(p.read_text(), str(p))
+    _, text = read_toml(path)
+    return loads(text, str(path))
 
 
 def with_overrides(sc: Scenario, **sections) -> Scenario:

@@ -35,7 +35,12 @@ def read_toml(path) -> tuple[dict, str]:
     p = Path(path)
     if not p.is_file():
         raise ScenarioError(f"scenario file not found: {p}")
-    text = p.read_text()
+    try:
+        text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{p}: not a TOML text file (not UTF-8: {exc.reason})") from exc
+    except OSError as exc:
+        raise ScenarioError(f"{p}: cannot be read ({exc.strerror})") from exc
     return parse_toml(text, str(p)), text
 
 
