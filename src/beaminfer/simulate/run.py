@@ -17,6 +17,7 @@ from beaminfer.instrument.beams import GaussianBeam
 from beaminfer.instrument.noise import one_over_f_noise, white_sigma_from_net
 from beaminfer.simulate.mission import MissionGeometry, build_geometry
 from beaminfer.simulate.transits import (
+    check_coverage,
     disc_area_km2,
     find_transits,
     omega_4pi_sr,
@@ -49,6 +50,7 @@ def noise_sigma_mk(sc: Scenario, sample_rate_hz: float, circles_per_ring: int) -
 
 
 def transit_name(planet: str, number: int) -> str:
+    """The transit's name as the paper writes it ("Jupiter I")."""
     return f"{planet.capitalize()} {ROMAN.get(number, str(number))}"
 
 
@@ -62,6 +64,7 @@ def simulate_transit(
     smp = sample_transit(sc, geom, planet, ring_ids, beam, rng_point)
     if smp.jd.size == 0:
         raise BeamInferError(f"{transit_name(planet, number)}: no sample falls in the patch")
+    check_coverage(smp, transit_name(planet, number))
     area = disc_area_km2(planet, sc.targets.disc)
     omega4 = omega_4pi_sr(beam.omega_main_sr, sc.beam.sidelobe_fraction)
     t_b = sc.targets.brightness_k(planet)

@@ -14,6 +14,7 @@ import numpy as np
 
 from beaminfer.config.scenario import Scenario
 from beaminfer.constants import PLANETS, RAD_PER_ARCMIN, SECONDS_PER_DAY
+from beaminfer.errors import BeamInferError
 from beaminfer.geometry.frames import rotate_small, telescope_frame
 from beaminfer.simulate.mission import MissionGeometry
 
@@ -22,6 +23,7 @@ TRANSIT_GAP_RINGS = 5
 
 
 def ring_mid_jd(geom: MissionGeometry, ring_ids) -> np.ndarray:
+    """TDB Julian date of the middle of each ring."""
     return geom.rings.jd_start[ring_ids] + geom.law.pointing_period_h / 48.0
 
 
@@ -60,6 +62,49 @@ class TransitSamples:
     smear: np.ndarray  # (2, n): change of (x, y) over one sample
     ring_ids: np.ndarray  # rings of the transit
     pointing_offset_rad: np.ndarray  # (n_rings, 2) true spin-axis offsets (d1, d2)
+
+
+#: A transit must sample the beam at least this close to its peak response: else the
+#: patch misses the planet.
+MIN_PEAK_RESPONSE = 0.5
+#: The first and last rings of a transit must see the beam below -25 dB of its peak:
+#: else the mission window (or a gap) cuts the transit through the main beam.
+MAX_EDGE_RESPONSE = 10.0**-2.5
+
+
+def check_coverage(smp: TransitSamples, event: str) -> None:
+    """Refuse a transit whose samples miss the beam centre or cut the main beam off.
+
+    Parameters
+    ----------
+    smp : TransitSamples
+        The transit's samples; ``response`` is the true beam response J (peak 1).
+    event : str
+        The transit's name, for the message.
+
+    Raises
+    ------
+    BeamInferError
+        When max J < :data:`MIN_PEAK_RESPONSE` (the patch misses the planet) or the
+        first or last sampled ring has max J above :data:`MAX_EDGE_RESPONSE` times the
+        peak (the transit is cut, e.g. by ``mission.duration_days``).
+    """
+    peak = float(np.max(smp.response))
+    if not peak >= MIN_PEAK_RESPONSE:
+        raise BeamInferError(
+            f"{event}: the patch misses the planet (the highest beam response sampled is "
+            f"{peak:.3g} of the peak, below {MIN_PEAK_RESPONSE}); check mission.start, "
+            "mission.duration_days and scanning.patch_half_width_deg"
+        )
+    rings = np.unique(smp.ring)
+    for label, ring in (("first", rings[0]), ("last", rings[-1])):
+        edge = float(np.max(smp.response[smp.ring == ring]))
+        if edge > MAX_EDGE_RESPONSE * peak:
+            raise BeamInferError(
+                f"{event}: the transit is cut through the main beam (its {label} ring sees "
+                f"the beam at {10.0 * math.log10(edge / peak):.1f} dB of the peak, above "
+                "-25 dB); lengthen mission.duration_days or move mission.start"
+            )
 
 
 def phase_step_rad(sc: Scenario) -> float:
