@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from beaminfer.errors import BeamInferError
-from beaminfer.instrument.grasp_grid import (
+from beaminfer.formats.grasp import (
     GraspGrid,
     GraspGridError,
     GraspGridSet,

@@ -7,10 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from beaminfer.constants import RAD_PER_ARCMIN
-from beaminfer.instrument.grasp_grid import GraspGrid, GraspGridSet, write_grasp_grid
+from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR, FWHM_PER_SIGMA, RAD_PER_ARCMIN
+from beaminfer.formats.grasp import GraspGrid, GraspGridSet, write_grasp_grid
 from beaminfer.instrument.grid_beam import (
-    FWHM_PER_SIGMA,
     BeamError,
     GridBeam,
     fwhm_cut,
@@ -18,7 +17,7 @@ from beaminfer.instrument.grid_beam import (
     second_moments,
 )
 
-X_STAR, Y_STAR = -5.76035e-2, 7.91971e-2
+X_STAR, Y_STAR = DESIGN_X_STAR, DESIGN_Y_STAR
 SP, SM, EPS = 16.0 * RAD_PER_ARCMIN, 12.0 * RAD_PER_ARCMIN, math.radians(25.0)
 
 

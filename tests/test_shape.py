@@ -9,12 +9,20 @@ import math
 import numpy as np
 import pytest
 import xarray as xr
-from conftest import MODELS, simulate_one
+from helpers import MODELS, simulate_one
 
 from beaminfer.constants import ARCMIN_PER_RAD, RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError, OutputExistsError, TODError
 from beaminfer.formats.files import sha256_file
-from beaminfer.science.shape import ACCURACY_1DB_SNR, bin_map, normalise_tod
+from beaminfer.science.shape import (
+    ACCURACY_1DB_SNR,
+    OUTPUT_NAMES,
+    bin_map,
+    make_shape,
+    normalise_tod,
+    shape_from_tods,
+    write_shape,
+)
 
 REALISTIC = MODELS / "paper_realistic_alpha80.toml"
 
@@ -138,6 +146,28 @@ def test_cli_products(clean_tod, tmp_path):
     assert (out / "shape_map.png").stat().st_size > 10_000
     with pytest.raises(OutputExistsError):
         run_shape([clean_tod, "--out", out])
+
+
+def test_library_entry_point_without_argparse(clean_tod, tmp_path):
+    from astropy.io import fits
+
+    result = shape_from_tods([clean_tod], pixel_arcmin=6.0, half_width_arcmin=60.0)
+    m = bin_map([normalise_tod(clean_tod)], 6.0, 60.0)
+    np.testing.assert_array_equal(result.bmap.value, m.value)
+    assert result.comparison is None
+    assert result.summary["snr1_level_db"] == result.snr1_db
+    assert result.accuracy_1db_db == pytest.approx(
+        result.snr1_db + 10 * math.log10(ACCURACY_1DB_SNR)
+    )
+    paths = write_shape(result, tmp_path / "lib")
+    assert [p.name for p in paths] == list(OUTPUT_NAMES)
+    with fits.open(tmp_path / "lib" / "shape_map.fits") as hd:
+        np.testing.assert_array_equal(hd["BEAM"].data, m.value)
+    assert json.loads(paths[2].read_text()) == json.loads(json.dumps(result.summary))
+    with pytest.raises(OutputExistsError):
+        write_shape(result, tmp_path / "lib")
+    again, paths2 = make_shape([clean_tod], tmp_path / "lib", force=True, pixel_arcmin=6.0)
+    assert paths2 == paths and again.bmap.pixel_arcmin == 6.0
 
 
 def test_noise_levels_match_the_paper(realistic):

@@ -1,4 +1,4 @@
-"""The ``beaminfer straylight`` command and its ``[straylight]`` scenario table."""
+"""The ``beaminfer straylight`` command, its library entry point and its ``[straylight]`` table."""
 
 import argparse
 import json
@@ -10,9 +10,11 @@ from astropy.io import fits
 
 from beaminfer.cli import straylight as cli_straylight
 from beaminfer.errors import OutputExistsError, ScenarioError
+from beaminfer.formats.grasp import write_cut_file
 from beaminfer.science.straylight.config import load_straylight, parse_straylight
-from beaminfer.science.straylight.grasp_cut import CutPattern, polar_cuts_from_gain, write_cut_file
+from beaminfer.science.straylight.grasp_cut import CutPattern, polar_cuts_from_gain
 from beaminfer.science.straylight.pattern import ParametricPattern
+from beaminfer.science.straylight.run import run_straylight
 
 SCENARIO = """\
 [instrument]  # other tables belong to the main scenario loader and are ignored here
@@ -121,7 +123,10 @@ def test_command_writes_maps_plots_and_summary(tmp_path, capsys):
             r"unknown key straylight\.pattern\.lobes\[0\]\.x",
         ),
         ({"temperatures_k": {"mars": 200.0}}, r"unknown key straylight\.temperatures_k\.mars"),
-        ({"alpha_deg": "80"}, r"straylight\.alpha_deg = '80' must be a number"),
+        ({"alpha_deg": "80"}, r"straylight\.alpha_deg: expected a number, got '80'"),
+        ({"nside": 64.0}, r"straylight\.nside: expected an integer, got 64\.0"),
+        ({"temperatures_k": {"sun": "hot"}}, r"straylight\.temperatures_k\.sun: expected a number"),
+        ({"pattern": {"lobes": {"theta_deg": 1.0}}}, r"pattern\.lobes: expected a list"),
         ({"nside": 100}, r"nside = 100 must be a power of 2"),
         ({"bodies": ["sun", "jupiter"]}, r"unknown body 'jupiter'"),
         ({"pattern": {"kind": "grasp"}}, r"needs straylight\.pattern\.file"),
@@ -163,3 +168,39 @@ def test_grasp_pattern_from_the_scenario(tmp_path):
     cfg = parse_straylight({"pattern": {"kind": "grasp", "file": "beam.cut"}}, base=tmp_path)
     assert isinstance(cfg.pattern, CutPattern)
     assert cfg.pattern_description == {"kind": "grasp", "file": str(tmp_path / "beam.cut")}
+
+
+def test_library_entry_point_without_argparse(tmp_path):
+    scen = tmp_path / "s.toml"
+    scen.write_text(SCENARIO.replace('bodies = ["sun", "earth", "moon"]', 'bodies = ["moon"]'))
+    out = tmp_path / "lib"
+    products = run_straylight(scen, out, nside=8, progress=False)
+    assert sorted(p.name for p in products.paths) == sorted(q.name for q in out.iterdir())
+    assert {p.name for p in products.paths} == {
+        "straylight_moon.fits",
+        "straylight_total.fits",
+        "straylight_moon.png",
+        "straylight_total.png",
+        "hits.fits",
+        "hits.png",
+        "summary.json",
+    }
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["results"] == products.summary["results"] and products.strategy == "simple"
+    assert [b["name"] for b in summary["bodies"]] == ["moon"]
+    moon = hp.read_map(out / "straylight_moon.fits")
+    total = hp.read_map(out / "straylight_total.fits")
+    np.testing.assert_array_equal(moon, total)
+    assert fits.getheader(out / "hits.fits", 1)["NSIDE"] == 8
+    with pytest.raises(OutputExistsError):
+        run_straylight(scen, out, nside=8, progress=False)
+
+
+def test_messages_name_the_file(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[straylight]\nnside = 64.0\n")
+    with pytest.raises(ScenarioError, match=f"{bad}: straylight.nside: expected an integer"):
+        load_straylight(bad)
+    bad.write_text("[straylight.pattern]\nfloor = 1.0\n")
+    with pytest.raises(ScenarioError, match=f"unknown key straylight.pattern.floor in {bad}"):
+        load_straylight(bad)

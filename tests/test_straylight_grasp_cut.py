@@ -4,14 +4,8 @@ import numpy as np
 import pytest
 
 from beaminfer.errors import BeamInferError
-from beaminfer.science.straylight.grasp_cut import (
-    CutFileError,
-    CutPattern,
-    GraspCut,
-    polar_cuts_from_gain,
-    read_cut_file,
-    write_cut_file,
-)
+from beaminfer.formats.grasp import CutFileError, GraspCut, read_cut_file, write_cut_file
+from beaminfer.science.straylight.grasp_cut import CutPattern, polar_cuts_from_gain
 from beaminfer.science.straylight.pattern import ParametricPattern
 
 # Two polar cuts (phi = 0 and 90 deg), theta from -180 to 180 in 90 deg steps,
@@ -107,7 +101,7 @@ def _write(tmp_path, text, name="bad.cut"):
     [
         (
             lambda s: s.replace("    5  0.0000000000E+00    1    1    2", "    5  0.0E+00  1  1"),
-            r":2: expected 7 header",
+            r"line 2: expected 7 values for V_INI V_INC V_NUM C ICOMP ICUT NCOMP",
         ),
         (
             lambda s: s.replace(
@@ -115,27 +109,27 @@ def _write(tmp_path, text, name="bad.cut"):
                 "  0.2E+01 0.0\n",
                 1,
             ),
-            r":5: expected 4 values",
+            r"line 5: expected 4 values",
         ),
         (
             lambda s: s.replace("0.1000000000E+01  0.1000000000E+01", "0.1000000000E+01  abc", 1),
-            r":6: 'abc' is not a number",
+            r"line 6: non-numeric row 4 of the cut at line 2: 'abc' is not a number",
         ),
         (
             lambda s: "\n".join(s.splitlines()[:12]) + "\n",
-            r"end of file inside the cut starting at line 9",
+            r"line 13: file ends before row 4 of the cut at line 9",
         ),
         (
             lambda s: s.replace(
                 "    5  0.0000000000E+00    1    1    2", "    5  0.0000000000E+00    1    7    2"
             ),
-            r":2: ICUT=7",
+            r"line 2: ICUT=7",
         ),
         (
             lambda s: s.replace(
                 "    5  0.0000000000E+00    1    1    2", "  5.5  0.0000000000E+00    1    1    2"
             ),
-            r":2: V_NUM='5.5'",
+            r"line 2: V_NUM='5.5' must be an integer",
         ),
         (lambda s: "", r"no cuts found"),
     ],
@@ -153,7 +147,7 @@ def test_files_that_are_not_a_full_sphere_far_field(tmp_path, hand_file):
     with pytest.raises(CutFileError, match="ICOMP=7 holds cross-polar ratios"):
         CutPattern.from_file(ratio)
     near = _write(tmp_path, HAND_FILE.replace("    1    1    2\n", "    1    1    3\n"), "n.cut")
-    with pytest.raises(CutFileError, match=":3: expected 6 values"):
+    with pytest.raises(CutFileError, match="line 3: expected 6 values"):
         read_cut_file(near)
     ones = np.ones((91, 2), dtype=complex)
     forward = [GraspCut("fwd", 0.0, 1.0, 91, c, 1, 1, 2, ones) for c in (0.0, 90.0)]

@@ -25,6 +25,10 @@ L2_DISTANCE_KM = 1.5e6
 SECONDS_PER_DAY = 86400.0
 #: FWHM of a Gaussian in units of its sigma, 2 sqrt(2 ln 2).
 FWHM_PER_SIGMA = 2.0 * math.sqrt(2.0 * math.log(2.0))
+#: The design centre (x*, y*) of the paper's nominal off-axis 30 GHz beam, in telescope
+#: direction cosines (Burigana et al. 2000, Table 1): 5.62 deg off axis.
+DESIGN_X_STAR = -5.76035e-2
+DESIGN_Y_STAR = 7.91971e-2
 
 # -- defaults shared by the commands and the library --------------------------------------
 #: NUTS: chains, draws per chain, warmup iterations per chain.

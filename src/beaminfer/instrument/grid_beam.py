@@ -24,8 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from beaminfer.constants import ARCMIN_PER_RAD
+from beaminfer.constants import ARCMIN_PER_RAD, FWHM_PER_SIGMA
 from beaminfer.errors import BeamInferError
+from beaminfer.instrument.beams import gaussian_response
 
 __all__ = [
     "BeamError",
@@ -37,7 +38,6 @@ __all__ = [
     "main_lobe_mask",
 ]
 
-FWHM_PER_SIGMA = 2.0 * math.sqrt(2.0 * math.log(2.0))
 _METHODS = ("linear", "cubic")
 
 
@@ -281,12 +281,9 @@ class GridBeam:
         sp, sm = float(sigma_plus_rad), float(sigma_minus_rad)
         if not (sp > 0 and sm > 0):
             raise BeamError(f"sigma_plus_rad, sigma_minus_rad must be > 0, got {sp}, {sm}")
-        c, s = math.cos(eps_rad), math.sin(eps_rad)
 
         def gauss(u, v):
-            a = c * u + s * v
-            b = -s * u + c * v
-            return np.exp(-0.5 * ((a / sp) ** 2 + (b / sm) ** 2))
+            return gaussian_response(u, v, 0.0, 0.0, sp, sm, eps_rad)
 
         smax = max(sp, sm)
         return cls.from_function(
@@ -313,7 +310,7 @@ class GridBeam:
         The grid coordinates are the offsets (u, v); x* and y* go in header lines
         ``x_star = ...``, ``y_star = ...`` that `from_grasp` reads back.
         """
-        from beaminfer.instrument.grasp_grid import GraspGrid, GraspGridSet, write_grasp_grid
+        from beaminfer.formats.grasp import GraspGrid, GraspGridSet, write_grasp_grid
 
         f = np.zeros(self.power.shape + (2,), dtype=np.complex128)
         f[..., 0] = np.sqrt(self.power)
@@ -350,7 +347,7 @@ class GridBeam:
         Parameters
         ----------
         path : path-like
-            A ``.grd`` file (see `beaminfer.instrument.grasp_grid`).
+            A ``.grd`` file (see `beaminfer.formats.grasp`).
         x_star, y_star : float, optional
             Beam centre; the file's (u, v) are taken as offsets from it. Default: the
             ``x_star = ``/``y_star = `` header lines written by `to_grasp`, else 0 (the
@@ -371,7 +368,7 @@ class GridBeam:
         box of the file's points, with the file's finest angular step; points of that
         box outside the file's coverage get 0.
         """
-        from beaminfer.instrument.grasp_grid import grid_to_uv, read_grasp_grid
+        from beaminfer.formats.grasp import grid_to_uv, read_grasp_grid
 
         g = read_grasp_grid(path)
         if not 0 <= set_index < g.nset:
@@ -462,7 +459,7 @@ def _resample_native(igrid, x, y, p, ua, va, method):
     """Power on the regular (ua, va) grid from a grid regular in GRASP coordinates (x, y)."""
     from scipy.interpolate import RegularGridInterpolator
 
-    from beaminfer.instrument.grasp_grid import uv_to_grid
+    from beaminfer.formats.grasp import uv_to_grid
 
     if x[0] > x[-1]:
         x, p = x[::-1], p[::-1, :]
@@ -532,10 +529,12 @@ class BeamShape:
 
     @property
     def fwhm_major_rad(self) -> float:
+        """FWHM along the major axis."""
         return FWHM_PER_SIGMA * self.sigma_major_rad
 
     @property
     def fwhm_minor_rad(self) -> float:
+        """FWHM along the minor axis."""
         return FWHM_PER_SIGMA * self.sigma_minor_rad
 
     @property
@@ -611,10 +610,8 @@ def gaussian_fit(beam: GridBeam, level_db: float = -20.0) -> BeamShape:
 
     def model(q):
         amp, u0, v0, ls1, ls2, ang = q
-        c, s = math.cos(ang), math.sin(ang)
-        a = (c * (uw - u0 * scale) + s * (vw - v0 * scale)) / (scale * math.exp(ls1))
-        b = (-s * (uw - u0 * scale) + c * (vw - v0 * scale)) / (scale * math.exp(ls2))
-        return amp * np.exp(-0.5 * (a * a + b * b))
+        sp, sm = scale * math.exp(ls1), scale * math.exp(ls2)
+        return amp * gaussian_response(uw, vw, u0 * scale, v0 * scale, sp, sm, ang)
 
     q0 = [
         1.0,

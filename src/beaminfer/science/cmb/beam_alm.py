@@ -33,6 +33,7 @@ import numpy as np
 
 from beaminfer.constants import RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
+from beaminfer.instrument.beams import gaussian_response, sigma_pm_rad
 
 #: A beam response as a function of beam-frame colatitude and azimuth (radians).
 BeamFunction = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -53,21 +54,17 @@ def elliptical_gaussian(sigma_arcmin: float, r: float, eps_deg: float) -> Offset
     J(u) = exp(-1/2 (R u)^T diag(sigma_+^-2, sigma_-^-2) (R u)), sigma_+ = sigma sqrt(r),
     sigma_- = sigma / sqrt(r), major axis at ``eps_deg`` from x_T towards y_T.
     """
-    sigma = _check_positive("sigma_arcmin", sigma_arcmin) * RAD_PER_ARCMIN
+    sigma_arcmin = _check_positive("sigma_arcmin", sigma_arcmin)
     r = _check_positive("r", r)
     if r < 1.0:
         raise BeamInferError(f"axis ratio r = sigma_+/sigma_- must be >= 1, got {r}")
     eps = np.deg2rad(float(eps_deg))
     if not np.isfinite(eps):
         raise BeamInferError(f"eps_deg must be finite, got {eps_deg!r}")
-    sp2 = (sigma * np.sqrt(r)) ** 2
-    sm2 = (sigma / np.sqrt(r)) ** 2
-    c, s = np.cos(eps), np.sin(eps)
+    sp, sm = sigma_pm_rad(sigma_arcmin, r)
 
     def response(dx, dy):
-        a = c * dx + s * dy
-        b = -s * dx + c * dy
-        return np.exp(-0.5 * (a * a / sp2 + b * b / sm2))
+        return gaussian_response(dx, dy, 0.0, 0.0, sp, sm, eps)
 
     return response
 

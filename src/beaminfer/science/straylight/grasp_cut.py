@@ -1,202 +1,28 @@
-"""TICRA GRASP far-field cut files (.cut): reader, writer and an interpolated pattern.
+"""A power pattern from TICRA GRASP far-field cuts, interpolated on the sphere.
 
-Layout (GRASP "spherical cut" output, one block per cut, repeated to the end of
-the file)::
-
-    <text line: any description>
-    V_INI V_INC V_NUM C ICOMP ICUT NCOMP
-    Re(E1) Im(E1) Re(E2) Im(E2) [Re(E3) Im(E3)]      <- V_NUM rows
-
-- V_INI, V_INC (deg), V_NUM: the swept variable takes V_INI + i V_INC,
-  i = 0 .. V_NUM-1;
-- C (deg): the constant of the cut;
-- ICUT: 1 = polar cut (theta swept at fixed phi = C; theta may run from -180 to
-  180, a negative theta being the point (|theta|, phi + 180)); 2 = conical cut
-  (phi swept at fixed theta = C);
-- ICOMP: the field components: 1 E_theta, E_phi; 2 E_rhc, E_lhc; 3 E_co, E_cx
-  (Ludwig 3); 4 E_major, E_minor; 5-8 cross-polar ratios (not fields); 9 |E|
-  and E_rhc/E_lhc;
-- NCOMP: 2 for far fields, 3 for near fields (third component E_r).
+The file format (reading and writing ``.cut`` files, `GraspCut`) is
+`beaminfer.formats.grasp`; this module assembles cuts into a full-sphere
+`CutPattern` and integrates it.
 
 Normalisation: the power is |E1|^2 + |E2|^2 for ICOMP 1-4 (orthonormal bases)
 and |E1|^2 for ICOMP 9. GRASP normalises far fields so that |E|^2 is the gain
 relative to isotropic (10 log10 |E|^2 in dBi) for a source of 4 pi W; that is
 assumed, but nothing depends on it: Eq. 2 divides by the pattern's own 4 pi
 integral, and ``integral_4pi() / (4 pi)`` reports the efficiency of the file's
-normalisation (1 for a lossless, dBi-normalised pattern). Fortran exponents
-without the E (``0.1234-100``) are read.
+normalisation (1 for a lossless, dBi-normalised pattern).
 """
 
 from __future__ import annotations
 
 import os
-import re
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from beaminfer.errors import BeamInferError
-from beaminfer.formats.files import write_text_atomic
+from beaminfer.formats.grasp import POLAR_CUT, CutFileError, GraspCut, read_cut_file
 from beaminfer.science.straylight.pattern import dircos_to_angles, healpix_integral, unit_vector
 
-_POLAR, _CONICAL = 1, 2
-_FIELD_ICOMP = {1, 2, 3, 4}
-_RATIO_ICOMP = {5, 6, 7, 8}
 _ANGLE_TOL_DEG = 1e-6
-
-
-class CutFileError(BeamInferError):
-    """A GRASP cut file is malformed or does not describe a full-sphere pattern."""
-
-
-@dataclass(frozen=True)
-class GraspCut:
-    """One cut: its header values and the complex field components (V_NUM, NCOMP)."""
-
-    text: str
-    v_ini_deg: float
-    v_inc_deg: float
-    v_num: int
-    c_deg: float
-    icomp: int
-    icut: int
-    ncomp: int
-    fields: np.ndarray
-    line: int = 0
-
-    @property
-    def positions_deg(self) -> np.ndarray:
-        """Values of the swept variable (deg)."""
-        return self.v_ini_deg + self.v_inc_deg * np.arange(self.v_num)
-
-    def power(self) -> np.ndarray:
-        """Power |E|^2 summed over the field components (see the module notes)."""
-        if self.icomp in _FIELD_ICOMP:
-            return np.sum(np.abs(self.fields[:, :2]) ** 2, axis=1)
-        if self.icomp == 9:
-            return np.abs(self.fields[:, 0]) ** 2
-        raise CutFileError(
-            f"cut at line {self.line}: ICOMP={self.icomp} holds cross-polar ratios, not fields;"
-            " no power pattern can be formed (export ICOMP 1-4)"
-        )
-
-
-def _float(tok: str, path, lineno: int) -> float:
-    try:
-        return float(tok)
-    except ValueError:
-        fixed = re.sub(r"(?<=[0-9.])([+-]\d+)$", r"E\1", tok)
-        try:
-            return float(fixed)
-        except ValueError:
-            raise CutFileError(f"{path}:{lineno}: {tok!r} is not a number") from None
-
-
-def _int(tok: str, name: str, path, lineno: int) -> int:
-    v = _float(tok, path, lineno)
-    if v != int(v):
-        raise CutFileError(f"{path}:{lineno}: {name}={tok!r} must be an integer")
-    return int(v)
-
-
-def _parse_rows(lines, start: int, v_num: int, ncomp: int, path) -> np.ndarray:
-    block = lines[start : start + v_num]
-    ncol = 2 * ncomp
-    try:  # fast path: a well-formed block with E exponents
-        data = np.array(" ".join(block).split(), dtype=float)
-        if data.size == v_num * ncol and all(len(r.split()) == ncol for r in block):
-            return data.reshape(v_num, ncol)
-    except ValueError:
-        pass
-    data = np.empty((v_num, ncol))
-    for k, text in enumerate(block):
-        ln = start + k + 1
-        row = text.split()
-        if len(row) != ncol:
-            raise CutFileError(
-                f"{path}:{ln}: expected {ncol} values (Re, Im of {ncomp} field"
-                f" components), got {len(row)}: {text.strip()!r}"
-            )
-        data[k] = [_float(t, path, ln) for t in row]
-    return data
-
-
-def read_cut_file(path: str | os.PathLike) -> list[GraspCut]:
-    """Read every cut of a GRASP .cut file; :class:`CutFileError` names file and line."""
-    path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CutFileError(f"cannot read GRASP cut file {path}: {exc}") from None
-    cuts: list[GraspCut] = []
-    i = 0
-    while i < len(lines):
-        if not lines[i].strip() and all(not s.strip() for s in lines[i:]):
-            break
-        text = lines[i].rstrip()
-        hl = i + 2
-        if i + 1 >= len(lines):
-            raise CutFileError(
-                f"{path}:{hl}: missing header 'V_INI V_INC V_NUM C ICOMP ICUT NCOMP' after "
-                f"the text line {text!r}"
-            )
-        toks = lines[i + 1].split()
-        if len(toks) != 7:
-            raise CutFileError(
-                f"{path}:{hl}: expected 7 header values 'V_INI V_INC V_NUM C ICOMP ICUT NCOMP',"
-                f" got {len(toks)}: {lines[i + 1].strip()!r}"
-            )
-        v_ini, v_inc = _float(toks[0], path, hl), _float(toks[1], path, hl)
-        v_num = _int(toks[2], "V_NUM", path, hl)
-        c = _float(toks[3], path, hl)
-        icomp = _int(toks[4], "ICOMP", path, hl)
-        icut = _int(toks[5], "ICUT", path, hl)
-        ncomp = _int(toks[6], "NCOMP", path, hl)
-        if v_num < 1:
-            raise CutFileError(f"{path}:{hl}: V_NUM={v_num} must be >= 1")
-        if not 1 <= icomp <= 9:
-            raise CutFileError(f"{path}:{hl}: ICOMP={icomp} must be 1..9")
-        if icut not in (_POLAR, _CONICAL):
-            raise CutFileError(f"{path}:{hl}: ICUT={icut} must be 1 (polar) or 2 (conical)")
-        if ncomp not in (2, 3):
-            raise CutFileError(f"{path}:{hl}: NCOMP={ncomp} must be 2 or 3")
-        start = i + 2
-        if start + v_num > len(lines):
-            raise CutFileError(
-                f"{path}:{len(lines) + 1}: end of file inside the cut starting at line {hl}:"
-                f" V_NUM={v_num} rows announced, {len(lines) - start} present"
-            )
-        data = _parse_rows(lines, start, v_num, ncomp, path)
-        if not np.all(np.isfinite(data)):
-            bad = start + 1 + int(np.flatnonzero(~np.isfinite(data).all(axis=1))[0])
-            raise CutFileError(f"{path}:{bad}: non-finite field value")
-        fields = data[:, 0::2] + 1j * data[:, 1::2]
-        cuts.append(GraspCut(text, v_ini, v_inc, v_num, c, icomp, icut, ncomp, fields, hl))
-        i = start + v_num
-    if not cuts:
-        raise CutFileError(f"{path}: no cuts found (empty file)")
-    return cuts
-
-
-def format_cuts(cuts) -> str:
-    """The text of a GRASP cut file holding ``cuts`` (the layout read by :func:`read_cut_file`)."""
-    out = []
-    for cut in cuts:
-        out.append(cut.text)
-        out.append(
-            f" {cut.v_ini_deg: .10E} {cut.v_inc_deg: .10E} {cut.v_num:5d} {cut.c_deg: .10E}"
-            f" {cut.icomp:4d} {cut.icut:4d} {cut.ncomp:4d}"
-        )
-        f = np.asarray(cut.fields, dtype=complex).reshape(cut.v_num, cut.ncomp)
-        for row in f:
-            out.append("".join(f" {v.real: .10E} {v.imag: .10E}" for v in row))
-    return "\n".join(out) + "\n"
-
-
-def write_cut_file(path, cuts, *, force: bool = True) -> Path:
-    """Write ``cuts`` as a GRASP cut file, atomically."""
-    return write_text_atomic(path, format_cuts(cuts), force=force)
 
 
 def polar_cuts_from_gain(gain, phi_deg, theta_inc_deg: float, text: str = "beaminfer") -> list:
@@ -267,11 +93,11 @@ class CutPattern:
         for cut in cuts:
             if cut.ncomp != 2:
                 raise CutFileError(
-                    f"{where}:{cut.line}: NCOMP={cut.ncomp} is a near-field cut; a far-field"
+                    f"{where}: line {cut.line}: NCOMP={cut.ncomp} is a near-field cut; a far-field"
                     " pattern (NCOMP=2) is needed"
                 )
             p = cut.power()
-            if cut.icut == _POLAR:
+            if cut.icut == POLAR_CUT:
                 th = cut.positions_deg
                 ph = np.full(cut.v_num, cut.c_deg)
             else:

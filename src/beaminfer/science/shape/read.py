@@ -1,4 +1,4 @@
-"""Direct recovery of the main-beam shape from the transit samples (paper Sect. 3.2).
+"""Reading the shape command's inputs: TODs turned into beam samples, fit files, true beams.
 
 Inverting Eq. 1-2: a sample ``T_i = r_k (<d>/d_i)^2 J(x_i, y_i) + n_i`` gives the beam
 at the planet's direction, ``b_i = T_i / (r_k (<d>/d_i)^2)`` with noise
@@ -23,18 +23,12 @@ from beaminfer.errors import BeamInferError, TODError
 
 __all__ = [
     "NormalisedSamples",
-    "BeamMap",
     "peak_estimate",
     "read_fit",
     "normalise_tod",
-    "bin_map",
-    "snr_level_db",
-    "gaussian_beam_model",
-    "ACCURACY_1DB_SNR",
+    "true_grid_beam",
 ]
 
-#: S/N at which the 1-sigma error of a pixel is 1 dB: 1 / (10**0.1 - 1).
-ACCURACY_1DB_SNR = 1.0 / (10.0**0.1 - 1.0)
 PEAK_FRACTION = 0.3  # about -5 dB: >= 3 samples per ring across the lobe at 11' steps
 
 
@@ -175,85 +169,36 @@ def normalise_tod(path, fit: dict | None = None) -> NormalisedSamples:
     )
 
 
-@dataclass(frozen=True)
-class BeamMap:
-    """A binned beam map on offsets ``u = k_x p``, ``v = k_y p`` from the centre.
+def true_grid_beam(attrs: dict):
+    """The true grid beam of a TOD: its embedded scenario with the recorded beam file.
 
-    Arrays are indexed ``[iv, iu]`` (FITS order: axis 1 = u along x_T).
-    ``value`` and ``noise`` are in units of the peak (NaN where no sample fell).
+    Parameters
+    ----------
+    attrs : dict
+        The TOD's attributes (``scenario_toml``, ``grid_source``, ``grid_sha256``).
+
+    Returns
+    -------
+    GridBeam
+        The beam the TOD was simulated with.
+
+    Raises
+    ------
+    BeamInferError
+        If the beam file is gone or changed since the simulation (sha256).
     """
+    import dataclasses
 
-    u_arcmin: np.ndarray
-    v_arcmin: np.ndarray
-    value: np.ndarray
-    noise: np.ndarray
-    hits: np.ndarray
-    x0: float
-    y0: float
-    pixel_arcmin: float
+    from beaminfer.config.scenario import loads
+    from beaminfer.formats.files import sha256_file
+    from beaminfer.instrument.realistic import load_grid_beam
 
-    @property
-    def value_db(self) -> np.ndarray:
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(self.value > 0, 10.0 * np.log10(self.value), np.nan)
-
-
-def bin_map(
-    samples: list[NormalisedSamples], pixel_arcmin: float, half_width_arcmin: float | None = None
-) -> BeamMap:
-    """Inverse-variance average of the samples' beam values per pixel.
-
-    The offsets are each TOD's own (`NormalisedSamples.u_rad`); the map's centre
-    ``(x0, y0)`` is the first TOD's. The grid covers all samples unless
-    ``half_width_arcmin`` is given; pixel centres are at integer multiples of the pixel.
-    """
-    if not samples:
-        raise BeamInferError("no TOD to map")
-    if not (pixel_arcmin > 0 and math.isfinite(pixel_arcmin)):
-        raise BeamInferError(f"pixel size must be > 0 arcmin, got {pixel_arcmin}")
-    u = np.concatenate([s.u_rad for s in samples]) * ARCMIN_PER_RAD
-    v = np.concatenate([s.v_rad for s in samples]) * ARCMIN_PER_RAD
-    b = np.concatenate([s.b for s in samples])
-    w = np.concatenate([s.sigma_b for s in samples]) ** -2.0
-    if half_width_arcmin is None:
-        half_width_arcmin = float(max(np.max(np.abs(u)), np.max(np.abs(v))))
-    n = int(math.ceil(half_width_arcmin / pixel_arcmin - 0.5 - 1e-9))
-    n = max(n, 0)
-    iu = np.rint(u / pixel_arcmin).astype(np.int64) + n
-    iv = np.rint(v / pixel_arcmin).astype(np.int64) + n
-    m = 2 * n + 1
-    keep = (iu >= 0) & (iu < m) & (iv >= 0) & (iv < m)
-    flat = iv[keep] * m + iu[keep]
-    sw = np.bincount(flat, w[keep], m * m).reshape(m, m)
-    swb = np.bincount(flat, w[keep] * b[keep], m * m).reshape(m, m)
-    hits = np.bincount(flat, None, m * m).reshape(m, m).astype(np.int64)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        value = np.where(hits > 0, swb / sw, np.nan)
-        noise = np.where(hits > 0, 1.0 / np.sqrt(sw), np.nan)
-    axis = pixel_arcmin * np.arange(-n, n + 1, dtype=np.float64)
-    return BeamMap(
-        axis, axis.copy(), value, noise, hits, samples[0].x0, samples[0].y0, pixel_arcmin
-    )
-
-
-def snr_level_db(bmap: BeamMap, snr: float = 1.0) -> float:
-    """Beam level (dB of the peak) at which a pixel's S/N is ``snr``: ``snr`` x median noise."""
-    noise = bmap.noise[np.isfinite(bmap.noise)]
-    if noise.size == 0:
-        raise BeamInferError("the map has no pixel with data")
-    return float(10.0 * math.log10(snr * float(np.median(noise))))
-
-
-def gaussian_beam_model(fit: dict, x_t, y_t) -> np.ndarray:
-    """Eq. 1 with a fit file's parameters at direction cosines (circular if no r/eps)."""
-    p = fit["params"]
-    sigma = float(p["sigma_arcmin"]["value"]) * RAD_PER_ARCMIN
-    r = float(p["r"]["value"]) if "r" in p else 1.0
-    eps = math.radians(float(p["eps_deg"]["value"])) if "eps_deg" in p else 0.0
-    sp, sm = sigma * math.sqrt(r), sigma / math.sqrt(r)
-    du = np.asarray(x_t) - float(p["x_star"]["value"])
-    dv = np.asarray(y_t) - float(p["y_star"]["value"])
-    c, s = math.cos(eps), math.sin(eps)
-    a = c * du + s * dv
-    bb = -s * du + c * dv
-    return np.exp(-0.5 * ((a / sp) ** 2 + (bb / sm) ** 2))
+    src = str(attrs.get("grid_source", ""))
+    if not src or not Path(src).is_file():
+        raise BeamInferError(f"--compare-fit: the TOD's beam file {src!r} is not available")
+    want = str(attrs.get("grid_sha256", ""))
+    if want and sha256_file(src) != want:
+        raise BeamInferError(f"--compare-fit: {src} changed since the simulation (sha256)")
+    sc = loads(str(attrs["scenario_toml"]), "<TOD scenario>")
+    sc = dataclasses.replace(sc, beam=dataclasses.replace(sc.beam, grid_file=src))
+    return load_grid_beam(sc)
