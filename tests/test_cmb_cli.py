@@ -1,4 +1,4 @@
-"""``beaminfer cmb-tod`` through its argparse sub-parser."""
+"""``beaminfer cmb-tod`` through its argparse sub-parser and its library entry point."""
 
 import argparse
 import json
@@ -9,6 +9,8 @@ import xarray as xr
 
 from beaminfer.cli import cmb as cli_cmb
 from beaminfer.errors import OutputExistsError, ScenarioError
+from beaminfer.science.cmb.config import CIRCULAR_FIT, GaussianFit, read_cmb_config
+from beaminfer.science.cmb.run import run_cmb_study
 
 FAST = """
 [planet]
@@ -81,7 +83,8 @@ def test_fit_file_overrides_the_gaussians(tmp_path, scenario):
     [
         ("[cmb.scan]\nalpha = 80.0\n", "unknown key cmb.scan.alpha"),
         ("[cmb]\nsed = 1\n", "unknown key cmb.sed"),
-        ('[cmb]\nlmax = "big"\n', "cmb.lmax must be of type int"),
+        ('[cmb]\nlmax = "big"\n', "cmb.lmax: expected an integer, got 'big'"),
+        ("[cmb.scan]\nn_circles = 2.5\n", "cmb.scan.n_circles: expected an integer"),
         ('[cmb.realistic]\nkind = "grid"\n', "choose 'physical_optics'"),
         ("[cmb.circular]\nr = 1.2\n", "cmb.circular takes"),
         ("[cmb\n", "not valid TOML"),
@@ -95,9 +98,48 @@ def test_bad_scenarios(tmp_path, extra, match):
 
 
 def test_bad_beams_and_fits(tmp_path, scenario):
-    with pytest.raises(ScenarioError, match="--beams"):
+    with pytest.raises(ScenarioError, match="beams gaussian: give distinct names among"):
         _run(["cmb-tod", str(scenario), "--beams", "gaussian", "--out", str(tmp_path)])
     fits = tmp_path / "f.json"
     fits.write_text('{"ellipse": {}}')
     with pytest.raises(ScenarioError, match="unknown entry 'ellipse'"):
         _run(["cmb-tod", str(scenario), "--fits", str(fits), "--out", str(tmp_path)])
+
+
+def test_library_entry_point_without_argparse(tmp_path, scenario):
+    out = tmp_path / "lib"
+    products = run_cmb_study(scenario, out, beams=("elliptical", "circular"), circles=1)
+    assert [p.name for p in products.paths] == [
+        "cmb_tod.nc",
+        "cmb_rms.json",
+        "fig8_elliptical_minus_circular.png",
+    ]
+    assert all(p.is_file() for p in products.paths)
+    table = json.loads((out / "cmb_rms.json").read_text())
+    assert table["rms_uk"] == products.rms_uk
+    assert table["realistic_is_standin"] is False and table["n_circles"] == 1
+    assert table["scan"]["sample_step_arcmin"] == 30.0 and table["scan"]["n_circles"] == 1
+    with pytest.raises(OutputExistsError):
+        run_cmb_study(scenario, out, beams=("elliptical", "circular"), circles=1)
+    again = run_cmb_study(scenario, out, beams=("elliptical", "circular"), circles=1, force=True)
+    assert again.rms_uk == products.rms_uk
+
+
+def test_config_defaults_and_paths(tmp_path, scenario):
+    cfg, text = read_cmb_config(scenario)
+    assert text == FAST and (cfg.seed, cfg.lmax, cfg.mmax, cfg.nthreads) == (7, 300, 4, 2)
+    assert cfg.circular == CIRCULAR_FIT and cfg.elliptical == GaussianFit()
+    assert cfg.scan.sample_step_arcmin == 30.0 and cfg.scan.n_circles == 3
+    assert cfg.cl_file == "" and cfg.realistic_is_standin
+    p = tmp_path / "po.toml"
+    p.write_text(
+        '[cmb]\ncl_file = "cl.txt"\n[cmb.realistic]\nkind = "physical_optics"\n'
+        'grid_file = "beams/b.toml"\n'
+    )
+    cfg, _ = read_cmb_config(p)
+    assert cfg.cl_file == str((tmp_path / "cl.txt").resolve())
+    assert cfg.realistic.grid_file == str((tmp_path / "beams/b.toml").resolve())
+    assert not cfg.realistic_is_standin
+    p.write_text('[cmb.realistic]\nkind = "physical_optics"\n')
+    with pytest.raises(ScenarioError, match="grid_file is required"):
+        read_cmb_config(p)

@@ -5,12 +5,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from conftest import MODELS
+from helpers import MODELS
 
 
 def test_physical_optics_realistic_beam_is_wired(tmp_path):
-    from beaminfer.cli.cmb import build_beams, read_cmb_config
     from beaminfer.instrument.physical_optics import load_physical_optics, physical_optics_beam
+    from beaminfer.science.cmb.beams import build_beams
+    from beaminfer.science.cmb.config import read_cmb_config
 
     cfg, _ = read_cmb_config(MODELS / "cmb_realistic_alpha80.toml")
     beams = build_beams(cfg, ["realistic", "elliptical"])
@@ -27,29 +28,10 @@ def test_physical_optics_realistic_beam_is_wired(tmp_path):
 def test_study_with_physical_optics_beam_orders_as_the_paper(tmp_path):
     """Sect. 3.3 with the default realistic beam and its Sect. 3.2 fits (one circle, lmax 700)."""
     import json
-    import subprocess
-    import sys
 
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "beaminfer.cli",
-            "cmb-tod",
-            str(MODELS / "cmb_realistic_alpha80.toml"),
-            "--out",
-            str(tmp_path),
-            "--lmax",
-            "700",
-            "--mmax",
-            "6",
-            "--circles",
-            "1",
-        ],
-        capture_output=True,
-        text=True,
-    )
-    assert r.returncode == 0, r.stderr
+    from beaminfer.science.cmb.run import run_cmb_study
+
+    run_cmb_study(MODELS / "cmb_realistic_alpha80.toml", tmp_path, lmax=700, mmax=6, circles=1)
     doc = json.loads((tmp_path / "cmb_rms.json").read_text())
     assert doc["realistic_is_standin"] is False
     rms = doc["rms_uk"]

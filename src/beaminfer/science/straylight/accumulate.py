@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR
 from beaminfer.errors import ScenarioError
 
 TOTAL = "total"
@@ -167,8 +168,8 @@ def simulate_straylight(
     bodies=None,
     *,
     nside: int = 128,
-    x_star: float = -5.76035e-2,
-    y_star: float = 7.91971e-2,
+    x_star: float = DESIGN_X_STAR,
+    y_star: float = DESIGN_Y_STAR,
     block_rings: int = 24,
     n_workers: int = 2,
     norm_sr: float | None = None,

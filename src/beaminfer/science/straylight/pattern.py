@@ -18,9 +18,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from beaminfer.constants import FWHM_PER_SIGMA
 from beaminfer.errors import BeamInferError
 
-FWHM_PER_SIGMA = 2.0 * np.sqrt(2.0 * np.log(2.0))
 DB_TO_NEPER = np.log(10.0) / 10.0
 
 
