@@ -24,10 +24,11 @@ TIMES = (
 
 
 def _erfa_positions_km(times):
-    """Barycentric Sun, Earth, Moon (km, mean ecliptic J2000) straight from ERFA.
+    """Barycentric Sun, Earth, Moon, Earth-Moon barycentre (km, mean ecliptic J2000) from ERFA.
 
-    epv00 (Earth heliocentric and barycentric), moon98 (geocentric Moon), ecm06 at
-    J2000 TT (ICRS -> mean ecliptic and equinox of J2000, with frame bias).
+    epv00 (Earth heliocentric and barycentric), moon98 (geocentric Moon), plan94 body 3
+    (heliocentric Earth-Moon barycentre, astropy's built-in one), ecm06 at J2000 TT
+    (ICRS -> mean ecliptic and equinox of J2000, with frame bias).
     """
     jd1, jd2 = times.tdb.jd1, times.tdb.jd2
     helio, bary = erfa.epv00(jd1, jd2)
@@ -36,7 +37,9 @@ def _erfa_positions_km(times):
     earth = bary["p"] * AU_KM
     sun = (bary["p"] - helio["p"]) * AU_KM
     moon = earth + moon_geo["p"] * AU_KM
-    return {k: v @ rot.T for k, v in {"sun": sun, "earth": earth, "moon": moon}.items()}
+    emb = sun + erfa.plan94(jd1, jd2, 3)["p"] * AU_KM
+    pos = {"sun": sun, "earth": earth, "moon": moon, "emb": emb}
+    return {k: v @ rot.T for k, v in pos.items()}
 
 
 def _angle(a, b):
@@ -49,8 +52,8 @@ def test_ecliptic_rotation_is_erfa_ecm06_at_j2000():
 
 def test_directions_and_distances_match_erfa():
     ref = _erfa_positions_km(TIMES)
-    s2e = ref["earth"] - ref["sun"]
-    sc_ref = ref["earth"] + 1.5e6 * s2e / np.linalg.norm(s2e, axis=1, keepdims=True)
+    s2b = ref["emb"] - ref["sun"]  # L2 lies beyond the Earth-Moon barycentre
+    sc_ref = ref["emb"] + 1.5e6 * s2b / np.linalg.norm(s2b, axis=1, keepdims=True)
     sc = l2_position_km(TIMES)
     assert np.max(np.linalg.norm(sc - sc_ref, axis=1)) < 1e-3  # km
     views = view_bodies(sc, TIMES)
@@ -81,11 +84,30 @@ def test_directions_match_an_astropy_skycoord_path():
         assert np.max(_angle(views[name].direction, vec)) < 1e-6
 
 
+def test_l2_is_the_simulators_orbit():
+    """The straylight spacecraft is geometry's L2 model on the same ephemeris as the simulator."""
+    from beaminfer.geometry.ephemeris import L2_ORIGIN_BODY, Orbit, tabulate_body
+
+    jd = TIMES.tdb.jd
+    orbit = Orbit(
+        tabulate_body("sun", jd[0], jd[-1]),
+        tabulate_body(L2_ORIGIN_BODY, jd[0], jd[-1]),
+        l2_distance_km=1.2e6,
+    )
+    # the simulator's tables are splines of the same ephemeris: < 10 km apart
+    assert np.max(np.linalg.norm(l2_position_km(TIMES, 1.2e6) - orbit.position_km(jd), axis=1)) < 10
+
+
 def test_geometry_of_l2():
-    views = view_bodies(l2_position_km(TIMES), TIMES)
+    sc = l2_position_km(TIMES)
+    views = view_bodies(sc, TIMES)
     sun, earth, moon = views["sun"], views["earth"], views["moon"]
-    np.testing.assert_allclose(earth.distance_km, 1.5e6, rtol=1e-12)
-    assert np.max(_angle(sun.direction, earth.direction)) < 1e-9  # on the Sun-Earth line
+    emb = _erfa_positions_km(TIMES)["emb"] - sc
+    np.testing.assert_allclose(np.linalg.norm(emb, axis=1), 1.5e6, rtol=1e-12)
+    assert np.max(_angle(sun.direction, emb)) < 1e-9  # on the Sun-barycentre line
+    # the Earth: 4700 km from the barycentre (plus plan94's < 3000 km against epv00)
+    assert np.all(np.abs(earth.distance_km - 1.5e6) < 8e3)
+    assert np.all(_angle(sun.direction, earth.direction) < 8e3 / 1.5e6)
     assert np.all(np.abs(sun.distance_km / (AU_KM + 1.5e6) - 1) < 0.02)
     assert np.all(_angle(moon.direction, earth.direction) < np.arcsin(4.07e5 / 1.09e6))
     assert np.all(np.abs(moon.distance_km - 1.5e6) < 4.1e5)

@@ -30,7 +30,7 @@ from beaminfer.simulate.transits import (
         {},
         {"systematics": {"pointing_error": "uniform", "pointing_error_arcmin": 1.0}},
         {"systematics": {"smearing": True, "pointing_error": "uniform"}},
-        {"scanning": {"sampling": "circle", "patch_half_width_deg": 0.5}},
+        {"scanning": {"sampling": "circle", "patch_half_width_deg": 1.0}},
     ],
     ids=["ring", "pointing-error", "smearing", "circle"],
 )

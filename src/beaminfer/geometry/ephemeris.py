@@ -8,6 +8,10 @@ Body positions come from astropy's ``get_body_barycentric_posvel`` (the
 built-in ERFA ephemeris, offline, by default; a JPL SPK kernel when one is
 named), tabulated daily with velocities and interpolated with cubic Hermite
 splines, so a transit costs one spline evaluation per sample.
+
+The spacecraft's orbit (:func:`l2_orbit_position_km`, used by :class:`Orbit` and by the
+straylight bodies) is the one L2 model of the package: ``L2_DISTANCE_KM`` beyond the
+Earth-Moon barycentre (``L2_ORIGIN_BODY``) on the Sun -> barycentre line.
 """
 
 from __future__ import annotations
@@ -29,6 +33,10 @@ from beaminfer.errors import ScenarioError
 #: 10 km for the barycentre and 50 km for Jupiter (< 1e-7 rad seen from L2), far below the
 #: 1e-6 rad that matters; at 6 h it is 2 and 11 km, at four times the tabulation cost.
 TABLE_STEP_H = 24.0
+
+#: The body that the L2 point lies beyond, on the line from the Sun through it: the
+#: Earth-Moon barycentre (astropy's name), about 4700 km from the Earth's centre.
+L2_ORIGIN_BODY = "earth-moon-barycenter"
 
 
 @lru_cache(maxsize=1)
@@ -61,7 +69,19 @@ def _ephemeris_context(ephemeris: str):
 
 @dataclass(frozen=True)
 class BodyTable:
-    """Tabulated barycentric ecliptic positions/velocities of one body, with a spline."""
+    """Tabulated barycentric ecliptic positions/velocities of one body, with a spline.
+
+    Attributes
+    ----------
+    name : str
+        The body's astropy name.
+    jd_tdb : numpy.ndarray, shape (n,)
+        TDB Julian dates of the table.
+    pos_km : numpy.ndarray, shape (n, 3)
+        Positions, km.
+    vel_km_s : numpy.ndarray, shape (n, 3)
+        Velocities, km/s.
+    """
 
     name: str
     jd_tdb: np.ndarray
@@ -70,6 +90,7 @@ class BodyTable:
 
     @cached_property
     def spline(self) -> CubicHermiteSpline:
+        """Cubic Hermite spline of the positions in the Julian date (km)."""
         return CubicHermiteSpline(self.jd_tdb, self.pos_km, self.vel_km_s * SECONDS_PER_DAY, axis=0)
 
     @cached_property
@@ -108,14 +129,72 @@ def tabulate_body(
     return BodyTable(name, jd, p.T.copy(), v.T.copy())
 
 
+def l2_orbit_position_km(
+    sun_km,
+    emb_km,
+    distance_km: float = L2_DISTANCE_KM,
+    amplitude_y_km: float = 0.0,
+    amplitude_z_km: float = 0.0,
+    phase_rad=0.0,
+) -> np.ndarray:
+    """Spacecraft position near Sun-Earth L2 from the Sun and Earth-Moon barycentre.
+
+    With u_x the unit vector from the Sun to the Earth-Moon barycentre (EMB),
+    u_z the ecliptic north pole and u_y = u_z x u_x,
+
+        r = r_EMB + d u_x + A_y sin(ph) u_y + A_z cos(ph) u_z,
+
+    the L2 point ``distance_km`` (d) beyond the barycentre plus a simple Lissajous
+    motion of amplitudes A_y (in the ecliptic) and A_z (out of it), at phase ph.
+
+    Parameters
+    ----------
+    sun_km, emb_km : array_like, shape (..., 3)
+        Barycentric ecliptic positions of the Sun and of the Earth-Moon barycentre, km.
+    distance_km : float
+        L2 distance d beyond the barycentre.
+    amplitude_y_km, amplitude_z_km : float
+        Lissajous amplitudes A_y, A_z; both 0 (the default) place the spacecraft at L2.
+    phase_rad : array_like, shape (...)
+        Lissajous phase ph, ignored when both amplitudes are 0.
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., 3)
+        The spacecraft's barycentric ecliptic position, km.
+    """
+    rel = emb_km - sun_km
+    u_x = rel / np.linalg.norm(rel, axis=-1, keepdims=True)
+    pos = emb_km + distance_km * u_x
+    if amplitude_y_km or amplitude_z_km:
+        z = np.array([0.0, 0.0, 1.0])
+        u_y = np.cross(z, u_x)
+        ph = np.asarray(phase_rad, dtype=float)
+        pos = (
+            pos
+            + amplitude_y_km * np.sin(ph)[..., None] * u_y
+            + amplitude_z_km * np.cos(ph)[..., None] * z
+        )
+    return pos
+
+
 @dataclass(frozen=True)
 class Orbit:
     """Spacecraft near Sun-Earth L2, optionally on a simple Lissajous orbit.
 
-    The L2 point sits ``l2_distance_km`` beyond the Earth-Moon barycentre on the
-    Sun -> EMB line. The Lissajous motion adds ``amplitude_y_km`` sin(2 pi t/P) in
-    the ecliptic, perpendicular to the Sun line, and ``amplitude_z_km``
-    cos(2 pi t/P) out of the ecliptic (t from ``jd_ref``).
+    The position is :func:`l2_orbit_position_km` of the tabulated Sun and Earth-Moon
+    barycentre, with the Lissajous phase ph = 2 pi (t - ``jd_ref``) / ``period_days``.
+
+    Attributes
+    ----------
+    sun, emb : BodyTable
+        The Sun and the Earth-Moon barycentre (``L2_ORIGIN_BODY``).
+    l2_distance_km : float
+        L2 distance beyond the barycentre.
+    amplitude_y_km, amplitude_z_km : float
+        Lissajous amplitudes in and out of the ecliptic.
+    period_days, jd_ref : float
+        Lissajous period and the TDB Julian date of phase 0.
     """
 
     sun: BodyTable
@@ -127,22 +206,19 @@ class Orbit:
     jd_ref: float = 0.0
 
     def position_km(self, jd_tdb) -> np.ndarray:
+        """Barycentric ecliptic position (km) of the spacecraft at TDB Julian dates."""
         jd = np.asarray(jd_tdb, dtype=float)
-        sun = self.sun.position_km(jd)
-        emb = self.emb.position_km(jd)
-        rel = emb - sun
-        u_x = rel / np.linalg.norm(rel, axis=-1, keepdims=True)
-        pos = emb + self.l2_distance_km * u_x
+        phase = 0.0
         if self.amplitude_y_km or self.amplitude_z_km:
-            z = np.array([0.0, 0.0, 1.0])
-            u_y = np.cross(z, u_x)
-            ph = 2.0 * np.pi * (jd - self.jd_ref) / self.period_days
-            pos = (
-                pos
-                + self.amplitude_y_km * np.sin(ph)[..., None] * u_y
-                + self.amplitude_z_km * np.cos(ph)[..., None] * z
-            )
-        return pos
+            phase = 2.0 * np.pi * (jd - self.jd_ref) / self.period_days
+        return l2_orbit_position_km(
+            self.sun.position_km(jd),
+            self.emb.position_km(jd),
+            self.l2_distance_km,
+            self.amplitude_y_km,
+            self.amplitude_z_km,
+            phase,
+        )
 
     def velocity_km_s(self, jd_tdb, step_s: float = 60.0) -> np.ndarray:
         """Velocity by central differences of :meth:`position_km`."""

@@ -7,13 +7,35 @@ from dataclasses import dataclass
 import numpy as np
 
 from beaminfer.config.scenario import ScanLaw, Scenario
-from beaminfer.geometry.ephemeris import BodyTable, Orbit, apparent_direction, tabulate_body
+from beaminfer.geometry.ephemeris import (
+    L2_ORIGIN_BODY,
+    BodyTable,
+    Orbit,
+    apparent_direction,
+    tabulate_body,
+)
 from beaminfer.geometry.scanning import Rings, n_rings, spin_axes
 
 
 @dataclass(frozen=True)
 class MissionGeometry:
-    """Everything geometric that a scenario fixes, built once and shared by all transits."""
+    """Everything geometric that a scenario fixes, built once and shared by all transits.
+
+    Attributes
+    ----------
+    jd_start : float
+        TDB Julian date of the mission start (ring 0).
+    law : ScanLaw
+        The scanning law.
+    orbit : Orbit
+        The spacecraft's orbit.
+    bodies : dict of str to BodyTable
+        The planets' tables.
+    rings : Rings
+        Spin axes and ring bases of every ring of the mission.
+    light_time, aberration : bool
+        The scenario's switches for the planets' apparent directions.
+    """
 
     jd_start: float
     law: ScanLaw
@@ -24,8 +46,11 @@ class MissionGeometry:
     aberration: bool
 
     def planet_direction(self, planet: str, jd_tdb):
-        """Unit direction and distance (km) of ``planet`` from the spacecraft, with the
-        scenario's light-time and aberration switches."""
+        """Unit direction and distance (km) of ``planet`` from the spacecraft.
+
+        :func:`~beaminfer.geometry.ephemeris.apparent_direction` with the scenario's
+        light-time and aberration switches.
+        """
         return apparent_direction(
             self.bodies[planet],
             self.orbit,
@@ -36,18 +61,31 @@ class MissionGeometry:
 
     @property
     def alpha_rad(self) -> float:
+        """Angle between spin axis and boresight (rad)."""
         return float(np.deg2rad(self.law.alpha_deg))
 
 
 def build_geometry(sc: Scenario, planets=None) -> MissionGeometry:
-    """Tabulate the Sun, the Earth-Moon barycentre and the planets over the mission."""
+    """Tabulate the Sun, the Earth-Moon barycentre and the planets over the mission.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario (its mission and scanning tables).
+    planets : iterable of str, optional
+        Planets to tabulate; default the scenario's targets.
+
+    Returns
+    -------
+    MissionGeometry
+    """
     from astropy.time import Time
 
     m = sc.mission
     jd0 = Time(m.start, scale="tdb").jd
     jd1 = jd0 + m.duration_days
     sun = tabulate_body("sun", jd0, jd1, m.ephemeris)
-    emb = tabulate_body("earth-moon-barycenter", jd0, jd1, m.ephemeris)
+    emb = tabulate_body(L2_ORIGIN_BODY, jd0, jd1, m.ephemeris)
     orbit = Orbit(
         sun,
         emb,

@@ -1,16 +1,17 @@
-"""Self-contained scan circles for the CMB-convolution study (a prototype of the scanning law).
+"""Scan circles for the CMB-convolution study: the scanning law in its simple-circle mode.
 
-This module exists so the convolution study runs before the package's full
-scanning geometry (``beaminfer.geometry``) is wired in; it follows the same
-telescope-frame convention. Sky frame: ecliptic Cartesian axes. The spin axis
-of circle k lies in the ecliptic at longitude ``lon0_deg + k * spin_step_arcmin``;
-the boresight p sits at ``alpha_deg`` from the spin axis s and turns about it
-right-handedly with the spin phase omega,
+Sky frame: ecliptic Cartesian axes. The spin axis of circle k lies in the ecliptic at
+longitude ``lon0_deg + k * spin_step_arcmin`` (the ``"fixed_step"`` law,
+:func:`beaminfer.geometry.scanning.fixed_step_axes`); the boresight p sits at
+``alpha_deg`` from the spin axis s and turns about it right-handedly with the spin
+phase omega (:mod:`beaminfer.geometry.circles`),
 
     p(omega) = cos(alpha) s + sin(alpha) (cos(omega) n + sin(omega) s x n),
 
-n the ecliptic north pole (omega = 0: boresight on the northern side). The
-telescope frame is z_T = p, x_T = unit(s - (s.p) p), y_T = z_T x x_T.
+n the ecliptic north pole (omega = 0: boresight on the northern side): for an axis in
+the ecliptic, (n, s x n) is the ring basis (e1, e2) of
+:func:`beaminfer.geometry.scanning.ring_basis`. The telescope frame is z_T = p,
+x_T = unit(s - (s.p) p), y_T = z_T x x_T (:func:`beaminfer.geometry.frames.telescope_frame`).
 """
 
 from __future__ import annotations
@@ -19,8 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from beaminfer.constants import RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
+from beaminfer.geometry import circles
+from beaminfer.geometry.scanning import fixed_step_axes
 
 
 @dataclass(frozen=True)
@@ -45,6 +47,7 @@ class ScanSamples:
 
     @property
     def n_samples(self) -> int:
+        """Number of samples N."""
         return int(self.circle.size)
 
 
@@ -72,6 +75,11 @@ def scan_circles(
         oversampling) gives 4254 samples per circle at alpha = 80 deg.
     lon0_deg : float
         Ecliptic longitude of the first spin axis.
+
+    Returns
+    -------
+    ScanSamples
+        The circles one after the other, each from spin phase 0.
     """
     alpha = np.deg2rad(float(alpha_deg))
     if not 0.0 < alpha < np.pi:
@@ -79,36 +87,20 @@ def scan_circles(
     n_circles = int(n_circles)
     if n_circles < 1:
         raise BeamInferError(f"n_circles must be >= 1, got {n_circles}")
-    step = float(sample_step_arcmin) * RAD_PER_ARCMIN
-    if not step > 0.0:
+    if not float(sample_step_arcmin) > 0.0:
         raise BeamInferError(f"sample_step_arcmin must be positive, got {sample_step_arcmin}")
-    n_per = int(round(2.0 * np.pi * np.sin(alpha) / step))
+    n_per = circles.samples_per_circle(alpha, float(sample_step_arcmin))
     if n_per < 3:
         raise BeamInferError("sample_step_arcmin too large: fewer than 3 samples per circle")
-    omega = 2.0 * np.pi * np.arange(n_per) / n_per
-    north = np.array([0.0, 0.0, 1.0])
-    xs, ys, zs, circ, phase = [], [], [], [], []
-    for k in range(n_circles):
-        lon = np.deg2rad(float(lon0_deg)) + k * float(spin_step_arcmin) * RAD_PER_ARCMIN
-        s = np.array([np.cos(lon), np.sin(lon), 0.0])
-        e2 = np.cross(s, north)
-        p = (
-            np.cos(alpha) * s[None, :]
-            + np.sin(alpha) * np.cos(omega)[:, None] * north[None, :]
-            + np.sin(alpha) * np.sin(omega)[:, None] * e2[None, :]
-        )
-        x = s[None, :] - (p @ s)[:, None] * p
-        x /= np.linalg.norm(x, axis=1)[:, None]
-        y = np.cross(p, x)
-        xs.append(x)
-        ys.append(y)
-        zs.append(p)
-        circ.append(np.full(n_per, k))
-        phase.append(np.rad2deg(omega))
+    omega = circles.spin_phases(n_per)
+    spin = fixed_step_axes(
+        np.deg2rad(float(lon0_deg)), np.arange(n_circles), float(spin_step_arcmin)
+    )
+    x_t, y_t, z_t = circles.circle_frames(spin, alpha, omega)
     return ScanSamples(
-        x_t=np.concatenate(xs),
-        y_t=np.concatenate(ys),
-        z_t=np.concatenate(zs),
-        circle=np.concatenate(circ),
-        spin_phase_deg=np.concatenate(phase),
+        x_t=x_t.reshape(-1, 3),
+        y_t=y_t.reshape(-1, 3),
+        z_t=z_t.reshape(-1, 3),
+        circle=np.repeat(np.arange(n_circles), n_per),
+        spin_phase_deg=np.tile(np.rad2deg(omega), n_circles),
     )

@@ -7,7 +7,9 @@ epv00 for the Earth and Sun, moon98 for the Moon), which needs no download.
 Directions are geometric (no light time) unless ``light_time=True``; light time
 moves the Sun by < 0.1 arcsec and the Moon by about 1 arcsec. Aberration from the
 spacecraft velocity (about 20 arcsec) is not applied: the far sidelobes vary on
-degree scales.
+degree scales. The spacecraft sits at L2 on the simulator's orbit model
+(:func:`beaminfer.geometry.ephemeris.l2_orbit_position_km`: beyond the Earth-Moon
+barycentre), evaluated on the ephemeris directly.
 """
 
 from __future__ import annotations
@@ -18,7 +20,11 @@ import numpy as np
 
 from beaminfer.constants import L2_DISTANCE_KM, SPEED_OF_LIGHT_KM_S
 from beaminfer.errors import ScenarioError
-from beaminfer.geometry.ephemeris import icrs_to_ecliptic_matrix
+from beaminfer.geometry.ephemeris import (
+    L2_ORIGIN_BODY,
+    icrs_to_ecliptic_matrix,
+    l2_orbit_position_km,
+)
 
 
 @dataclass(frozen=True)
@@ -55,25 +61,59 @@ def default_bodies(**temperatures_k: float) -> tuple[Body, ...]:
     )
 
 
-def barycentric_position_km(body: str, times) -> np.ndarray:
-    """Barycentric position (N, 3) of ``body`` ('sun', 'earth', 'moon') in km, ecliptic J2000."""
+def _barycentric_km(key: str, times) -> np.ndarray:
     import astropy.units as u
     from astropy.coordinates import get_body_barycentric
 
-    key = str(body).lower()
-    if key not in BODY_RADII_KM:
-        raise ScenarioError(f"unknown body {body!r}: choose from sun, earth, moon")
     pos = get_body_barycentric(key, times, ephemeris="builtin")
     xyz = np.atleast_2d(pos.xyz.to_value(u.km).T)
     return xyz @ icrs_to_ecliptic_matrix().T
 
 
+def barycentric_position_km(body: str, times) -> np.ndarray:
+    """Barycentric position of a straylight body.
+
+    Parameters
+    ----------
+    body : str
+        'sun', 'earth' or 'moon' (any case).
+    times : astropy.time.Time
+        N times.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 3)
+        Positions in km, barycentric mean ecliptic of J2000.
+    """
+    key = str(body).lower()
+    if key not in BODY_RADII_KM:
+        raise ScenarioError(f"unknown body {body!r}: choose from sun, earth, moon")
+    return _barycentric_km(key, times)
+
+
 def l2_position_km(times, distance_km: float = L2_DISTANCE_KM) -> np.ndarray:
-    """A spacecraft at L2: the Earth plus ``distance_km`` along the Sun -> Earth unit vector."""
-    earth = barycentric_position_km("earth", times)
-    sun = barycentric_position_km("sun", times)
-    d = earth - sun
-    return earth + distance_km * d / np.linalg.norm(d, axis=1, keepdims=True)
+    """A spacecraft at L2, on the simulator's orbit model.
+
+    r = r_EMB + d unit(r_EMB - r_Sun): ``distance_km`` (d) beyond the Earth-Moon
+    barycentre on the Sun -> barycentre line
+    (:func:`beaminfer.geometry.ephemeris.l2_orbit_position_km`), with the Sun and the
+    barycentre from astropy's built-in ephemeris at ``times``.
+
+    Parameters
+    ----------
+    times : astropy.time.Time
+        N times.
+    distance_km : float
+        L2 distance beyond the barycentre.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 3)
+        Barycentric ecliptic positions, km.
+    """
+    sun = _barycentric_km("sun", times)
+    emb = _barycentric_km(L2_ORIGIN_BODY, times)
+    return l2_orbit_position_km(sun, emb, distance_km)
 
 
 def disc_solid_angle_sr(radius_km, distance_km) -> np.ndarray:

@@ -1,19 +1,22 @@
-"""A self-contained scanning law for the straylight prototype (one circle per ring).
+"""The straylight scan: the package's scanning law in its simple-circle mode.
 
-Spin axis s: the anti-solar direction seen from the spacecraft, projected on
-the ecliptic, repointed every ``ring_hours``; optionally precessing about it
-with half-opening ``precession_deg`` and period ``precession_period_days``:
-s = cos(beta) a + sin(beta) (cos(psi) e_1 + sin(psi) e_2), with a the anti-solar
-unit vector, e_1 = z_ecl x a (in the ecliptic), e_2 = z_ecl, psi = 2 pi t / P + psi_0.
-Boresight p at ``alpha_deg`` from s: p = cos(alpha) s + sin(alpha) (cos(w) u +
-sin(w) v), u the unit vector towards the ecliptic north pole orthogonal to s,
-v = s x u, w the spin phase. One circle per ring is sampled every
-``sample_arcmin`` of arc on the sky (the paper's 5'): the far-sidelobe signal
-changes on time scales of hours, so the 60 circles of an hourly ring at 1 rpm
-see the same straylight.
+Spin axis s (:mod:`beaminfer.geometry.scanning`, the ``"antisolar"`` law): the
+anti-solar direction seen from the spacecraft, projected on the ecliptic, repointed
+every ``ring_hours``; optionally precessing about it with half-opening
+``precession_deg`` (beta) and period ``precession_period_days`` (P):
 
-The ring basis and the telescope frames are the simulator's (beaminfer.geometry); the
-spin-axis law keeps one circle per ring, which is all the far sidelobes need.
+    s = cos(beta) a + sin(beta) (cos(psi) z_ecl x a + sin(psi) z_ecl),
+    psi = 2 pi t / P + psi_0,
+
+a the anti-solar unit vector, psi_0 = ``precession_phase_deg``. This phase is measured
+from the ecliptic (z_ecl x a), the law's from the north pole: the law runs with its
+phase psi_0 - 90 deg (:attr:`SimpleScan.law`). Boresight p at ``alpha_deg`` from s:
+p = cos(alpha) s + sin(alpha) (cos(w) u + sin(w) v), u the unit vector towards the
+ecliptic north pole orthogonal to s, v = s x u, w the spin phase (the ring basis of
+:func:`beaminfer.geometry.scanning.ring_basis`). One circle per ring is sampled every
+``sample_arcmin`` of arc on the sky (the paper's 5',
+:mod:`beaminfer.geometry.circles`): the far-sidelobe signal changes on time scales of
+hours, so the 60 circles of an hourly ring at 1 rpm see the same straylight.
 """
 
 from __future__ import annotations
@@ -22,19 +25,43 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from beaminfer.config.scenario import ScanLaw
 from beaminfer.constants import L2_DISTANCE_KM
 from beaminfer.errors import ScenarioError
-from beaminfer.geometry.frames import telescope_frame
-from beaminfer.geometry.scanning import ring_basis
+from beaminfer.geometry import circles
+from beaminfer.geometry.scanning import antisolar_axes, precess
 
 #: Default start of the observations (TDB): the start of Planck's first survey,
 #: 2009 August 13; the paper names no date.
 DEFAULT_START = "2009-08-13T00:00:00"
 
+#: The law's precession phase minus this scan's (the law measures psi from the north
+#: pole, this scan from the ecliptic, a quarter turn before).
+PRECESSION_PHASE_OFFSET_DEG = -90.0
+
 
 @dataclass(frozen=True)
 class SimpleScan:
-    """Scanning parameters; see the module notes for the law."""
+    """Scanning parameters of the straylight study; see the module notes for the law.
+
+    Attributes
+    ----------
+    start : str
+        Start of the first ring (TDB, ISO date).
+    duration_days : float
+        Length of the observations.
+    ring_hours : float
+        Pointing period between repointings of the spin axis.
+    alpha_deg : float
+        Angle between spin axis and boresight.
+    sample_arcmin : float
+        Boresight arc between samples.
+    precession_deg, precession_period_days, precession_phase_deg : float
+        Precession half-opening beta (0: none), period P and phase psi_0.
+    l2_distance_km : float
+        L2 distance beyond the Earth-Moon barycentre
+        (:func:`beaminfer.geometry.ephemeris.l2_orbit_position_km`).
+    """
 
     start: str = DEFAULT_START
     duration_days: float = 365.25
@@ -60,18 +87,35 @@ class SimpleScan:
             raise ScenarioError("straylight.duration_days is shorter than one ring")
 
     @property
+    def law(self) -> ScanLaw:
+        """The package's scanning law with this scan's parameters (``"antisolar"``)."""
+        return ScanLaw(
+            alpha_deg=self.alpha_deg,
+            pointing_period_h=self.ring_hours,
+            spin_axis_law="antisolar",
+            precession_amplitude_deg=self.precession_deg,
+            precession_period_days=self.precession_period_days,
+            precession_phase_deg=self.precession_phase_deg + PRECESSION_PHASE_OFFSET_DEG,
+        )
+
+    @property
     def n_rings(self) -> int:
-        """Number of rings (spin-axis positions)."""
+        """Number of rings (spin-axis positions): round(24 T / ring_hours)."""
         return int(round(self.duration_days * 24.0 / self.ring_hours))
 
     @property
     def n_per_ring(self) -> int:
-        """Samples along the circle, one per ``sample_arcmin`` of arc."""
-        arc_arcmin = 360.0 * 60.0 * np.sin(np.deg2rad(self.alpha_deg))
-        return max(8, int(round(arc_arcmin / self.sample_arcmin)))
+        """Samples along the circle, one per ``sample_arcmin`` of arc (at least 8)."""
+        return max(8, circles.samples_per_circle(np.deg2rad(self.alpha_deg), self.sample_arcmin))
 
     def ring_times(self):
-        """Start time of each ring, astropy Time (TDB)."""
+        """Start time of each ring.
+
+        Returns
+        -------
+        astropy.time.Time
+            ``n_rings`` times (TDB), ``ring_hours`` apart from ``start``.
+        """
         import astropy.units as u
         from astropy.time import Time
 
@@ -82,46 +126,39 @@ class SimpleScan:
         return t0 + (np.arange(self.n_rings) * self.ring_hours) * u.hour
 
     def spin_axes(self, sun_direction) -> np.ndarray:
-        """Spin axes (n_rings, 3) from the Sun directions seen from the spacecraft."""
-        a = -np.asarray(sun_direction, dtype=float).copy()
-        a[:, 2] = 0.0
-        a /= np.linalg.norm(a, axis=1, keepdims=True)
-        if self.precession_deg == 0.0:
-            return a
-        zhat = np.array([0.0, 0.0, 1.0])
-        e1 = np.cross(zhat, a)
+        """Spin axes of the rings from the Sun's directions (module notes).
+
+        Parameters
+        ----------
+        sun_direction : array_like, shape (n, 3)
+            Unit vectors to the Sun from the spacecraft at the starts of rings 0 .. n-1.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, 3)
+        """
+        a = antisolar_axes(-np.asarray(sun_direction, dtype=float))
         t_days = np.arange(a.shape[0]) * self.ring_hours / 24.0
-        psi = 2 * np.pi * t_days / self.precession_period_days + np.deg2rad(
-            self.precession_phase_deg
-        )
-        b = np.deg2rad(self.precession_deg)
-        s = np.cos(b) * a + np.sin(b) * (np.cos(psi)[:, None] * e1 + np.sin(psi)[:, None] * zhat)
-        return s / np.linalg.norm(s, axis=1, keepdims=True)
+        return precess(a, self.law, t_days)
 
     def ring_bases(self, spin_axes) -> np.ndarray:
         """Per-ring bases (n, 3, 3): rows s, u (towards the ecliptic pole), v = s x u.
 
-        The ring basis (s, e1, e2) of :func:`beaminfer.geometry.scanning.ring_basis`.
+        :func:`beaminfer.geometry.circles.ring_bases`.
         """
-        s = np.asarray(spin_axes, dtype=float)
-        e1, e2 = ring_basis(s)
-        return np.stack([s, e1, e2], axis=1)
+        return circles.ring_bases(spin_axes)
 
     def frame_coefficients(self) -> np.ndarray:
         """Telescope axes along the circle on the ring basis: (3 axes x_T y_T z_T, n, 3 s u v).
 
-        :func:`beaminfer.geometry.frames.telescope_frame` evaluated on the unit ring basis:
+        :func:`beaminfer.geometry.circles.frame_coefficients`:
         z_T = cos(a) s + sin(a) r, x_T = sin(a) s - cos(a) r, y_T = sin(w) u - cos(w) v,
         with r = cos(w) u + sin(w) v.
         """
-        w = np.arange(self.n_per_ring) * (2.0 * np.pi / self.n_per_ring)
-        basis = np.eye(3)
-        return np.stack(
-            telescope_frame(basis[0], basis[1], basis[2], np.deg2rad(self.alpha_deg), w)
-        )
+        w = circles.spin_phases(self.n_per_ring)
+        return circles.frame_coefficients(np.deg2rad(self.alpha_deg), w)
 
     def telescope_frames(self, spin_axes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x_T, y_T, z_T), each (n_rings_block, n_per_ring, 3), for one circle per ring."""
-        basis = self.ring_bases(spin_axes)
-        coef = self.frame_coefficients()
-        return tuple(coef[k] @ basis for k in range(3))
+        w = circles.spin_phases(self.n_per_ring)
+        return circles.circle_frames(spin_axes, np.deg2rad(self.alpha_deg), w)
