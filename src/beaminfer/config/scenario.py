@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from beaminfer.config.schema import build, parse_toml, read_toml, require
-from beaminfer.constants import PLANETS
+from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR, PLANETS
 from beaminfer.errors import ScenarioError
 
 #: Tables owned by other commands; the core loader keeps them as raw dicts.
@@ -95,8 +95,8 @@ class Beam:
     sigma_arcmin: float = 14.01381
     r: float = 1.0
     eps_deg: float = 0.0
-    x_star: float = -5.76035e-2
-    y_star: float = 7.91971e-2
+    x_star: float = DESIGN_X_STAR
+    y_star: float = DESIGN_Y_STAR
     sidelobe_fraction: float = 0.0
     grid_file: str = ""  # GRASP .grd or physical-optics TOML, for kind = "grid"
 

@@ -26,13 +26,14 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from beaminfer.constants import RAD_PER_ARCMIN, SPEED_OF_LIGHT_KM_S
+from beaminfer.config.schema import build, parse_toml, reject_unknown, require
+from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR, RAD_PER_ARCMIN, SPEED_OF_LIGHT_KM_S
 from beaminfer.errors import ScenarioError
 from beaminfer.instrument.grid_beam import BeamError, GridBeam, _peak_fit
 
@@ -129,42 +130,42 @@ class PhysicalOptics:
     edge_taper_db: float = -30.0
     zernike_waves: Mapping[str, float] = field(default_factory=dict)
     beam_offset_arcmin: tuple[float, float] = (0.0, 0.0)
-    x_star: float = -5.76035e-2
-    y_star: float = 7.91971e-2
+    x_star: float = DESIGN_X_STAR
+    y_star: float = DESIGN_Y_STAR
     grid_half_width_arcmin: float = 150.0
     grid_step_arcmin: float = 1.0
     aperture_samples: int = 128
 
     def __post_init__(self):
-        def num(name, lo=None, hi=None, strict_lo=True):
+        def real(name, lo=None, hi=None):
             val = getattr(self, name)
-            if isinstance(val, bool) or not isinstance(val, (int, float)):
+            if isinstance(val, bool) or not isinstance(val, int | float):
                 raise BeamError(f"physical optics: {name} must be a number, got {val!r}")
             val = float(val)
             if not math.isfinite(val):
                 raise BeamError(f"physical optics: {name} must be finite, got {val}")
-            if lo is not None and (val <= lo if strict_lo else val < lo):
+            if lo is not None and val <= lo:
                 raise BeamError(f"physical optics: {name} = {val} must be > {lo}")
             if hi is not None and val >= hi:
                 raise BeamError(f"physical optics: {name} = {val} must be < {hi}")
             object.__setattr__(self, name, val)
 
-        num("frequency_ghz", 0.0)
-        num("aperture_major_m", 0.0)
+        real("frequency_ghz", 0.0)
+        real("aperture_major_m", 0.0)
         if self.aperture_minor_m is None:
             object.__setattr__(self, "aperture_minor_m", float(self.aperture_major_m))
-        num("aperture_minor_m", 0.0)
+        real("aperture_minor_m", 0.0)
         if self.aperture_minor_m > self.aperture_major_m:
             raise BeamError(
                 f"physical optics: aperture_minor_m = {self.aperture_minor_m} exceeds "
                 f"aperture_major_m = {self.aperture_major_m}"
             )
-        num("aperture_angle_deg")
-        num("edge_taper_db", hi=0.0)
-        num("x_star", -1.0, 1.0)
-        num("y_star", -1.0, 1.0)
-        num("grid_half_width_arcmin", 0.0)
-        num("grid_step_arcmin", 0.0)
+        real("aperture_angle_deg")
+        real("edge_taper_db", hi=0.0)
+        real("x_star", -1.0, 1.0)
+        real("y_star", -1.0, 1.0)
+        real("grid_half_width_arcmin", 0.0)
+        real("grid_step_arcmin", 0.0)
         if self.grid_step_arcmin > self.grid_half_width_arcmin:
             raise BeamError("physical optics: grid_step_arcmin exceeds grid_half_width_arcmin")
         n = self.aperture_samples
@@ -178,13 +179,13 @@ class PhysicalOptics:
                 raise BeamError(
                     f"physical optics: unknown Zernike term {k!r}; known: {sorted(ZERNIKE_TERMS)}"
                 )
-            if isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c):
+            if isinstance(c, bool) or not isinstance(c, int | float) or not math.isfinite(c):
                 raise BeamError(f"physical optics: zernike_waves.{k} must be a number, got {c!r}")
             z[k] = float(c)
         object.__setattr__(self, "zernike_waves", z)
         off = tuple(self.beam_offset_arcmin)
         if len(off) != 2 or not all(
-            isinstance(o, (int, float)) and not isinstance(o, bool) and math.isfinite(o)
+            isinstance(o, int | float) and not isinstance(o, bool) and math.isfinite(o)
             for o in off
         ):
             raise BeamError(
@@ -195,10 +196,17 @@ class PhysicalOptics:
 
     @property
     def wavelength_m(self) -> float:
+        """Wavelength (m)."""
         return SPEED_OF_LIGHT_KM_S * 1e3 / (self.frequency_ghz * 1e9)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-dict form (the TOML keys)."""
+        """Plain-dict form (the TOML keys).
+
+        Returns
+        -------
+        dict
+            Every parameter, with ``zernike_waves`` a dict and ``beam_offset_arcmin`` a list.
+        """
         d = asdict(self)
         d["zernike_waves"] = dict(self.zernike_waves)
         d["beam_offset_arcmin"] = list(self.beam_offset_arcmin)
@@ -208,42 +216,60 @@ class PhysicalOptics:
     def from_mapping(
         cls, data: Mapping[str, Any], *, source: str = "physical optics"
     ) -> PhysicalOptics:
-        """Build from a mapping (e.g. a TOML table); unknown keys are an error."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ScenarioError(f"{source}: unknown key(s) {unknown}; known: {sorted(known)}")
-        kw = dict(data)
-        if "zernike_waves" in kw and not isinstance(kw["zernike_waves"], Mapping):
-            raise ScenarioError(f"{source}: zernike_waves must be a table of name = waves")
-        if "beam_offset_arcmin" in kw:
-            kw["beam_offset_arcmin"] = tuple(kw["beam_offset_arcmin"])
+        """Build from a ``[physical_optics]`` table through the one config schema.
+
+        Parameters
+        ----------
+        data : mapping
+            The table; unknown keys and values of the wrong type are refused.
+        source : str
+            The file (or description) named in the messages.
+
+        Returns
+        -------
+        PhysicalOptics
+            The parameters.
+
+        Raises
+        ------
+        ScenarioError
+            An unknown key, a wrong type or a non-physical value, naming ``source``.
+        """
         try:
-            return cls(**kw)
+            return build(cls, dict(data), "physical_optics", source)
         except BeamError as exc:
             raise ScenarioError(f"{source}: {exc}") from None
 
 
 def load_physical_optics(path: str | os.PathLike) -> PhysicalOptics:
-    """Read `PhysicalOptics` parameters from a TOML file (table ``[physical_optics]``)."""
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python 3.10
-        import tomli as tomllib
+    """Read `PhysicalOptics` parameters from a TOML file (table ``[physical_optics]``).
 
+    Parameters
+    ----------
+    path : path-like
+        The beam file: a ``[physical_optics]`` table and an optional ``description``.
+
+    Returns
+    -------
+    PhysicalOptics
+        The parameters.
+
+    Raises
+    ------
+    ScenarioError
+        The file cannot be read, is not TOML, lacks the table, or has unknown keys or
+        wrong values; the message names the file.
+    """
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
+        text = path.read_text()
     except OSError as exc:
         raise ScenarioError(f"cannot read beam file {path}: {exc.strerror or exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
-    if "physical_optics" not in data or not isinstance(data["physical_optics"], Mapping):
-        raise ScenarioError(f"{path}: missing table [physical_optics]")
-    extra = sorted(set(data) - {"physical_optics", "description"})
-    if extra:
-        raise ScenarioError(f"{path}: unknown top-level key(s) {extra}")
-    return PhysicalOptics.from_mapping(data["physical_optics"], source=str(path))
+    data = parse_toml(text, str(path))
+    table = data.get("physical_optics")
+    require(isinstance(table, dict), f"{path}: missing table [physical_optics]")
+    reject_unknown(data, ("physical_optics", "description"), str(path))
+    return PhysicalOptics.from_mapping(table, source=str(path))
 
 
 def aperture_field(po: PhysicalOptics, x_m, y_m) -> np.ndarray:

@@ -12,13 +12,14 @@ from beaminfer.config.scenario import Scenario
 from beaminfer.constants import PLANETS
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.files import refuse_existing
+from beaminfer.formats.provenance import SCENARIO_ATTR
 from beaminfer.formats.tod import make_dataset, write_tod
 from beaminfer.instrument.beams import GaussianBeam
 from beaminfer.instrument.noise import one_over_f_noise, white_sigma_from_net
+from beaminfer.instrument.planet_disc import disc_area_km2
 from beaminfer.simulate.mission import MissionGeometry, build_geometry
 from beaminfer.simulate.transits import (
     check_coverage,
-    disc_area_km2,
     find_transits,
     omega_4pi_sr,
     phase_step_rad,
@@ -85,7 +86,7 @@ def simulate_transit(
     attrs = {
         "title": f"beaminfer simulated transit: {transit_name(planet, number)}",
         "scenario_name": sc.name,
-        "scenario_toml": sc.text,
+        SCENARIO_ATTR: sc.text,
         "seed": int(seed),
         "planet": planet,
         "transit_number": int(number),

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from beaminfer.config.scenario import Scenario
-from beaminfer.constants import PLANETS, RAD_PER_ARCMIN, SECONDS_PER_DAY
+from beaminfer.constants import RAD_PER_ARCMIN, SECONDS_PER_DAY
 from beaminfer.errors import BeamInferError
 from beaminfer.geometry.frames import rotate_small, telescope_frame
 from beaminfer.simulate.mission import MissionGeometry
@@ -270,12 +270,6 @@ def _phase_vectors(rings, i, alpha, phase, dphi, sub, offset, own_frames=True):
             xs_t, ys_t = rotate_small(xs_t, omega), rotate_small(ys_t, omega)
         vecs += [xs_t, ys_t]
     return np.stack(vecs)
-
-
-def disc_area_km2(planet: str, disc: str) -> float:
-    """pi R_eq R_pol (oblate disc) or pi R_eq^2 (the paper's Eq. 2)."""
-    p = PLANETS[planet]
-    return math.pi * p.radius_eq_km * (p.radius_pol_km if disc == "oblate" else p.radius_eq_km)
 
 
 def omega_4pi_sr(omega_main_sr: float, sidelobe_fraction: float) -> float:

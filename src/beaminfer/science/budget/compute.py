@@ -12,7 +12,8 @@ import numpy as np
 from beaminfer import __version__
 from beaminfer.constants import PLANETS, RAD_PER_ARCMIN, planet
 from beaminfer.errors import BeamInferError
-from beaminfer.science.budget.draws import DISCS, BeamDraws, disc_area_km2, read_posterior
+from beaminfer.instrument.planet_disc import disc_area_km2
+from beaminfer.science.budget.draws import DISCS, BeamDraws, draws_from_posterior
 
 
 class BudgetError(BeamInferError):
@@ -47,6 +48,21 @@ LABELS = {
     "total": "total",
 }
 PRESETS = ("paper", "planck")
+#: The budget's options and their defaults (the keyword arguments of :func:`tb_budget`).
+DEFAULTS = {
+    "calibration": 0.01,
+    "calibration_factor": 1.0,
+    "sidelobe_fraction": 0.025,
+    "sidelobe_rel_error": 0.3,
+    "radius_error_scale": 1.0,
+    "distance_error_km": None,
+    "disc": None,
+    "same_tb": False,
+    "exclude": (),
+    "presets": PRESETS,
+    "n_mc": 1 << 18,
+    "seed": 0,
+}
 
 
 # -- the budget ----------------------------------------------------------------------------------
@@ -422,18 +438,18 @@ def _comparisons(p_data, median_k: float, sd_k: float, presets) -> list[dict]:
 def tb_budget(
     draws: Sequence[BeamDraws],
     *,
-    calibration: float = 0.01,
-    calibration_factor: float = 1.0,
-    sidelobe_fraction: float = 0.025,
-    sidelobe_rel_error: float = 0.3,
-    radius_error_scale: float = 1.0,
-    distance_error_km: float | None = None,
-    disc: str | None = None,
-    same_tb: bool = False,
-    exclude: Sequence[str] = (),
-    presets: Sequence[str] = PRESETS,
-    n_mc: int = 1 << 18,
-    seed: int = 0,
+    calibration: float = DEFAULTS["calibration"],
+    calibration_factor: float = DEFAULTS["calibration_factor"],
+    sidelobe_fraction: float = DEFAULTS["sidelobe_fraction"],
+    sidelobe_rel_error: float = DEFAULTS["sidelobe_rel_error"],
+    radius_error_scale: float = DEFAULTS["radius_error_scale"],
+    distance_error_km: float | None = DEFAULTS["distance_error_km"],
+    disc: str | None = DEFAULTS["disc"],
+    same_tb: bool = DEFAULTS["same_tb"],
+    exclude: Sequence[str] = DEFAULTS["exclude"],
+    presets: Sequence[str] = DEFAULTS["presets"],
+    n_mc: int = DEFAULTS["n_mc"],
+    seed: int = DEFAULTS["seed"],
 ) -> dict:
     """T_b posterior and error budget of every transit (and of each planet, ``same_tb``).
 
@@ -559,7 +575,7 @@ def budget_from_posteriors(paths, **options) -> dict:
         if key in seen:
             raise BudgetError(f"posterior file given twice: {p}")
         seen.add(key)
-    draws = [read_posterior(p) for p in paths]
+    draws = [draws_from_posterior(p) for p in paths]
     result = tb_budget(draws, **options)
     for entry, p in zip(result["posteriors"], paths, strict=True):
         entry["sha256"] = sha256_file(p)

@@ -8,13 +8,12 @@ from pathlib import Path
 
 import numpy as np
 
-from beaminfer.constants import PLANETS, planet
+from beaminfer.constants import PLANETS
 from beaminfer.errors import BeamInferError
-
-
-class PosteriorError(BeamInferError):
-    """A posterior file is missing, unreadable or lacks what the budget needs."""
-
+from beaminfer.formats.posterior import PosteriorError, attr_list, input_files, read_posterior
+from beaminfer.formats.tod import read_tod
+from beaminfer.infer.products import embedded_scenario
+from beaminfer.instrument.planet_disc import disc_area_km2
 
 DISCS = ("oblate", "paper")
 
@@ -85,30 +84,16 @@ class BeamDraws:
 
     @property
     def n_draws(self) -> int:
+        """Number of draws."""
         return self.sigma_arcmin.size
 
     @property
     def n_transits(self) -> int:
+        """Number of transits (columns of ``r_k_mk``)."""
         return self.r_k_mk.shape[1]
 
 
 # -- reading -------------------------------------------------------------------------------------
-def _as_list(value) -> list:
-    if isinstance(value, str):
-        return [value]
-    if isinstance(value, np.ndarray):
-        return np.atleast_1d(value).tolist()
-    if isinstance(value, list | tuple):
-        return list(value)
-    return [value]
-
-
-def disc_area_km2(planet_name: str, disc: str) -> float:
-    """pi R_eq R_pol (``"oblate"``) or pi R_eq^2 (``"paper"``, the paper's Eq. 2)."""
-    p = planet(planet_name)
-    return math.pi * p.radius_eq_km * (p.radius_pol_km if disc == "oblate" else p.radius_eq_km)
-
-
 def _disc_from_area(planet_name: str, area_km2: float) -> str | None:
     for disc in DISCS:
         if math.isfinite(area_km2) and abs(area_km2 / disc_area_km2(planet_name, disc) - 1) < 1e-9:
@@ -117,8 +102,19 @@ def _disc_from_area(planet_name: str, area_km2: float) -> str | None:
 
 
 def meta_from_tod_attrs(attrs: dict) -> dict:
-    """Truth and conventions a simulated TOD records (empty values when not simulated)."""
-    sc_info = _scenario_info(str(attrs.get("scenario_toml", "")))
+    """Truth and conventions a simulated TOD records (empty values when not simulated).
+
+    Parameters
+    ----------
+    attrs : dict
+        The TOD's attributes.
+
+    Returns
+    -------
+    dict
+        ``truth_t_b_k`` (NaN unknown), ``sim_sidelobe_fraction``, ``disc``, ``ephemeris``.
+    """
+    sc_info = _scenario_info(attrs)
     return {
         "truth_t_b_k": float(attrs["t_b_k"]) if "t_b_k" in attrs else math.nan,
         "sim_sidelobe_fraction": (
@@ -129,15 +125,13 @@ def meta_from_tod_attrs(attrs: dict) -> dict:
     }
 
 
-def _scenario_info(text: str) -> dict:
-    """Ephemeris, disc, sidelobe fraction and T_b from a recorded scenario text, if it parses."""
-    if not text.strip():
-        return {}
-    from beaminfer.config.scenario import loads
-
+def _scenario_info(attrs) -> dict:
+    """Ephemeris, disc, sidelobe fraction and T_b of the embedded scenario, if it parses."""
     try:
-        sc = loads(text, "<scenario_toml>")
+        sc = embedded_scenario(attrs, "<scenario_toml>")
     except BeamInferError:
+        return {}
+    if sc is None:
         return {}
     return {
         "ephemeris": sc.mission.ephemeris,
@@ -147,21 +141,28 @@ def _scenario_info(text: str) -> dict:
     }
 
 
-def _read_tod_attrs(name: str, base: Path) -> dict | None:
-    import xarray as xr
-
-    for cand in (Path(name), base / name, base / Path(name).name):
-        if cand.is_file():
-            try:
-                with xr.open_dataset(cand, engine="h5netcdf") as ds:
-                    return dict(ds.attrs)
-            except Exception:  # an unreadable TOD only loses the truth line
-                return None
-    return None
+def _tod_attrs(path: Path | None) -> dict | None:
+    if path is None:
+        return None
+    try:
+        return dict(read_tod(path).attrs)
+    except BeamInferError:  # an unreadable TOD only loses the truth line
+        return None
 
 
-def read_posterior(path) -> BeamDraws:
-    """Read the beam draws and transit metadata of an ArviZ posterior netCDF file.
+def draws_from_posterior(path) -> BeamDraws:
+    """The beam draws and transit metadata of an ArviZ posterior netCDF file.
+
+    Parameters
+    ----------
+    path : path-like
+        The posterior (:func:`beaminfer.formats.posterior.read_posterior`); its input TODs,
+        when found, give the simulation's truth.
+
+    Returns
+    -------
+    BeamDraws
+        The draws of sigma and r_k, with the transits' planets and distances.
 
     Raises
     ------
@@ -169,18 +170,8 @@ def read_posterior(path) -> BeamDraws:
         The file is missing or unreadable, or lacks ``r_k_mk``, ``sigma_arcmin`` or
         the transit attributes (``planets``, ``mean_distance_km``).
     """
-    import xarray as xr
-
     p = Path(path)
-    if not p.is_file():
-        raise PosteriorError(f"posterior file not found: {p}")
-    try:
-        post = xr.load_dataset(p, group="posterior", engine="h5netcdf")
-    except Exception as exc:  # h5py/netCDF raise many types for a bad file
-        raise PosteriorError(
-            f"{p}: not an ArviZ posterior netCDF file with a 'posterior' group "
-            f"({type(exc).__name__})"
-        ) from exc
+    post = read_posterior(p).posterior
     if "r_k_mk" not in post:
         raise PosteriorError(
             f"{p}: the posterior has no r_k_mk: the T_b budget needs the planet amplitude r_k "
@@ -198,13 +189,13 @@ def read_posterior(path) -> BeamDraws:
     for key in ("planets", "mean_distance_km"):
         if key not in a:
             raise PosteriorError(f"{p}: posterior attribute {key!r} missing")
-    planets = [str(x) for x in _as_list(a["planets"])]
-    events = [str(x) for x in _as_list(a.get("events", planets))]
-    dist = [float(x) for x in _as_list(a["mean_distance_km"])]
-    areas = [float(x) for x in _as_list(a.get("disc_area_km2", [math.nan] * len(planets)))]
-    sc_info = _scenario_info(str(a.get("scenario_toml", "")))
+    planets = [str(x) for x in attr_list(a["planets"])]
+    events = [str(x) for x in attr_list(a.get("events", planets))]
+    dist = [float(x) for x in attr_list(a["mean_distance_km"])]
+    areas = [float(x) for x in attr_list(a.get("disc_area_km2", [math.nan] * len(planets)))]
+    sc_info = _scenario_info(a)
 
-    tods = [_read_tod_attrs(str(f), p.parent) for f in _as_list(a.get("files", []))]
+    tods = [_tod_attrs(f) for f in input_files(a, p.parent)]
     tods = tods if len(tods) == len(planets) else [None] * len(planets)
     truth, sim_fsl, discs = [], [], []
     for i, pl in enumerate(planets):
