@@ -20,7 +20,7 @@ ARCMIN_PER_RAD = 10800.0 / 3.141592653589793
 RAD_PER_ARCMIN = 1.0 / ARCMIN_PER_RAD
 SPEED_OF_LIGHT_KM_S = 299792.458
 AU_KM = 149597870.7
-#: Sun-Earth L2 distance beyond the Earth on the anti-Sun line (about 1.5e6 km).
+#: Sun-Earth L2 distance beyond the Earth-Moon barycentre on the Sun line (geometry.ephemeris).
 L2_DISTANCE_KM = 1.5e6
 SECONDS_PER_DAY = 86400.0
 #: FWHM of a Gaussian in units of its sigma, 2 sqrt(2 ln 2).

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from beaminfer.config.schema import build, parse_toml, read_toml, require
-from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR, PLANETS
+from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR, L2_DISTANCE_KM, PLANETS
 from beaminfer.errors import ScenarioError
 
 #: Tables owned by other commands; the core loader keeps them as raw dicts.
@@ -59,7 +59,7 @@ class Mission:
     ephemeris: str = "builtin"
     light_time: bool = True
     aberration: bool = False
-    l2_distance_km: float = 1.5e6
+    l2_distance_km: float = L2_DISTANCE_KM
     lissajous_amplitude_y_km: float = 0.0
     lissajous_amplitude_z_km: float = 0.0
     lissajous_period_days: float = 180.0
