@@ -185,8 +185,7 @@ class PhysicalOptics:
         object.__setattr__(self, "zernike_waves", z)
         off = tuple(self.beam_offset_arcmin)
         if len(off) != 2 or not all(
-            isinstance(o, int | float) and not isinstance(o, bool) and math.isfinite(o)
-            for o in off
+            isinstance(o, int | float) and not isinstance(o, bool) and math.isfinite(o) for o in off
         ):
             raise BeamError(
                 "physical optics: beam_offset_arcmin must be two numbers, "
