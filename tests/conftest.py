@@ -6,6 +6,7 @@ import os
 from pathlib import Path
 
 import pytest
+from helpers import MODELS, simulate_one
 
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=1")
 
@@ -13,9 +14,6 @@ from beaminfer.runtime import enable_float64, use_agg_backend  # noqa: E402
 
 enable_float64()
 use_agg_backend()
-
-ROOT = Path(__file__).resolve().parents[1]
-MODELS = ROOT / "models"
 
 
 @pytest.fixture(scope="session")
@@ -43,16 +41,6 @@ def paper_geometry():
 def sim_dir(tmp_path_factory):
     """A directory to hold simulated TODs shared by several test modules."""
     return tmp_path_factory.mktemp("sims")
-
-
-def simulate_one(scenario_path, out_dir, **overrides):
-    from beaminfer.config.scenario import load, with_overrides
-    from beaminfer.simulate.run import simulate
-
-    sc = load(scenario_path)
-    if overrides:
-        sc = with_overrides(sc, **overrides)
-    return simulate(sc, out_dir, force=True, progress=False)
 
 
 @pytest.fixture(scope="session")

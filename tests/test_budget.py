@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from beaminfer.errors import BeamInferError, OutputExistsError
+from beaminfer.formats.posterior import PosteriorError
 from beaminfer.science.budget import (
     SOURCES,
     BeamDraws,
     BudgetError,
-    PosteriorError,
     budget_from_posteriors,
     laplace_draws,
     tb_budget,

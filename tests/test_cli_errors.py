@@ -6,7 +6,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import MODELS
+from helpers import MODELS
 
 
 def _run(tmp_path, text, *extra):
@@ -83,3 +83,20 @@ def test_existing_output_needs_force(tmp_path):
     assert not list(out.glob("*.part"))
     r3, _ = _run(tmp_path, BASE, "--force")
     assert r3.returncode == 0
+
+
+def test_library_names_settings_and_the_cli_names_flags(tmp_path, capsys):
+    from beaminfer.cli import main
+    from beaminfer.workflow.sample import sample_products
+    from beaminfer.workflow.settings import RunSettings, SettingError
+
+    with pytest.raises(SettingError, match=r"^chains must be >= 1, got 0$"):
+        sample_products([tmp_path / "none.nc"], "elliptical", tmp_path, chains=0)
+    with pytest.raises(SettingError, match=r"^sim_seed must be >= 0, got -1$"):
+        RunSettings(sim_seed=-1)
+    argv = ["sample", str(tmp_path / "none.nc"), "--warmup", "3"]
+    assert main(argv) == 2
+    assert "error: --warmup must be >= 10, got 3" in capsys.readouterr().err
+    assert main(["run", "--out", str(tmp_path / "r"), "--sim-seed", "-1"]) == 2
+    assert "error: --sim-seed must be >= 0, got -1" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()

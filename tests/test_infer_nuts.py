@@ -78,9 +78,7 @@ def test_cli_posterior_file_and_convergence(jupiter_cli_run, tods):
     assert idata.posterior.attrs["beaminfer_version"]
     assert idata.posterior.attrs["seed"] == 3
     summary = json.loads((out / "summary_elliptical.json").read_text())
-    d = summary["diagnostics"]
-    assert d["max_r_hat"] <= 1.01 and d["min_ess_bulk"] >= 400 and d["min_ess_tail"] >= 400
-    assert d["divergences"] == 0
+    assert converged(summary["diagnostics"])  # R-hat, ESS bulk and tail, no divergence
     fit = json.loads((out / "fit_elliptical.json").read_text())
     fisher = json.loads((out / "fisher_elliptical.json").read_text())
     m = BeamModel("elliptical", load_transits([tods[("elliptical", "jupiter", 1)]]))

@@ -264,6 +264,13 @@ def test_report_command_rebuilds(run_dir):
     assert shas["report.html"] == hashlib.sha256((run_dir / "report.html").read_bytes()).hexdigest()
 
 
+def test_default_scenario_is_package_data_equal_to_models_copy():
+    from beaminfer.workflow.settings import RunSettings, default_scenario
+
+    assert default_scenario().read_bytes() == SCENARIO.read_bytes()
+    assert RunSettings().scenario == str(default_scenario())
+
+
 def test_not_a_run_directory(tmp_path):
     (tmp_path / "stray.txt").write_text("x")
     res = beaminfer("run", SCENARIO, "--out", tmp_path, *TINY)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 import xarray as xr
-from conftest import MODELS, simulate_one
+from helpers import MODELS, simulate_one
 
 from beaminfer.constants import RAD_PER_ARCMIN
 

@@ -17,6 +17,7 @@ from beaminfer.errors import BeamInferError
 #: Sub-command modules, in the order ``--help`` lists them.
 COMMANDS = (
     "run",
+    "report",
     "simulate",
     "fit",
     "sample",

@@ -7,6 +7,7 @@ from pathlib import Path
 
 
 def add_common(p) -> None:
+    """Add the arguments ``fit`` and ``sample`` share: TODs, model, priors, output."""
     p.add_argument(
         "tods",
         nargs="+",
@@ -33,6 +34,7 @@ def add_common(p) -> None:
 
 
 def add_parser(sub) -> None:
+    """Register ``beaminfer fit``."""
     p = sub.add_parser(
         "fit",
         help="MAP fit of a beam model with Hessian errors and chi2/DOF",
@@ -45,34 +47,23 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def output_stem(args) -> str:
-    return (
-        f"{args.model}{'_pointing' if args.pointing else ''}{'_smearing' if args.smearing else ''}"
-    )
-
-
 def out_dir(args) -> Path:
+    """The output folder: ``--out``, else the first TOD's folder."""
     return Path(args.out) if args.out else Path(args.tods[0]).parent
 
 
 def run(args) -> int:
-    from beaminfer.formats.files import refuse_existing
-    from beaminfer.infer.fit import fit_map, format_table, truth_from_attrs
-    from beaminfer.infer.products import build_model, enable_compile_cache, write_fit
+    """Run ``beaminfer fit``."""
+    from beaminfer.workflow.sample import fit_products
 
-    path = out_dir(args) / f"fit_{output_stem(args)}.json"
-    refuse_existing([path], args.force)
-    enable_compile_cache()
-    model = build_model(
+    path = fit_products(
         args.tods,
         args.model,
+        out_dir(args),
         pointing=args.pointing,
         smearing=args.smearing,
         scenario=args.scenario,
+        force=args.force,
     )
-    result = fit_map(model)
-    table = format_table(result, truth_from_attrs(model))
-    print(table)
-    write_fit(result, model, path, table, force=args.force)
     print(path)
     return 0

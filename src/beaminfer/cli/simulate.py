@@ -6,6 +6,7 @@ import argparse
 
 
 def add_parser(sub) -> None:
+    """Register ``beaminfer simulate``."""
     p = sub.add_parser(
         "simulate",
         help="simulate planet transits and write one TOD file per transit",
@@ -31,6 +32,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    """Run ``beaminfer simulate``."""
     from beaminfer.config.scenario import load
     from beaminfer.simulate.run import simulate
 

@@ -156,12 +156,13 @@ class TransitData:
 
     @property
     def n(self) -> int:
+        """Number of good samples."""
         return self.obs_mk.size
 
     @property
     def n_rings(self) -> int:
+        """Number of rings (pointing periods) with good samples."""
         return self.ring_id.size
-
 
     @classmethod
     def from_dataset(cls, ds, path: str = "<memory>") -> TransitData:

@@ -1,46 +1,103 @@
-"""Files the inference writes: fit JSON, posterior netCDF, summary CSV/JSON, Fisher JSON.
+"""What the inference commands start from: the model of some TODs, its priors, the cache.
 
-Every file is written atomically and carries the package version, the model,
-the input TOD files (with checksums) and the seeds.
+The files the inference writes are owned by :mod:`beaminfer.formats`
+(:mod:`~beaminfer.formats.products`, :mod:`~beaminfer.formats.posterior`).
 """
 
 from __future__ import annotations
 
-import math
-from pathlib import Path
+from collections.abc import Mapping
 
-import numpy as np
-
-from beaminfer import __version__
-from beaminfer.config.scenario import Priors, loads
+from beaminfer.config.scenario import Priors, Scenario, loads
 from beaminfer.errors import BeamInferError
-from beaminfer.formats.files import atomic_path, sha256_file, write_json_atomic, write_text_atomic
+from beaminfer.formats.provenance import scenario_text
 from beaminfer.formats.tod import load_transits
 from beaminfer.infer.models import BeamModel
+from beaminfer.infer.programs import ProgramCache
 
 
-def enable_compile_cache() -> None:
-    """JAX's persistent compilation cache and the traced NUTS programs in the user's cache
-    folder (:func:`beaminfer.runtime.cache_root`)."""
-    from beaminfer.infer.programs import set_cache_dir
+def enable_compile_cache() -> ProgramCache:
+    """JAX's persistent compilation cache, and a cache of traced NUTS programs, in the
+    user's cache folder (:func:`beaminfer.runtime.cache_root`).
+
+    Returns
+    -------
+    ProgramCache
+        Pass it to :func:`~beaminfer.infer.sample.run_nuts`; memory only where the
+        cache folder cannot be made.
+    """
     from beaminfer.runtime import enable_compile_cache as enable_jax_cache
 
     root = enable_jax_cache()
-    if root is not None:
-        set_cache_dir(root / "programs")
+    return ProgramCache(root / "programs" if root is not None else None)
+
+
+def embedded_scenario(attrs: Mapping, where: str = "<TOD scenario>") -> Scenario | None:
+    """The scenario embedded in a TOD's (or posterior's) attributes, parsed.
+
+    Parameters
+    ----------
+    attrs : mapping
+        The Dataset's attributes.
+    where : str
+        Names the text in error messages.
+
+    Returns
+    -------
+    Scenario or None
+        None when no scenario text is embedded.
+
+    Raises
+    ------
+    ScenarioError
+        The embedded text is not a valid scenario.
+    """
+    text = scenario_text(attrs)
+    return loads(text, where) if text.strip() else None
 
 
 def priors_for(transits, scenario_path: str | None) -> Priors:
-    """Priors from --scenario, else from the scenario text carried by the TOD, else defaults."""
+    """Priors from ``scenario_path``, else from the scenario the first TOD embeds, else defaults.
+
+    Parameters
+    ----------
+    transits : sequence of TransitData
+        The fitted transits.
+    scenario_path : str or None
+        A scenario file whose ``[priors]`` to take.
+
+    Returns
+    -------
+    Priors
+        The priors of the fit.
+    """
     if scenario_path:
         from beaminfer.config.scenario import load
 
         return load(scenario_path).priors
-    text = str(transits[0].attrs.get("scenario_toml", ""))
-    return loads(text, "<TOD scenario>").priors if text else Priors()
+    sc = embedded_scenario(transits[0].attrs)
+    return sc.priors if sc is not None else Priors()
 
 
 def build_model(tods, kind: str, *, pointing=False, smearing=False, scenario=None) -> BeamModel:
+    """The beam model of some TOD files (a joint fit when several).
+
+    Parameters
+    ----------
+    tods : sequence of path-like or Dataset
+        The transits.
+    kind : {"elliptical", "circular"}
+        The beam model.
+    pointing, smearing : bool
+        Model per-ring pointing offsets, rotation smearing.
+    scenario : str or None
+        See :func:`priors_for`.
+
+    Returns
+    -------
+    BeamModel
+        The model, ready to fit or sample.
+    """
     transits = load_transits(tods)
     planets = {t.planet for t in transits}
     if len(planets) > 1:
@@ -48,61 +105,3 @@ def build_model(tods, kind: str, *, pointing=False, smearing=False, scenario=Non
     return BeamModel(
         kind, transits, priors=priors_for(transits, scenario), pointing=pointing, smearing=smearing
     )
-
-
-def inputs_record(model: BeamModel) -> list[dict]:
-    return [
-        {
-            "path": t.path,
-            "sha256": sha256_file(t.path),
-            "seed": int(t.attrs.get("seed", -1)),
-            "scenario": str(t.attrs.get("scenario_name", "")),
-        }
-        for t in model.transits
-    ]
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items() if not k.startswith("_")}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
-def write_fit(result: dict, model: BeamModel, path, table: str, *, force=True) -> Path:
-    rec = _jsonable(result)
-    rec["inputs"] = inputs_record(model)
-    rec["table"] = table
-    return write_json_atomic(path, rec, force=force)
-
-
-def write_posterior(idata, path, *, force=True) -> Path:
-    with atomic_path(path, force=force) as tmp:
-        idata.to_netcdf(str(tmp), engine="h5netcdf")
-    return Path(path)
-
-
-def write_summary(
-    df, diag: dict, model: BeamModel, info: dict, csv_path, json_path, *, force=True
-) -> tuple[Path, Path]:
-    write_text_atomic(csv_path, df.to_csv(), force=force)
-    rec = {
-        "beaminfer_version": __version__,
-        "model": model.kind,
-        "pointing": model.pointing,
-        "inputs": inputs_record(model),
-        "seed": info["seed"],
-        "chains": info["chains"],
-        "draws": info["draws"],
-        "warmup": info["warmup"],
-        "timing": info["timing"],
-        "diagnostics": diag,
-        "parameters": {idx: {c: float(df.loc[idx, c]) for c in df.columns} for idx in df.index},
-    }
-    write_json_atomic(json_path, _jsonable(rec), force=force)
-    return Path(csv_path), Path(json_path)

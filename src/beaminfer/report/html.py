@@ -7,15 +7,28 @@ table cell carries the exact value in ``data-value`` (the text is rounded).
 from __future__ import annotations
 
 import base64
-import csv
 import html
-import json
 from pathlib import Path
 
 import numpy as np
 
 from beaminfer import __version__
+from beaminfer.constants import ESS_MIN, R_HAT_MAX
 from beaminfer.formats.files import write_atomic, write_text_atomic
+from beaminfer.formats.posterior import read_posterior
+from beaminfer.formats.products import (
+    MANIFEST,
+    PPC,
+    REPORT,
+    SCENARIO_COPY,
+    product_stem,
+    read_csv_rows,
+    read_json,
+    read_map_model,
+    sample_paths,
+)
+from beaminfer.instrument.beams import GaussianBeam
+from beaminfer.report import plots
 
 SCALE = {"x_star": 100.0, "y_star": 100.0}  # shown x 1e2, as in the paper's Table 2
 CSS = """
@@ -59,10 +72,6 @@ def _table(header, rows, table_id: str = "") -> str:
 def _img(png: bytes, alt: str) -> str:
     b64 = base64.b64encode(png).decode("ascii")
     return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{b64}">'
-
-
-def _load(path):
-    return json.loads(Path(path).read_text())
 
 
 def parameter_rows(fit: dict, summary: dict, fisher: dict, truth: dict | None) -> list[dict]:
@@ -124,9 +133,9 @@ def _param_table(rows) -> str:
         for key, _ in PARAM_COLUMNS:
             cls = ""
             if key == "r_hat" and r[key] is not None:
-                cls = "bad" if r[key] > 1.01 else "good"
+                cls = "bad" if r[key] > R_HAT_MAX else "good"
             if key in ("ess_bulk", "ess_tail") and r[key] is not None:
-                cls = "bad" if r[key] < 400 else "good"
+                cls = "bad" if r[key] < ESS_MIN else "good"
             digits = 4 if key in NO_SCALE else 7
             cells.append(
                 _td(r[key], scale=1.0 if key in NO_SCALE else scale, digits=digits, cls=cls)
@@ -185,8 +194,21 @@ def json_tables(obj, table_id: str) -> str:
 
 
 def csv_table(path, table_id: str) -> str:
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
+    """A CSV product as an HTML table (numbers carry their exact value in ``data-value``).
+
+    Parameters
+    ----------
+    path : path-like
+        The CSV file.
+    table_id : str
+        The table's HTML id.
+
+    Returns
+    -------
+    str
+        The table, ``""`` for an empty file.
+    """
+    rows = read_csv_rows(path)
     if not rows:
         return ""
 
@@ -201,29 +223,11 @@ def csv_table(path, table_id: str) -> str:
 
 
 def _beam(sigma, r, eps, x, y):
-    from beaminfer.instrument.beams import GaussianBeam
-
     return GaussianBeam(float(sigma), max(float(r), 1.0), float(eps), float(x), float(y))
 
 
-def build_report(run_dir, *, manifest: dict | None = None) -> list[Path]:
-    """Write ``report.html`` and the PNG figures into ``run_dir``; returns the paths."""
-    from beaminfer.infer.fit import truth_from_attrs
-    from beaminfer.report import plots
-    from beaminfer.workflow.pipeline import MANIFEST, load_run_model, sample_paths
-
-    d = Path(run_dir)
-    manifest = manifest if manifest is not None else _load(d / MANIFEST)
-    settings = manifest["settings"]
-    stem = settings["model"] + ("_pointing" if settings["pointing"] else "")
-    stem += "_smearing" if settings["smearing"] else ""
-    sp = sample_paths(d, stem)
-    fit, summary, fisher = _load(sp["fit"]), _load(sp["summary_json"]), _load(sp["fisher"])
-    ppc = _load(d / "ppc.json")
-    model, idata = load_run_model(d, sp["posterior"])
-    truth = truth_from_attrs(model)
-    rows = parameter_rows(fit, summary, fisher, truth)
-
+def _figures(idata, transits, post: dict, truth: dict | None, ppc: dict) -> dict:
+    """The report's figures as PNG bytes with their alt text, keyed by file stem."""
     figs: dict[str, tuple[bytes, str]] = {}
     names = [v for v in plots.LABELS if v in idata.posterior]
     figs["trace"] = (plots.png_bytes(plots.trace_figure(idata, names)), "trace plots")
@@ -242,15 +246,14 @@ def build_report(run_dir, *, manifest: dict | None = None) -> list[Path]:
         plots.png_bytes(plots.corner_figure(np.column_stack(cols), labels, truths), dpi=70),
         "corner plot",
     )
-    vec = np.asarray(fit["natural"]["vector"])
-    mods = [np.asarray(m) for m in model.model_signal(vec)]
-    post = summary["parameters"]
     x0 = post["x_star"]["mean"]
     y0 = post["y_star"]["mean"]
-    for i, (t, m) in enumerate(zip(model.transits, mods, strict=True)):
+    for i, t in enumerate(transits):
         half = 6.0 * post["sigma_arcmin"]["mean"]
-        fig = plots.maps_figure(t.x_t, t.y_t, t.obs_mk, m, t.sigma_mk, x0, y0, half)
-        figs[f"maps_{i}"] = (plots.png_bytes(fig), f"data, model, residual: {t.event}")
+        fig = plots.maps_figure(
+            t["x_t"], t["y_t"], t["obs_mk"], t["model_mk"], t["sigma_mk"], x0, y0, half
+        )
+        figs[f"maps_{i}"] = (plots.png_bytes(fig), f"data, model, residual: {t['event']}")
     r_m = post.get("r", {}).get("mean", 1.0)
     e_m = post.get("eps_deg", {}).get("mean", 0.0)
     fit_beam = _beam(post["sigma_arcmin"]["mean"], r_m, e_m, x0, y0)
@@ -271,6 +274,38 @@ def build_report(run_dir, *, manifest: dict | None = None) -> list[Path]:
         plots.png_bytes(plots.ppc_figure(ppc["chi2_rep"], ppc["chi2_obs"], ppc["p_value"])),
         "posterior predictive check",
     )
+    return figs
+
+
+def build_report(run_dir, *, manifest: dict | None = None) -> list[Path]:
+    """Write ``report.html`` and the PNG figures into ``run_dir`` from its products.
+
+    Parameters
+    ----------
+    run_dir : path-like
+        A run directory: its manifest, fit, summary, Fisher, posterior, MAP model and
+        PPC products, and the budget's when present.
+    manifest : dict or None
+        The manifest, if already read.
+
+    Returns
+    -------
+    list of Path
+        The PNG figures, then ``report.html``.
+    """
+    from beaminfer.infer.sample import converged
+
+    d = Path(run_dir)
+    manifest = manifest if manifest is not None else read_json(d / MANIFEST)
+    settings = manifest["settings"]
+    stem = product_stem(settings["model"], settings["pointing"], settings["smearing"])
+    sp = sample_paths(d, stem)
+    fit, summary, fisher = (read_json(sp[k]) for k in ("fit", "summary_json", "fisher"))
+    ppc = read_json(d / PPC)
+    idata = read_posterior(sp["posterior"])
+    transits, truth = read_map_model(sp["map_model"])
+    rows = parameter_rows(fit, summary, fisher, truth)
+    figs = _figures(idata, transits, summary["parameters"], truth, ppc)
 
     written = []
     for name, (png, _) in figs.items():
@@ -283,19 +318,14 @@ def build_report(run_dir, *, manifest: dict | None = None) -> list[Path]:
     if (d / "budget.json").exists():
         if (d / "budget.csv").exists():
             budget_html += csv_table(d / "budget.csv", "budget-table")
-        budget_html += json_tables(_load(d / "budget.json"), "budget")
+        budget_html += json_tables(read_json(d / "budget.json"), "budget")
         if (d / "budget_shares.png").exists():
             budget_html += _img((d / "budget_shares.png").read_bytes(), "budget shares")
     else:  # a run directory whose budget step has not run
         budget_html = '<p class="bad">budget not available: no budget.json in this run.</p>'
 
     diag = summary["diagnostics"]
-    conv = (
-        diag["max_r_hat"] <= 1.01
-        and diag["min_ess_bulk"] >= 400
-        and diag["min_ess_tail"] >= 400
-        and diag["divergences"] == 0
-    )
+    conv = converged(diag)
     prov = [
         ("beaminfer version (run)", manifest.get("beaminfer_version")),
         ("beaminfer version (report)", __version__),
@@ -338,12 +368,14 @@ def build_report(run_dir, *, manifest: dict | None = None) -> list[Path]:
         ("mean chi2 replicated", ppc["chi2_rep_mean"]),
         ("n_data", ppc["n_data"]),
     ]
-    scen_text = (d / "scenario.toml").read_text() if (d / "scenario.toml").exists() else ""
+    scen = d / SCENARIO_COPY
+    scen_text = scen.read_text() if scen.exists() else ""
     maps = "".join(_img(png, alt) for k, (png, alt) in figs.items() if k.startswith("maps_"))
+    bar = f"R-hat ≤ {R_HAT_MAX:g}, ESS ≥ {ESS_MIN:g}, no divergence"
     verdict = (
-        '<p class="good">converged: R-hat ≤ 1.01, ESS ≥ 400, no divergence</p>'
+        f'<p class="good">converged: {bar}</p>'
         if conv
-        else '<p class="bad">NOT converged by the bar R-hat ≤ 1.01, ESS ≥ 400, no divergence: '
+        else f'<p class="bad">NOT converged by the bar {bar}: '
         "sample longer (--draws, --warmup) before trusting the posterior</p>"
     )
     body = f"""<!DOCTYPE html>
@@ -385,7 +417,7 @@ observed data at θ; p = P(χ²<sub>rep</sub> ≥ χ²<sub>obs</sub>).</p>
 {_table(["file", "step", "sha256"], _file_rows(manifest), "files")}
 </body></html>
 """
-    report = d / "report.html"
+    report = d / REPORT
     write_text_atomic(report, body, force=True)
     return [*written, report]
 

@@ -22,7 +22,9 @@ correlation the posterior carries (negative: the data fix the flux r_k Omega_mai
 better than either). See docs/budget.md.
 """
 
+from beaminfer.science.budget.command import budget_command
 from beaminfer.science.budget.compute import (
+    DEFAULTS,
     EPHEMERIS_DISTANCE_ERR_KM,
     LABELS,
     PRESETS,
@@ -34,9 +36,8 @@ from beaminfer.science.budget.compute import (
 from beaminfer.science.budget.draws import (
     DISCS,
     BeamDraws,
-    PosteriorError,
+    draws_from_posterior,
     laplace_draws,
-    read_posterior,
 )
 from beaminfer.science.budget.output import (
     OUTPUT_NAMES,
@@ -47,6 +48,7 @@ from beaminfer.science.budget.output import (
 )
 
 __all__ = [
+    "DEFAULTS",
     "DISCS",
     "EPHEMERIS_DISTANCE_ERR_KM",
     "LABELS",
@@ -55,13 +57,13 @@ __all__ = [
     "SOURCES",
     "BeamDraws",
     "BudgetError",
-    "PosteriorError",
+    "budget_command",
     "budget_csv",
     "budget_from_posteriors",
+    "draws_from_posterior",
     "format_budget",
     "laplace_draws",
     "plot_budget",
-    "read_posterior",
     "tb_budget",
     "write_budget",
 ]

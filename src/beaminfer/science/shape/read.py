@@ -189,8 +189,8 @@ def true_grid_beam(attrs: dict):
     """
     import dataclasses
 
-    from beaminfer.config.scenario import loads
     from beaminfer.formats.files import sha256_file
+    from beaminfer.infer.products import embedded_scenario
     from beaminfer.instrument.realistic import load_grid_beam
 
     src = str(attrs.get("grid_source", ""))
@@ -199,6 +199,8 @@ def true_grid_beam(attrs: dict):
     want = str(attrs.get("grid_sha256", ""))
     if want and sha256_file(src) != want:
         raise BeamInferError(f"--compare-fit: {src} changed since the simulation (sha256)")
-    sc = loads(str(attrs["scenario_toml"]), "<TOD scenario>")
+    sc = embedded_scenario(attrs)
+    if sc is None:
+        raise BeamInferError("--compare-fit: the TOD carries no scenario text")
     sc = dataclasses.replace(sc, beam=dataclasses.replace(sc.beam, grid_file=src))
     return load_grid_beam(sc)

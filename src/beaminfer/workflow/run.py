@@ -1,0 +1,197 @@
+"""``beaminfer run``: simulate -> fit + sample -> budget -> posterior predictive -> report.
+
+Every product is written atomically into a :class:`~beaminfer.workflow.rundir.RunDir`;
+a rerun skips the steps whose record still matches (see that module).
+"""
+
+from __future__ import annotations
+
+import platform
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+from beaminfer import __version__
+from beaminfer.errors import BeamInferError
+from beaminfer.formats.files import write_text_atomic
+from beaminfer.formats.products import MANIFEST, PPC, REPORT, SCENARIO_COPY, sample_paths
+from beaminfer.formats.provenance import sha256_text
+from beaminfer.workflow.interrupt import Interrupt
+from beaminfer.workflow.rundir import RunDir, now
+from beaminfer.workflow.settings import RunSettings
+from beaminfer.workflow.steps import budget_step, ppc_step, report_step, simulate_step
+
+#: The steps whose outputs the report reads.
+REPORT_INPUTS = ("simulate", "sample", "budget", "ppc")
+SAMPLE_KEYS = ("model", "pointing", "smearing", "chains", "draws", "warmup", "seed")
+
+
+def _step(n: int, total: int, name: str, what: str) -> None:
+    print(f"[{n}/{total}] {name}: {what}", flush=True)
+
+
+def run_pipeline(settings: RunSettings, out_dir, *, force: bool = False, progress: bool = True):
+    """Run every step into ``out_dir``, resuming what is up to date.
+
+    Parameters
+    ----------
+    settings : RunSettings
+        What to run.
+    out_dir : path-like
+        The run directory.
+    force : bool
+        Redo every step.
+    progress : bool
+        Show progress bars.
+
+    Returns
+    -------
+    Path
+        ``out_dir/report.html``.
+    """
+    with Interrupt() as interrupt:
+        return _run(settings, out_dir, force, progress, interrupt)
+
+
+def _run(settings: RunSettings, out_dir, force, progress, interrupt) -> Path:
+    from beaminfer.config.scenario import load
+    from beaminfer.infer.ppc import PPC_DRAWS
+    from beaminfer.workflow.sample import sample_products
+
+    scenario_path = Path(settings.scenario)
+    sc = load(scenario_path)
+    planets = sorted(set(sc.targets.planets))
+    if len(planets) != 1:
+        raise BeamInferError(
+            f"{scenario_path}: targets.planets = {planets}; beaminfer run fits one planet "
+            "(run beaminfer simulate and beaminfer sample per planet instead)"
+        )
+    rd = RunDir(out_dir, force=force, interrupt=interrupt)
+    t_start = time.perf_counter()
+    total = 5
+    sim_seed = sc.seed if settings.sim_seed is None else settings.sim_seed
+    run_params = asdict(settings)
+    rd.manifest.update(
+        {
+            "beaminfer_version": __version__,
+            "created": rd.manifest.get("created", now()),
+            "updated": now(),
+            "command": " ".join(["beaminfer", *sys.argv[1:]]) if sys.argv else "beaminfer run",
+            "python": sys.version.split()[0],
+            "platform": platform.platform(),
+            "scenario_name": sc.name,
+            "scenario_description": sc.description,
+            "scenario_source": str(scenario_path),
+            "sim_seed": sim_seed,
+            "sampler_seed": settings.seed,
+            "settings": run_params,
+        }
+    )
+
+    # 1. the scenario text, then simulate
+    scen_copy = rd.path / SCENARIO_COPY
+    _step(1, total, "simulate", f"{sc.name} (seed {sim_seed})")
+    sim_params = {"scenario_sha256": sha256_text(sc.text), "seed": sim_seed}
+    if not rd.up_to_date("simulate", sim_params, []):
+        t0 = time.perf_counter()
+        write_text_atomic(scen_copy, sc.text, force=True)
+        tods = simulate_step(sc, rd.path, sim_seed, progress)
+        rd.record("simulate", sim_params, [], [scen_copy, *tods], time.perf_counter() - t0)
+    tods = [p for p in rd.outputs("simulate") if p.suffix == ".nc"]
+
+    # 2. MAP fit, NUTS, Fisher, MAP model
+    _step(
+        2,
+        total,
+        "fit + sample",
+        f"{settings.model} model, NUTS {settings.chains} chains x "
+        f"({settings.warmup} warmup + {settings.draws} draws), seed {settings.seed}",
+    )
+    samp_params = {k: run_params[k] for k in SAMPLE_KEYS}
+    sp = sample_paths(rd.path, settings.stem)
+    if not rd.up_to_date("sample", samp_params, tods, expected=sp.values()):
+        t0 = time.perf_counter()
+        paths = sample_products(
+            [str(p) for p in tods],
+            settings.model,
+            rd.path,
+            stem=settings.stem,
+            pointing=settings.pointing,
+            smearing=settings.smearing,
+            scenario=str(scen_copy),
+            chains=settings.chains,
+            draws=settings.draws,
+            warmup=settings.warmup,
+            seed=settings.seed,
+            progress=progress,
+            force=True,
+        )
+        rd.record("sample", samp_params, tods, list(paths.values()), time.perf_counter() - t0)
+
+    # 3. brightness-temperature budget
+    _step(3, total, "budget", "T_b and its error budget")
+    bud_opts = dict(sc.extensions.get("budget") or {})
+    # the budget assumes the sidelobe fraction the scenario simulated, unless [budget] says
+    # otherwise (the paper scenarios have f_sl = 0: set beam.sidelobe_fraction to study 2-3 %)
+    bud_opts.setdefault("sidelobe_fraction", sc.beam.sidelobe_fraction)
+    bud_params = {"options": bud_opts}
+    bud_inputs = [sp["posterior"], sp["fit"]]
+    if not rd.up_to_date("budget", bud_params, bud_inputs):
+        t0 = time.perf_counter()
+        outs = budget_step(sp["posterior"], rd.path, bud_opts)
+        rd.record("budget", bud_params, bud_inputs, outs, time.perf_counter() - t0)
+
+    # 4. posterior predictive check
+    _step(4, total, "ppc", f"chi2 of replicated vs observed data, {PPC_DRAWS} draws")
+    ppc_params = {"n_draws": PPC_DRAWS, "seed": settings.seed}
+    ppc_inputs = [sp["posterior"], *tods]
+    if not rd.up_to_date("ppc", ppc_params, ppc_inputs):
+        t0 = time.perf_counter()
+        out = ppc_step(settings, tods, sp["posterior"], scen_copy, rd.path / PPC)
+        rd.record("ppc", ppc_params, ppc_inputs, [out], time.perf_counter() - t0)
+
+    # 5. report
+    _step(5, total, "report", "report.html and PNG figures")
+    inputs = [p for s in REPORT_INPUTS for p in rd.outputs(s)]
+    if not rd.up_to_date("report", {}, inputs):
+        t0 = time.perf_counter()
+        outs = report_step(rd.path, rd.manifest)
+        rd.record("report", {}, inputs, outs, time.perf_counter() - t0)
+    wall = time.perf_counter() - t_start
+    interrupt.check()
+    rd.write_manifest(last_run_wall_s=wall)
+    print(f"done in {wall:.1f} s: {rd.path / REPORT}")
+    return rd.path / REPORT
+
+
+def rebuild_report(run_dir) -> Path:
+    """Rebuild the report of a run directory from its products; update its manifest.
+
+    Parameters
+    ----------
+    run_dir : path-like
+        A directory written by :func:`run_pipeline`.
+
+    Returns
+    -------
+    Path
+        Its ``report.html``.
+
+    Raises
+    ------
+    BeamInferError
+        ``run_dir`` holds no manifest, or a product the report reads is missing.
+    """
+    d = Path(run_dir)
+    if not (d / MANIFEST).is_file():
+        raise BeamInferError(f"{d}: no {MANIFEST}; not a beaminfer run directory")
+    rd = RunDir(d, force=False)
+    try:
+        inputs = [p for s in REPORT_INPUTS for p in rd.outputs(s)]
+        outs = report_step(d, rd.manifest)
+    except KeyError as exc:
+        raise BeamInferError(f"{d}: incomplete run directory ({exc})") from exc
+    rd.record("report", {}, inputs, outs, 0.0)
+    rd.write_manifest()
+    return d / REPORT

@@ -1,0 +1,165 @@
+"""The fit and sample steps: MAP fit, NUTS posterior, summary, Fisher bounds, MAP model.
+
+Errors name the settings as this library does (``chains``, ``draws``); the
+command line maps them to its flags.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from beaminfer.constants import ESS_MIN, NUTS_CHAINS, NUTS_DRAWS, NUTS_WARMUP, R_HAT_MAX
+from beaminfer.formats.files import refuse_existing
+from beaminfer.formats.posterior import write_posterior
+from beaminfer.formats.products import (
+    fit_path,
+    product_stem,
+    sample_paths,
+    write_fisher,
+    write_fit,
+    write_map_model,
+    write_summary,
+)
+from beaminfer.formats.provenance import inputs_record
+from beaminfer.workflow.settings import require_at_least
+
+
+def fit_products(
+    tods,
+    kind: str,
+    out_dir,
+    *,
+    pointing: bool = False,
+    smearing: bool = False,
+    scenario: str | None = None,
+    force: bool = False,
+) -> Path:
+    """MAP fit of TOD files with Hessian errors; prints its table and writes its JSON.
+
+    Parameters
+    ----------
+    tods : sequence of path-like
+        The transits (several: a joint fit sharing the beam).
+    kind : {"elliptical", "circular"}
+        The beam model.
+    pointing, smearing : bool
+        Model per-ring pointing offsets, rotation smearing.
+    scenario : str or None
+        Take the ``[priors]`` of this scenario (default: the TOD's own).
+    force : bool
+        Overwrite an existing output.
+
+    Returns
+    -------
+    Path
+        The fit JSON, ``fit_<stem>.json`` in ``out_dir``.
+    """
+    from beaminfer.infer.fit import fit_map, format_table, truth_from_attrs
+    from beaminfer.infer.products import build_model, enable_compile_cache
+
+    path = fit_path(out_dir, product_stem(kind, pointing, smearing))
+    refuse_existing([path], force)
+    enable_compile_cache()
+    model = build_model(tods, kind, pointing=pointing, smearing=smearing, scenario=scenario)
+    result = fit_map(model)
+    table = format_table(result, truth_from_attrs(model))
+    print(table)
+    return write_fit(path, result, inputs_record(model.transits), table, force=force)
+
+
+def sample_products(
+    tods,
+    kind: str,
+    out_dir,
+    *,
+    stem: str | None = None,
+    pointing: bool = False,
+    smearing: bool = False,
+    scenario: str | None = None,
+    chains: int = NUTS_CHAINS,
+    draws: int = NUTS_DRAWS,
+    warmup: int = NUTS_WARMUP,
+    seed: int = 0,
+    progress: bool = True,
+    force: bool = False,
+    verbose: bool = True,
+) -> dict[str, Path]:
+    """MAP fit, NUTS posterior, ArviZ summary, Fisher bounds and MAP model of TOD files.
+
+    Parameters
+    ----------
+    tods : sequence of path-like
+        The transits.
+    kind : {"elliptical", "circular"}
+        The beam model.
+    out_dir : path-like
+        Output folder.
+    stem : str or None
+        Name stem of the products; default :func:`~beaminfer.formats.products.product_stem`.
+    pointing, smearing : bool
+        Model per-ring pointing offsets, rotation smearing.
+    scenario : str or None
+        Take the ``[priors]`` of this scenario (default: the TOD's own).
+    chains, draws, warmup, seed : int
+        NUTS settings.
+    progress : bool
+        Show the sampler's progress bar.
+    force : bool
+        Overwrite existing outputs.
+    verbose : bool
+        Print the fit table, the summary and the diagnostics.
+
+    Returns
+    -------
+    dict of Path
+        The files written, keyed as :func:`~beaminfer.formats.products.sample_paths`.
+
+    Raises
+    ------
+    SettingError
+        A NUTS setting is out of range (it names ``chains``, ``draws``, ``warmup`` or
+        ``seed``).
+    """
+    from beaminfer.infer.fisher import fisher_bounds
+    from beaminfer.infer.fit import fit_map, format_table, truth_from_attrs
+    from beaminfer.infer.products import build_model, enable_compile_cache
+    from beaminfer.infer.sample import converged, run_nuts, summarize, to_inference_data
+
+    require_at_least(chains=(chains, 1), draws=(draws, 10), warmup=(warmup, 10), seed=(seed, 0))
+    paths = sample_paths(out_dir, stem or product_stem(kind, pointing, smearing))
+    refuse_existing(paths.values(), force)
+    program_cache = enable_compile_cache()
+    model = build_model(tods, kind, pointing=pointing, smearing=smearing, scenario=scenario)
+    fit = fit_map(model)
+    truth = truth_from_attrs(model)
+    table = format_table(fit, truth)
+    mcmc, info = run_nuts(
+        model,
+        chains=chains,
+        draws=draws,
+        warmup=warmup,
+        seed=seed,
+        progress=progress,
+        map_result=fit,
+        program_cache=program_cache,
+    )
+    idata = to_inference_data(model, mcmc, info)
+    df, diag = summarize(idata)
+    fisher = fisher_bounds(model, fit["_vec"])
+    if verbose:
+        print(table)
+        print(df[["mean", "sd", "hdi_3%", "hdi_97%", "r_hat", "ess_bulk", "ess_tail"]].to_string())
+        print(
+            f"divergences: {diag['divergences']}   converged (R-hat <= {R_HAT_MAX:g}, "
+            f"ESS >= {ESS_MIN:g}, no divergence): {converged(diag)}"
+        )
+        print("NUTS time: " + ", ".join(f"{k} {v:.1f}" for k, v in info["timing"].items()))
+    inputs = inputs_record(model.transits)
+    header = {"model": model.kind, "pointing": model.pointing, "inputs": inputs}
+    write_posterior(idata, paths["posterior"], force=True)
+    write_summary(df, diag, info, header, paths["summary"], paths["summary_json"], force=True)
+    write_fit(paths["fit"], fit, inputs, table, force=True)
+    write_fisher(paths["fisher"], fisher, header, force=True)
+    signals = model.model_signal(fit["_vec"])
+    write_map_model(paths["map_model"], model.transits, signals, truth, force=True)
+    return paths
