@@ -28,7 +28,10 @@ def main() -> None:
     from beaminfer.infer.fit import fit_map
     from beaminfer.infer.models import BeamModel
     from beaminfer.infer.sample import run_nuts, summarize, to_inference_data
+    from beaminfer.runtime import configure
     from beaminfer.simulate.run import simulate
+
+    configure()
 
     print(
         f"# {time.strftime('%Y-%m-%d %H:%M')} {platform.machine()} "

@@ -35,8 +35,10 @@ def child(tod: str, engine: str) -> None:
     from beaminfer.infer.models import BeamModel
     from beaminfer.infer.products import enable_compile_cache
     from beaminfer.infer.sample import run_nuts, summarize, to_inference_data
+    from beaminfer.runtime import configure
 
-    enable_compile_cache()
+    configure(compile_cache=False)  # float64, Agg; the caches: enable_compile_cache below
+    program_cache = enable_compile_cache()
     t_import = time.perf_counter() - t_start
     model = BeamModel("elliptical", load_transits([tod]))
     t = time.perf_counter()
@@ -54,6 +56,7 @@ def child(tod: str, engine: str) -> None:
             progress=False,
             map_result=fit,
             engine=engine,
+            program_cache=program_cache,
         )
         wall = time.perf_counter() - t
         _, diag = summarize(to_inference_data(model, res, info))
@@ -77,8 +80,10 @@ def main() -> None:
     import jax
 
     from beaminfer.config.scenario import load
+    from beaminfer.runtime import configure
     from beaminfer.simulate.run import simulate
 
+    configure()
     print(
         f"# {time.strftime('%Y-%m-%d %H:%M')} {platform.machine()}, {os.cpu_count()} cores, "
         f"jax {jax.__version__}"

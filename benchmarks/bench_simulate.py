@@ -17,7 +17,9 @@ ROOT = Path(__file__).resolve().parents[1]
 CASE = r"""
 import sys, time, resource, tempfile
 from beaminfer.config.scenario import load, with_overrides
+from beaminfer.runtime import configure
 from beaminfer.simulate.run import simulate
+configure()
 sc = load(sys.argv[1])
 mode = sys.argv[2]
 if mode == "circle":

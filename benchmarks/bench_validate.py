@@ -33,8 +33,11 @@ def main() -> None:
 
     from beaminfer.config.scenario import load
     from beaminfer.report.validation import write_report
-    from beaminfer.science.validate.ensemble import EnsembleConfig, run_ensemble
+    from beaminfer.runtime import configure
+    from beaminfer.science.validate.config import EnsembleConfig
+    from beaminfer.science.validate.ensemble import run_ensemble
 
+    configure()
     cfg = EnsembleConfig(
         load(a.scenario).text,
         mode=a.mode,

@@ -110,6 +110,9 @@ def beaminfer_day_pointings() -> tuple[int, float]:
 
 
 def main() -> None:
+    from beaminfer.runtime import configure
+
+    configure()
     print(f"# {time.strftime('%Y-%m-%d %H:%M')}  (2-core machine; ratios, not absolutes)")
     b = beaminfer_transit()
     days = b["span_s"] / 86400.0

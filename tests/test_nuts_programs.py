@@ -20,14 +20,8 @@ def jupiter(tods):
 
 @pytest.fixture
 def fresh_programs(tmp_path):
-    """An empty in-memory program table and a private disk cache; restored afterwards."""
-    saved = dict(programs._MEMORY)
-    programs._MEMORY.clear()
-    programs.set_cache_dir(tmp_path / "programs")
-    yield tmp_path / "programs"
-    programs.set_cache_dir(None)
-    programs._MEMORY.clear()
-    programs._MEMORY.update(saved)
+    """An empty program cache with a private disk folder."""
+    return programs.ProgramCache(tmp_path / "programs")
 
 
 def test_chunk_length():
@@ -77,26 +71,57 @@ def test_progress_bar_gives_the_same_draws(jupiter, capsys):
 def test_programs_round_trip_through_the_disk_cache(jupiter, fresh_programs, monkeypatch):
     m, fit = jupiter
     kw = dict(chains=2, draws=100, warmup=100, seed=5, progress=False, map_result=fit)
-    first, _ = run_nuts(m, **kw)
-    saved = sorted(p.suffix for p in fresh_programs.iterdir())
+    first, _ = run_nuts(m, program_cache=fresh_programs, **kw)
+    folder = fresh_programs.folder
+    saved = sorted(p.suffix for p in folder.iterdir())
     assert saved == [".chunk", ".init"]
 
     # a new process: nothing in memory, the programs load from disk without tracing
-    programs._MEMORY.clear()
     traced = []
     real_trace = programs._trace
     monkeypatch.setattr(programs, "_trace", lambda *a: traced.append(a) or real_trace(*a))
-    again, _ = run_nuts(m, **kw)
+    again, _ = run_nuts(m, program_cache=programs.ProgramCache(folder), **kw)
     assert traced == []
     np.testing.assert_array_equal(first.z, again.z)
 
+    # the same cache again: the programs come from memory
+    run_nuts(m, program_cache=fresh_programs, **kw)
+    assert traced == []
+
     # damaged entries are retraced, not trusted
-    for p in fresh_programs.iterdir():
+    for p in folder.iterdir():
         p.write_bytes(b"not a program")
-    programs._MEMORY.clear()
-    third, _ = run_nuts(m, **kw)
+    third, _ = run_nuts(m, program_cache=programs.ProgramCache(folder), **kw)
     assert len(traced) == 1
     np.testing.assert_array_equal(first.z, third.z)
+
+
+def test_no_cache_traces_in_memory_only(jupiter, tmp_path, monkeypatch):
+    """Without a ProgramCache each call traces its own programs and writes nothing."""
+    m, fit = jupiter
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    traced = []
+    real_trace = programs._trace
+    monkeypatch.setattr(programs, "_trace", lambda *a: traced.append(a) or real_trace(*a))
+    kw = dict(chains=2, draws=100, warmup=100, seed=5, progress=False, map_result=fit)
+    a, _ = run_nuts(m, **kw)
+    b, _ = run_nuts(m, **kw)
+    assert len(traced) == 2
+    assert list(tmp_path.iterdir()) == []
+    np.testing.assert_array_equal(a.z, b.z)
+
+
+def test_whiten_returns_a_new_model(jupiter):
+    """BeamModel is frozen: whitening leaves the model as it was."""
+    import dataclasses
+
+    m, fit = jupiter
+    w = m.whiten(fit["_vec"], fit["_cov"])
+    assert m.whitening is None and m.likelihood_arrays is m.arrays
+    assert w.whitening is not None and w is not m
+    assert w.likelihood_arrays[0]["obs"].size % 512 == 0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        m.pointing = True
 
 
 def test_disk_key_depends_on_the_structure(jupiter):

@@ -11,12 +11,14 @@ import time
 
 import numpy as np
 import pytest
-from conftest import MODELS
+from helpers import MODELS
 from scipy import stats
 
 from beaminfer.report.validation import analyse, write_report
 from beaminfer.science.validate import ranks as rk
-from beaminfer.science.validate.ensemble import EnsembleConfig, rank_statistics, run_ensemble
+from beaminfer.science.validate.config import EnsembleConfig
+from beaminfer.science.validate.ensemble import run_ensemble
+from beaminfer.science.validate.simulation import rank_statistics
 
 TINY_PRIORS = """
 [priors]

@@ -6,6 +6,7 @@ import argparse
 
 
 def add_parser(sub) -> None:
+    """Add the ``validate`` command to the ``sub`` subparsers."""
     p = sub.add_parser(
         "validate",
         help="SBC or coverage ensemble of simulate + NUTS, on a local or remote Dask cluster",
@@ -41,20 +42,13 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from pathlib import Path
-
+    """Run the ensemble of ``args``, write its report and print the verdicts; exit code 0."""
     from beaminfer.config.scenario import load
-    from beaminfer.errors import BeamInferError
-    from beaminfer.report.validation import write_report
-    from beaminfer.science.validate.ensemble import EnsembleConfig, run_ensemble
+    from beaminfer.report.validation import summary_text, validate
+    from beaminfer.science.validate.config import EnsembleConfig
 
-    sc = load(args.scenario)
-    if args.workers < 0:
-        raise BeamInferError(f"--workers must be >= 0, got {args.workers}")
-    if args.scheduler is not None and not args.scheduler.startswith(("tcp://", "tls://")):
-        raise BeamInferError(f"--scheduler must look like tcp://HOST:PORT, got {args.scheduler!r}")
     cfg = EnsembleConfig(
-        scenario_toml=sc.text,
+        scenario_toml=load(args.scenario).text,
         mode=args.mode,
         model=args.model,
         n_sims=args.n_sims,
@@ -65,24 +59,13 @@ def run(args) -> int:
         seed=args.seed,
         noise_scale_in_likelihood=args.noise_scale_in_likelihood,
     )
-    results = run_ensemble(
+    summary = validate(
         cfg,
-        Path(args.out),
+        args.out,
         scheduler=args.scheduler,
-        n_workers=args.workers or None,
+        n_workers=args.workers,
         progress=not args.quiet,
         force=args.force,
     )
-    summary = write_report(cfg, results, args.out)
-    for name, s in summary["params"].items():
-        print(
-            f"{name:<10} chi2 p = {s['chi2']['p_value']:.3g}  "
-            f"cov95 = {s['coverage']['0.95']['coverage']:.2f}  {s['verdict']}"
-        )
-    print(
-        f"{summary['n_sims']} simulations ({summary['n_unconverged']} not converged, "
-        f"{summary['n_failed']} failed)"
-    )
-    for f in ("validation.nc", "validation.png", "validation.md"):
-        print(Path(args.out) / f)
+    print(summary_text(summary, args.out))
     return 0

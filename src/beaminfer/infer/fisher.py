@@ -21,9 +21,7 @@ def fisher_matrix(model: BeamModel, vec) -> np.ndarray:
     With the pointing model the per-ring offsets' Gaussian prior is added (their
     mean is degenerate with the centroid, so the likelihood alone is singular).
     """
-    from beaminfer.infer.fit import _compiled_residuals
-
-    _, jac_fn = _compiled_residuals(model)
+    _, jac_fn = model.map_objective
     jac = np.asarray(jac_fn(jnp.asarray(vec)))[: model.n_data]  # the data rows, no prior
     f = jac.T @ jac
     if model.pointing:

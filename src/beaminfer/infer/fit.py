@@ -3,7 +3,6 @@ Gauss-Newton Hessian errors, chi2/DOF and DOF, as in the paper's Table 2."""
 
 from __future__ import annotations
 
-import math
 import time
 
 import jax
@@ -12,28 +11,27 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from beaminfer import __version__
-from beaminfer.constants import RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
 from beaminfer.infer.models import BeamModel
-from beaminfer.infer.params import REPORTED
+from beaminfer.infer.params import REPORTED, natural, reported
 
 
 def reported_vector_fn(model: BeamModel):
-    """vec -> dict of reported parameters (r_k_mk has one entry per transit)."""
+    """Vector -> dict of reported parameters (r_k_mk has one entry per transit).
+
+    Parameters
+    ----------
+    model : BeamModel
+        The model whose :meth:`~BeamModel.unpack` and nominal centre are used.
+
+    Returns
+    -------
+    callable
+        ``vec -> dict``, differentiable (JAX), :func:`~beaminfer.infer.params.reported`.
+    """
 
     def fn(vec):
-        p = model.unpack(vec)
-        out = {
-            "sigma_arcmin": jnp.exp(p["log_sigma"]),
-            "x_star": model.x_star_nominal + p["dx_arcmin"] * RAD_PER_ARCMIN,
-            "y_star": model.y_star_nominal + p["dy_arcmin"] * RAD_PER_ARCMIN,
-            "r_k_mk": jnp.exp(p["log_r_k"]),
-        }
-        if "g1" in p:
-            eta = jnp.sqrt(p["g1"] ** 2 + p["g2"] ** 2 + 1e-300)
-            out["r"] = jnp.exp(eta)
-            out["eps_deg"] = jnp.degrees(0.5 * jnp.arctan2(p["g2"], p["g1"]))
-        return out
+        return reported(model.unpack(vec), model.x_star_nominal, model.y_star_nominal, jnp)
 
     return fn
 
@@ -57,29 +55,10 @@ def propagate(model: BeamModel, vec, cov) -> dict:
     return out
 
 
-def _compiled_residuals(model: BeamModel):
-    """Residuals and Jacobian as functions of the vector alone, jitted with the data as an
-    argument (not folded in as constants), cached on the model so refits do not recompile."""
-    cached = getattr(model, "_fit_fns", None)
-    if cached is not None:
-        return cached
-    mean, sd = model.prior_vectors()
-    consts = (model.arrays, jnp.asarray(mean), jnp.asarray(sd))
-
-    def residuals(vec, c):
-        arrays, mean_j, sd_j = c
-        return jnp.concatenate([model.data_residuals(vec, arrays), (vec - mean_j) / sd_j])
-
-    res_j = jax.jit(residuals)
-    jac_j = jax.jit(jax.jacfwd(residuals))
-    model._fit_fns = (lambda v: res_j(v, consts), lambda v: jac_j(v, consts))
-    return model._fit_fns
-
-
 def fit_map(model: BeamModel, *, max_nfev: int = 200) -> dict:
     """MAP estimate, Hessian errors and chi2/DOF of a :class:`BeamModel`."""
     t0 = time.perf_counter()
-    residuals, jac = _compiled_residuals(model)
+    residuals, jac = model.map_objective
     x0 = model.initial_vector()
     sol = least_squares(
         lambda v: np.asarray(residuals(jnp.asarray(v))),
@@ -178,16 +157,8 @@ def truth_vector(model: BeamModel) -> np.ndarray | None:
     t = truth_from_attrs(model)
     if t is None:
         return None
-    p = {
-        "dx_arcmin": (t["x_star"] - model.x_star_nominal) / RAD_PER_ARCMIN,
-        "dy_arcmin": (t["y_star"] - model.y_star_nominal) / RAD_PER_ARCMIN,
-        "log_sigma": math.log(t["sigma_arcmin"]),
-        "log_r_k": np.log(t["r_k_mk"]),
-    }
-    if model.kind == "elliptical":
-        eta = math.log(t["r"])
-        p["g1"] = eta * math.cos(2 * math.radians(t["eps_deg"]))
-        p["g2"] = eta * math.sin(2 * math.radians(t["eps_deg"]))
+    p = natural(t, model.x_star_nominal, model.y_star_nominal)
+    p["log_r_k"] = np.log(t["r_k_mk"])
     if model.pointing:
         for i, tr in enumerate(model.transits):
             p[f"offset_{i}"] = np.zeros((tr.n_rings, 2))

@@ -15,9 +15,12 @@ All priors are Gaussian in the natural coordinates of :mod:`.params`:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import numpyro
@@ -43,9 +46,33 @@ class PriorSpec:
     sd: dict
 
 
-@dataclass
+@dataclass(frozen=True, eq=False)
 class BeamModel:
-    """A model choice bound to its data: the likelihood, priors and parameter layout."""
+    """A model choice bound to its data: the likelihood, priors and parameter layout.
+
+    Frozen: :meth:`whiten` returns a new model, this one is left as it was.
+
+    Parameters
+    ----------
+    kind : str
+        ``"elliptical"`` or ``"circular"`` (see :data:`MODELS`).
+    transits : list of TransitData
+        The transits fitted jointly (one beam, one planet).
+    priors : Priors
+        The scenario's ``[priors]``.
+    pointing : bool
+        Fit per-ring spin-axis offsets (hierarchical pointing model).
+    smearing : bool
+        Average the beam over each sample's rotation (``smear_nodes_n`` nodes).
+    smear_nodes_n : int
+        Nodes of the smearing average.
+    whitening : tuple or None
+        ``(centre, L, loc_z, prior_tril_z)``: the sampler draws z with
+        theta = centre + L z (set by :meth:`whiten`); None samples theta itself.
+    likelihood_arrays : list of dict or None
+        The per-transit arrays the sampler's likelihood uses (pruned and padded by
+        :meth:`whiten`); None: all samples (:attr:`arrays`).
+    """
 
     kind: str
     transits: list[TransitData]
@@ -53,8 +80,13 @@ class BeamModel:
     pointing: bool = False
     smearing: bool = False
     smear_nodes_n: int = 5
-    #: (centre, Cholesky factor): sample z with theta = centre + L z (see :meth:`whiten`)
     whitening: tuple | None = None
+    likelihood_arrays: list[dict] | None = None
+    x_star_nominal: float = field(init=False)
+    y_star_nominal: float = field(init=False)
+    #: the per-transit arrays of every (unflagged) sample, as JAX arrays
+    arrays: list[dict] = field(init=False, repr=False)
+    prior: PriorSpec = field(init=False, repr=False)
 
     def __post_init__(self):
         if self.kind not in MODELS:
@@ -62,32 +94,53 @@ class BeamModel:
         if not self.transits:
             raise BeamInferError("no TOD file given")
         first = self.transits[0]
-        self.x_star_nominal = float(first.attrs["x_star_nominal"])
-        self.y_star_nominal = float(first.attrs["y_star_nominal"])
-        self.arrays = [
-            {
-                "x_t": jnp.asarray(t.x_t),
-                "y_t": jnp.asarray(t.y_t),
-                "dist_corr": jnp.asarray(t.dist_corr),
-                "ring": jnp.asarray(t.ring),
-                "jac": jnp.asarray(t.jac),
-                "smear": jnp.asarray(t.smear),
-                "obs": jnp.asarray(t.obs_mk),
-                "sigma": t.sigma_mk,
-            }
-            for t in self.transits
-        ]
-        self.prior = self._prior_spec()
-        self.likelihood_arrays = self.arrays
+        derived = {
+            "x_star_nominal": float(first.attrs["x_star_nominal"]),
+            "y_star_nominal": float(first.attrs["y_star_nominal"]),
+            "arrays": [
+                {
+                    "x_t": jnp.asarray(t.x_t),
+                    "y_t": jnp.asarray(t.y_t),
+                    "dist_corr": jnp.asarray(t.dist_corr),
+                    "ring": jnp.asarray(t.ring),
+                    "jac": jnp.asarray(t.jac),
+                    "smear": jnp.asarray(t.smear),
+                    "obs": jnp.asarray(t.obs_mk),
+                    "sigma": t.sigma_mk,
+                }
+                for t in self.transits
+            ],
+        }
+        for name, value in derived.items():
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "prior", self._prior_spec())
+        if self.likelihood_arrays is None:
+            object.__setattr__(self, "likelihood_arrays", self.arrays)
 
-    def whiten(self, centre, cov, prune_below: float = 1e-12, widen: float = 1.3) -> None:
-        """Condition the sampler on a MAP fit (the posterior is unchanged).
+    def whiten(self, centre, cov, prune_below: float = 1e-12, widen: float = 1.3) -> BeamModel:
+        """Condition the sampler on a MAP fit, in a new model (the posterior is unchanged).
 
         The sampler then draws z with theta = centre + L z, L L^T = cov, so it sees
         an O(1), nearly isotropic posterior. Samples where the beam, widened by
         ``widen`` about the MAP centre, stays below ``prune_below`` contribute a
         constant to the log-likelihood for every plausible parameter and are left
         out of the sampler's likelihood (not of chi2 or the stored log-likelihood).
+
+        Parameters
+        ----------
+        centre : array_like
+            The MAP natural parameter vector.
+        cov : array_like
+            Its covariance (Laplace approximation).
+        prune_below : float
+            Relative beam response below which a sample leaves the likelihood.
+        widen : float
+            Factor on the MAP sigma for that test.
+
+        Returns
+        -------
+        BeamModel
+            A new model with ``whitening`` and ``likelihood_arrays`` set.
         """
         centre = np.asarray(centre, dtype=float)
         chol = np.linalg.cholesky(np.asarray(cov) + 1e-300 * np.eye(centre.size))
@@ -95,12 +148,12 @@ class BeamModel:
         l_inv = np.linalg.solve(chol, np.eye(centre.size))
         loc_z = l_inv @ (mean - centre)
         prior_tril_z = np.linalg.cholesky((l_inv * sd**2) @ l_inv.T)
-        self.whitening = tuple(jnp.asarray(a) for a in (centre, chol, loc_z, prior_tril_z))
+        whitening = tuple(jnp.asarray(a) for a in (centre, chol, loc_z, prior_tril_z))
         # the pruning runs in numpy: eager jax ops would each cost a dispatch and a compile
         p = self.unpack(centre)
         bound = {k: p[k] for k in self.beam_names}
         bound["log_sigma"] = p["log_sigma"] + np.log(widen)
-        self.likelihood_arrays = []
+        likelihood_arrays = []
         for t, arr in zip(self.transits, self.arrays, strict=True):
             host = {"x_t": t.x_t, "y_t": t.y_t, "dist_corr": t.dist_corr}
             j = transit_model(bound, host, self.x_star_nominal, self.y_star_nominal, 0.0, xp=np)
@@ -122,18 +175,41 @@ class BeamModel:
             }
             sub = {k: jnp.asarray(v) for k, v in sub.items()}
             sub["sigma"] = arr["sigma"]
-            self.likelihood_arrays.append(sub)
+            likelihood_arrays.append(sub)
+        return dataclasses.replace(self, whitening=whitening, likelihood_arrays=likelihood_arrays)
+
+    @cached_property
+    def map_objective(self) -> tuple:
+        """(residuals, Jacobian) of the MAP fit's objective, functions of the vector alone.
+
+        The normalised data residuals followed by the prior's (theta - mean)/sd, jitted
+        once per model with the data as an argument (not folded in as constants), so
+        refits do not recompile.
+        """
+        mean, sd = self.prior_vectors()
+        consts = (self.arrays, jnp.asarray(mean), jnp.asarray(sd))
+
+        def residuals(vec, c):
+            arrays, mean_j, sd_j = c
+            return jnp.concatenate([self.data_residuals(vec, arrays), (vec - mean_j) / sd_j])
+
+        res_j = jax.jit(residuals)
+        jac_j = jax.jit(jax.jacfwd(residuals))
+        return (lambda v: res_j(v, consts), lambda v: jac_j(v, consts))
 
     @property
     def n_transits(self) -> int:
+        """Number of transits fitted jointly."""
         return len(self.transits)
 
     @property
     def beam_names(self) -> tuple[str, ...]:
+        """The natural beam parameters of this model kind."""
         return BEAM_NAMES[self.kind]
 
     @property
     def smear_nodes(self):
+        """Fractions of a sample averaged over with smearing (None without)."""
         if not self.smearing:
             return None
         n = self.smear_nodes_n
@@ -224,6 +300,7 @@ class BeamModel:
         return p
 
     def deterministics(self, nat, log_r_k):
+        """Record the reported parameters as NumPyro deterministic sites."""
         for name, value in reported(
             {**nat, "log_r_k": log_r_k}, self.x_star_nominal, self.y_star_nominal, jnp
         ).items():
@@ -231,6 +308,7 @@ class BeamModel:
 
     # -- flat parameter vectors (MAP fit, Hessian, Fisher) ------------------------------------
     def layout(self) -> list[tuple[str, tuple[int, ...]]]:
+        """(name, shape) of each natural parameter, in the flat vector's order."""
         out = [(name, ()) for name in self.beam_names]
         out.append(("log_r_k", (self.n_transits,)))
         if self.pointing:
@@ -238,6 +316,7 @@ class BeamModel:
         return out
 
     def unpack(self, vec):
+        """Dict of natural parameters of a flat vector (see :meth:`layout`)."""
         out, k = {}, 0
         for name, shape in self.layout():
             size = int(np.prod(shape)) if shape else 1
@@ -246,11 +325,13 @@ class BeamModel:
         return out
 
     def pack(self, params: dict):
+        """Flat vector of a dict of natural parameters, the inverse of :meth:`unpack`."""
         parts = [jnp.atleast_1d(jnp.asarray(params[name])).ravel() for name, _ in self.layout()]
         return jnp.concatenate(parts)
 
     @property
     def n_params(self) -> int:
+        """Length of the flat natural parameter vector."""
         return sum(int(np.prod(s)) if s else 1 for _, s in self.layout())
 
     def prior_vectors(self):
@@ -294,6 +375,7 @@ class BeamModel:
         )
 
     def initial_vector(self):
+        """Start of the MAP fit: prior means, r_k from the data's peak, g1 = 0.05."""
         mean, _ = self.prior_vectors()
         init = self.unpack(jnp.asarray(mean))
         init["log_r_k"] = jnp.log(
@@ -305,4 +387,5 @@ class BeamModel:
 
     @property
     def n_data(self) -> int:
+        """Number of data samples, all transits together."""
         return sum(t.n for t in self.transits)

@@ -9,13 +9,14 @@ whitening are arguments, not constants: transits of the same padded size share
 the programs.
 
 Tracing NUTS vectorized over chains costs seconds, more than sampling a transit.
-So the programs are kept in memory for the process and, when a cache directory
-is set (:func:`set_cache_dir`, done by the commands through
-``enable_compile_cache``), serialized with :mod:`jax.export` to disk: a later
-process loads them instead of tracing, and JAX's persistent compilation cache
-then skips the XLA compilation too. The on-disk key covers the model structure,
-the sampler settings, the jax, jaxlib and numpyro versions and a hash of the
-source of the modules that define the density, so a changed model is retraced.
+So the caller may pass a :class:`ProgramCache`: it keeps the programs in memory
+for as long as the caller holds it and, when it has a folder (the commands get
+one from ``beaminfer.infer.products.enable_compile_cache``), serializes them with
+:mod:`jax.export` to disk: a later process loads them instead of tracing, and
+JAX's persistent compilation cache then skips the XLA compilation too. The on-disk
+key covers the model structure, the sampler settings, the jax, jaxlib and numpyro
+versions and a hash of the source of the modules that define the density, so a
+changed model is retraced.
 """
 
 from __future__ import annotations
@@ -38,14 +39,6 @@ STAT_NAMES = ("diverging", "n_steps", "energy", "lp", "acceptance_rate", "step_s
 #: the modules whose source defines the traced density and kernel use
 _SOURCES = ("models.py", "physics.py", "params.py", "programs.py", "../constants.py")
 
-_MEMORY: dict[tuple, Programs] = {}
-_CACHE_DIR: list[Path | None] = [None]
-
-
-def set_cache_dir(path) -> None:
-    """Directory for serialized programs (None: keep them in memory only)."""
-    _CACHE_DIR[0] = Path(path) if path is not None else None
-
 
 @dataclass(frozen=True)
 class Programs:
@@ -54,6 +47,37 @@ class Programs:
     init: object
     chunk: object
     chunk_length: int
+
+
+class ProgramCache:
+    """The traced NUTS programs of one caller: in memory and, with a folder, on disk.
+
+    Parameters
+    ----------
+    folder : path-like, optional
+        Where serialized programs are kept across processes (created on first
+        use; safe to delete). None keeps them in memory only. The environment
+        variable ``BEAMINFER_PROGRAM_CACHE=0`` switches the disk copy off.
+
+    Notes
+    -----
+    Pass the same object to every :func:`~beaminfer.infer.sample.run_nuts` call that
+    should share programs (a command's run, a validation worker's simulations).
+    """
+
+    def __init__(self, folder=None):
+        self.folder = Path(folder) if folder is not None else None
+        self.programs: dict[tuple, Programs] = {}
+
+    def __repr__(self) -> str:
+        return f"ProgramCache(folder={self.folder!r}, {len(self.programs)} in memory)"
+
+    def disk_base(self, key: tuple) -> Path | None:
+        """Path stem of the serialized programs of ``key``; None: no disk copy."""
+        if self.folder is None or os.environ.get("BEAMINFER_PROGRAM_CACHE", "1") == "0":
+            return None
+        digest = _disk_key(key)
+        return self.folder / f"nuts-{digest}" if digest else None
 
 
 def chunk_length(warmup: int, draws: int, max_chunks: int = 20) -> int:
@@ -190,18 +214,41 @@ def _save(path: Path, fn, *args):
 
 
 def get_programs(
-    model: BeamModel, chains: int, draws: int, warmup: int, target_accept: float, args
+    model: BeamModel,
+    chains: int,
+    draws: int,
+    warmup: int,
+    target_accept: float,
+    args,
+    cache: ProgramCache | None = None,
 ) -> Programs:
-    """The programs for this model structure and these settings (memory, disk, or traced)."""
+    """The programs for this model structure and these settings (memory, disk, or traced).
+
+    Parameters
+    ----------
+    model : BeamModel
+        A whitened model (:meth:`~beaminfer.infer.models.BeamModel.whiten`).
+    chains, draws, warmup : int
+        Sampler settings.
+    target_accept : float
+        NUTS's target acceptance probability.
+    args : tuple
+        ``(seed, z0, arrays, whitening)``, the ``init`` program's arguments.
+    cache : ProgramCache, optional
+        Where traced programs are looked up and kept; None traces them for this call.
+
+    Returns
+    -------
+    Programs
+        The ``init`` and ``chunk`` programs and the chunk length.
+    """
+    cache = ProgramCache() if cache is None else cache
     length = chunk_length(warmup, draws)
     key = (structure(model), chains, length, warmup, float(target_accept))
-    if key in _MEMORY:
-        return _MEMORY[key]
+    if key in cache.programs:
+        return cache.programs[key]
     seed, z0, arrays, whitening = args
-    base = None
-    if _CACHE_DIR[0] is not None and os.environ.get("BEAMINFER_PROGRAM_CACHE", "1") != "0":
-        digest = _disk_key(key)
-        base = _CACHE_DIR[0] / f"nuts-{digest}" if digest else None
+    base = cache.disk_base(key)
     init = chunk = None
     if base is not None:
         init, chunk = _load(base.with_suffix(".init")), _load(base.with_suffix(".chunk"))
@@ -211,22 +258,41 @@ def get_programs(
             leaves = jax.eval_shape(init, *args)
             init = _save(base.with_suffix(".init"), init, *args) or init
             chunk = _save(base.with_suffix(".chunk"), chunk, leaves, z0, arrays, whitening) or chunk
-    _MEMORY[key] = Programs(init, chunk, length)
-    return _MEMORY[key]
+    cache.programs[key] = Programs(init, chunk, length)
+    return cache.programs[key]
 
 
-def run_chains(model, chains, draws, warmup, seed, z0, target_accept, progress):
+def run_chains(model, chains, draws, warmup, seed, z0, target_accept, progress, cache=None):
     """Run NUTS: (z (chain, draw, n), stats of (chain, draw) arrays, timing), warmup dropped.
 
-    The timing holds ``nuts_s_including_compile`` and, when a chunk boundary falls at the
-    end of warmup, ``warmup_s_including_compile`` and ``sampling_s``.
+    Parameters
+    ----------
+    model : BeamModel
+        A whitened model.
+    chains, draws, warmup, seed : int
+        Sampler settings.
+    z0 : array_like
+        (chains, n) starting points in the whitened coordinates.
+    target_accept : float
+        NUTS's target acceptance probability.
+    progress : bool
+        Show a progress bar.
+    cache : ProgramCache, optional
+        Traced programs to reuse and keep (see :func:`get_programs`).
+
+    Returns
+    -------
+    tuple
+        ``(z, stats, timing)``. The timing holds ``nuts_s_including_compile`` and,
+        when a chunk boundary falls at the end of warmup, ``warmup_s_including_compile``
+        and ``sampling_s``.
     """
     t0 = time.perf_counter()
     n_iter = warmup + draws
     arrays, whitening = program_args(model)
     z0 = jnp.asarray(z0)
     args = (np.uint32(seed), z0, arrays, whitening)
-    progs = get_programs(model, chains, draws, warmup, target_accept, args)
+    progs = get_programs(model, chains, draws, warmup, target_accept, args, cache)
     length = progs.chunk_length
     timing = {}
     bar = None

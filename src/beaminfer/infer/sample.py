@@ -6,9 +6,10 @@ O(1), nearly isotropic posterior, and every chain starts from its own
 overdispersed draw z ~ N(0, 1.5^2). Warmup is short and trees are shallow.
 
 The chains run through NumPyro's NUTS kernel (:func:`numpyro.infer.hmc.hmc`),
-vectorized over chains, in compiled chunks of iterations (:mod:`.programs`: traced
-once per model structure, kept for the process and, with a cache directory, on
-disk). ``engine="mcmc"`` runs the same kernel through :class:`numpyro.infer.MCMC`
+vectorized over chains, in compiled chunks of iterations
+(:mod:`beaminfer.infer.programs`: traced once per model structure and kept in the
+caller's :class:`~beaminfer.infer.programs.ProgramCache`, in memory and, with a
+folder, on disk). ``engine="mcmc"`` runs the same kernel through :class:`numpyro.infer.MCMC`
 instead (the benchmark compares the two).
 """
 
@@ -21,11 +22,18 @@ import jax
 import numpy as np
 
 from beaminfer import __version__
-from beaminfer.constants import RAD_PER_ARCMIN
+from beaminfer.constants import (
+    ESS_MIN,
+    NUTS_CHAINS,
+    NUTS_DRAWS,
+    NUTS_WARMUP,
+    R_HAT_MAX,
+    RAD_PER_ARCMIN,
+)
 from beaminfer.infer.fit import fit_map
 from beaminfer.infer.models import BeamModel
 from beaminfer.infer.params import REPORTED, reported
-from beaminfer.infer.programs import STAT_NAMES
+from beaminfer.infer.programs import STAT_NAMES, ProgramCache
 
 DIAG_VARS = ("sigma_arcmin", "r", "eps_deg", "x_star", "y_star", "r_k_mk")
 ENGINES = ("scan", "mcmc")
@@ -33,10 +41,23 @@ ENGINES = ("scan", "mcmc")
 
 @dataclass
 class NutsDraws:
-    """What the sampler returns: whitened draws z (chain, draw, n) and per-draw statistics."""
+    """What the sampler returns: whitened draws, per-draw statistics and the whitening.
+
+    Attributes
+    ----------
+    z : numpy.ndarray
+        (chain, draw, n) draws in the whitened coordinates.
+    stats : dict
+        (chain, draw) arrays of the statistics :data:`~beaminfer.infer.programs.STAT_NAMES`.
+    whitening : tuple
+        The whitened model's ``(centre, L, ...)``: theta = centre + L z.
+    timing : dict
+        Wall times (s) of the run.
+    """
 
     z: np.ndarray
     stats: dict
+    whitening: tuple
     timing: dict = field(default_factory=dict)
 
 
@@ -45,14 +66,16 @@ def _initial_params(n: int, chains: int, seed: int) -> np.ndarray:
     return 1.5 * np.random.default_rng([seed, 1]).standard_normal((chains, n))
 
 
-def _run_scan(model, chains, draws, warmup, seed, z0, target_accept, progress):
+def _run_scan(model, chains, draws, warmup, seed, z0, target_accept, progress, cache):
     from beaminfer.infer.programs import run_chains
 
-    z, stats, timing = run_chains(model, chains, draws, warmup, seed, z0, target_accept, progress)
-    return NutsDraws(z, stats, timing)
+    z, stats, timing = run_chains(
+        model, chains, draws, warmup, seed, z0, target_accept, progress, cache
+    )
+    return NutsDraws(z, stats, model.whitening, timing)
 
 
-def _run_mcmc(model, chains, draws, warmup, seed, z0, target_accept, progress):
+def _run_mcmc(model, chains, draws, warmup, seed, z0, target_accept, progress, cache):
     from numpyro.infer import MCMC, NUTS
 
     mcmc = MCMC(
@@ -82,34 +105,65 @@ def _run_mcmc(model, chains, draws, warmup, seed, z0, target_accept, progress):
     ex = mcmc.get_extra_fields(group_by_chain=True)
     stats = {name: np.asarray(ex[f]) for name, f in zip(STAT_NAMES, fields, strict=True)}
     stats["lp"] = -stats["lp"]
-    return NutsDraws(z, stats)
+    return NutsDraws(z, stats, model.whitening)
 
 
 def run_nuts(
     model: BeamModel,
     *,
-    chains: int = 4,
-    draws: int = 1000,
-    warmup: int = 500,
+    chains: int = NUTS_CHAINS,
+    draws: int = NUTS_DRAWS,
+    warmup: int = NUTS_WARMUP,
     seed: int = 0,
     progress: bool = True,
     map_result: dict | None = None,
     target_accept: float = 0.8,
     engine: str = "scan",
+    program_cache: ProgramCache | None = None,
 ):
-    """Run NUTS; returns (NutsDraws, info) with the timing and the MAP used to start."""
+    """Run NUTS on a model, started from its MAP fit.
+
+    Parameters
+    ----------
+    model : BeamModel
+        The model; it is not changed (the sampler runs on ``model.whiten(...)``).
+    chains, draws, warmup : int
+        Chains (vectorized), draws per chain, warmup iterations per chain.
+    seed : int
+        The sampler's seed (also of the chains' starting points).
+    progress : bool
+        Show a progress bar.
+    map_result : dict, optional
+        A :func:`~beaminfer.infer.fit.fit_map` result; fitted here if not given.
+    target_accept : float
+        NUTS's target acceptance probability.
+    engine : {"scan", "mcmc"}
+        The compiled chunks of :mod:`beaminfer.infer.programs`, or
+        :class:`numpyro.infer.MCMC` (same kernel).
+    program_cache : ProgramCache, optional
+        Traced programs to reuse and keep (``"scan"`` engine); None traces them in
+        memory for this call only, nothing on disk.
+
+    Returns
+    -------
+    tuple
+        ``(NutsDraws, info)``, info with the timing, the MAP used to start and the
+        settings.
+    """
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
     if map_result is None:
         map_result = fit_map(model)
     vec, cov = map_result["_vec"], map_result["_cov"]
-    model.whiten(vec, cov)
+    whitened = model.whiten(vec, cov)
     z0 = _initial_params(len(vec), chains, seed)
     t0 = time.perf_counter()
     runner = _run_scan if engine == "scan" else _run_mcmc
-    result = runner(model, chains, draws, warmup, seed, z0, target_accept, progress)
+    result = runner(
+        whitened, chains, draws, warmup, seed, z0, target_accept, progress, program_cache
+    )
     info = {
-        "n_likelihood_samples": int(sum(a["obs"].size for a in model.likelihood_arrays)),
+        "n_likelihood_samples": int(sum(a["obs"].size for a in whitened.likelihood_arrays)),
         "timing": result.timing or {"nuts_s_including_compile": time.perf_counter() - t0},
         "engine": engine,
         "map": map_result,
@@ -122,8 +176,21 @@ def run_nuts(
 
 
 def posterior_draws(model: BeamModel, result: NutsDraws) -> dict:
-    """Natural and reported parameters of every draw, (chain, draw, ...) numpy arrays."""
-    centre, chol = (np.asarray(a) for a in model.whitening[:2])
+    """Natural and reported parameters of every draw.
+
+    Parameters
+    ----------
+    model : BeamModel
+        The model sampled (whitened or not: its layout and nominal centre are used).
+    result : NutsDraws
+        The sampler's draws, with the whitening they were drawn in.
+
+    Returns
+    -------
+    dict
+        (chain, draw, ...) numpy arrays, by parameter name.
+    """
+    centre, chol = (np.asarray(a) for a in result.whitening[:2])
     theta = centre + result.z @ chol.T
     lead = theta.shape[:-1]
     out, k = {}, 0
@@ -237,9 +304,25 @@ def summarize(idata) -> tuple:
     }
 
 
-def converged(diag: dict, r_hat: float = 1.01, ess: float = 400.0) -> bool:
-    """The convergence bar: R-hat <= 1.01, ESS bulk and tail >= 400, no divergence."""
-    return (
+def converged(diag: dict, r_hat: float = R_HAT_MAX, ess: float = ESS_MIN) -> bool:
+    """The convergence bar: R-hat <= ``r_hat``, ESS bulk and tail >= ``ess``, no divergence.
+
+    Parameters
+    ----------
+    diag : dict
+        ``max_r_hat``, ``min_ess_bulk``, ``min_ess_tail`` and ``divergences``, as
+        :func:`summarize` gives them.
+    r_hat : float
+        Largest split R-hat allowed (:data:`beaminfer.constants.R_HAT_MAX`).
+    ess : float
+        Smallest bulk and tail ESS allowed (:data:`beaminfer.constants.ESS_MIN`).
+
+    Returns
+    -------
+    bool
+        Whether the chains meet the bar (a NaN R-hat does not).
+    """
+    return bool(
         diag["max_r_hat"] <= r_hat
         and diag["min_ess_bulk"] >= ess
         and diag["min_ess_tail"] >= ess

@@ -10,7 +10,7 @@ from scipy import stats
 
 from beaminfer.formats.files import atomic_path, write_text_atomic
 from beaminfer.science.validate import ranks as rk
-from beaminfer.science.validate.ensemble import INTERVALS, EnsembleConfig, param_names
+from beaminfer.science.validate.config import INTERVALS, EnsembleConfig, param_names
 
 P_FAIL = 0.01  # a parameter fails when its chi2 p-value or its 95 % coverage test is below this
 
@@ -202,6 +202,7 @@ def plot(cfg: EnsembleConfig, results: list[dict], path) -> Path:
 
 
 def markdown(cfg: EnsembleConfig, summary: dict, figure: str) -> str:
+    """The ensemble's Markdown page: settings, pooled tests, one row per parameter, verdicts."""
     lines = [
         f"# beaminfer validate: {cfg.mode}",
         "",
@@ -245,3 +246,68 @@ def write_report(cfg: EnsembleConfig, results: list[dict], out_dir) -> dict:
     plot(cfg, results, out_dir / "validation.png")
     write_text_atomic(out_dir / "validation.md", markdown(cfg, summary, "validation.png"))
     return summary
+
+
+#: the files :func:`write_report` writes in the ensemble's folder
+REPORT_FILES = ("validation.nc", "validation.png", "validation.md")
+
+
+def validate(
+    cfg: EnsembleConfig,
+    out_dir,
+    *,
+    scheduler: str | None = None,
+    n_workers: int | None = None,
+    progress: bool = True,
+    force: bool = False,
+) -> dict:
+    """Run (or finish) an ensemble on Dask and write its report.
+
+    Parameters
+    ----------
+    cfg : EnsembleConfig
+        The ensemble.
+    out_dir : path-like
+        Its folder: results in ``sims/``, the report in :data:`REPORT_FILES`.
+    scheduler, n_workers, progress, force
+        As :func:`~beaminfer.science.validate.ensemble.run_ensemble` takes them.
+
+    Returns
+    -------
+    dict
+        The summary of :func:`analyse`.
+    """
+    from beaminfer.science.validate.ensemble import run_ensemble
+
+    results = run_ensemble(
+        cfg, out_dir, scheduler=scheduler, n_workers=n_workers, progress=progress, force=force
+    )
+    return write_report(cfg, results, out_dir)
+
+
+def summary_text(summary: dict, out_dir) -> str:
+    """A few lines for the terminal: each parameter's tests and verdict, the counts, the files.
+
+    Parameters
+    ----------
+    summary : dict
+        :func:`analyse`'s summary.
+    out_dir : path-like
+        The ensemble's folder.
+
+    Returns
+    -------
+    str
+        The text, without a final newline.
+    """
+    lines = [
+        f"{name:<10} chi2 p = {s['chi2']['p_value']:.3g}  "
+        f"cov95 = {s['coverage']['0.95']['coverage']:.2f}  {s['verdict']}"
+        for name, s in summary["params"].items()
+    ]
+    lines.append(
+        f"{summary['n_sims']} simulations ({summary['n_unconverged']} not converged, "
+        f"{summary['n_failed']} failed)"
+    )
+    lines += [str(Path(out_dir) / f) for f in REPORT_FILES]
+    return "\n".join(lines)

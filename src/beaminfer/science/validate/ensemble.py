@@ -1,310 +1,79 @@
-"""One simulation of a validation ensemble: draw or fix the truth, simulate, sample, rank.
+"""A validation ensemble on Dask: schedule the simulations, keep their results on disk.
 
-A simulation is a pure function of an :class:`EnsembleConfig` and its index: the
-truth, the noise and the sampler seed all derive from ``(config.seed, index)``,
-so a rerun or a retried task reproduces the same result. The result is a small
-JSON-able dict; :mod:`beaminfer.science.validate.runner` schedules them on Dask.
-
-In SBC mode the truth is drawn from the inference prior in the natural
-coordinates (``dx_arcmin, dy_arcmin, log_sigma, g1, g2, log_r_k``): the beam is
-simulated with the drawn (sigma, r, eps, x*, y*) and the planet signal is scaled
-so that its peak at the mean distance is the drawn r_k. The TOD keeps the
-scenario's design centroid as its nominal one, so the prior is centred on the
-design, not on the truth. In coverage mode the truth is the scenario's beam and
-brightness and only the noise changes.
+Each simulation (:mod:`beaminfer.science.validate.simulation`) runs in a Dask worker
+process. A worker plugin gives every worker its own
+:class:`~beaminfer.science.validate.simulation.SimulationRunner`, so each worker
+builds the mission geometry, the beam prior and the traced NUTS programs once per
+ensemble; a worker that joins or restarts gets one too. Results come back to this
+process, which writes them (workers need no shared file system).
 """
 
 from __future__ import annotations
 
-import dataclasses
-import hashlib
-import math
-import tempfile
-import time
-from dataclasses import dataclass
+import json
 from pathlib import Path
 
-import numpy as np
+from distributed import WorkerPlugin
 
-from beaminfer.constants import RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
-
-MODES = ("sbc", "coverage")
-INTERVALS = (0.50, 0.68, 0.95)
-
-
-@dataclass(frozen=True)
-class EnsembleConfig:
-    """Everything that fixes an ensemble (its hash names the ensemble on disk)."""
-
-    scenario_toml: str
-    mode: str = "sbc"
-    model: str = "elliptical"
-    n_sims: int = 200
-    planet: str = ""  # "" = the scenario's first target planet
-    transit: int = 0  # 0 = the scenario's first target transit
-    chains: int = 2
-    draws: int = 500
-    warmup: int = 300
-    n_ranks: int = 99  # L: thinned draws per simulation; ranks lie in 0..L
-    seed: int = 0
-    noise_scale_in_likelihood: float = 1.0  # != 1: a deliberately miscalibrated likelihood
-    r_hat_max: float = 1.01
-    ess_min: float = 100.0
-
-    def __post_init__(self):
-        if self.mode not in MODES:
-            raise BeamInferError(f"--mode must be one of {MODES}, got {self.mode!r}")
-        if self.model not in ("elliptical", "circular"):
-            raise BeamInferError(f"--model must be 'elliptical' or 'circular', got {self.model!r}")
-        for name, lo in (("n_sims", 1), ("chains", 1), ("draws", 10), ("warmup", 10)):
-            if getattr(self, name) < lo:
-                raise BeamInferError(f"{name} must be >= {lo}, got {getattr(self, name)}")
-        if not 1 <= self.n_ranks <= self.chains * self.draws:
-            raise BeamInferError(
-                f"n_ranks must lie in [1, chains*draws = {self.chains * self.draws}], "
-                f"got {self.n_ranks}"
-            )
-        if not self.noise_scale_in_likelihood > 0:
-            raise BeamInferError("noise_scale_in_likelihood must be > 0")
-
-    def digest(self) -> str:
-        """Short hash of what fixes each simulation (all but ``n_sims``: an ensemble can grow).
-
-        Results of another ensemble are never mixed in.
-        """
-        text = repr(sorted((k, v) for k, v in dataclasses.asdict(self).items() if k != "n_sims"))
-        return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+from beaminfer.science.validate.config import EnsembleConfig
+from beaminfer.science.validate.simulation import SimulationRunner
 
 
-# One entry per worker process and scenario: the mission geometry is the slow part.
-_CACHE: dict[str, tuple] = {}
+class RunnerPlugin(WorkerPlugin):
+    """Dask worker plugin holding the worker's :class:`SimulationRunner` of one ensemble.
 
-
-def _setup(cfg: EnsembleConfig):
-    key = hashlib.sha256(cfg.scenario_toml.encode()).hexdigest()
-    if key not in _CACHE:
-        from beaminfer.config.scenario import loads
-        from beaminfer.simulate.mission import build_geometry
-        from beaminfer.simulate.transits import find_transits
-
-        sc = loads(cfg.scenario_toml, "<ensemble scenario>")
-        planet = cfg.planet or sc.targets.planets[0]
-        number = cfg.transit or sc.targets.transits[0]
-        geom = build_geometry(sc, planets=[planet])
-        h = math.radians(sc.scanning.patch_half_width_deg)
-        found = find_transits(geom, planet, sc.beam.x_star, h)
-        if number > len(found):
-            raise BeamInferError(
-                f"{planet} has only {len(found)} transit(s) in this mission, transit {number} "
-                "asked for"
-            )
-        _CACHE[key] = (sc, geom, planet, number, found[number - 1])
-    return _CACHE[key]
-
-
-def param_names(model: str) -> tuple[str, ...]:
-    """Natural parameters that are ranked (one transit: one log_r_k)."""
-    from beaminfer.infer.params import BEAM_NAMES
-
-    return (*BEAM_NAMES[model], "log_r_k")
-
-
-def beam_from_natural(nat: dict, x_star0: float, y_star0: float) -> dict:
-    """Scenario ``[beam]`` values (sigma, r, eps, x*, y*) of natural beam parameters."""
-    g1, g2 = float(nat.get("g1", 0.0)), float(nat.get("g2", 0.0))
-    return {
-        "sigma_arcmin": math.exp(nat["log_sigma"]),
-        "r": math.exp(math.hypot(g1, g2)),
-        "eps_deg": math.degrees(0.5 * math.atan2(g2, g1)) if (g1 or g2) else 0.0,
-        "x_star": x_star0 + nat["dx_arcmin"] * RAD_PER_ARCMIN,
-        "y_star": y_star0 + nat["dy_arcmin"] * RAD_PER_ARCMIN,
-    }
-
-
-def natural_from_beam(b, x_star0: float, y_star0: float) -> dict:
-    eta = math.log(b.r)
-    return {
-        "dx_arcmin": (b.x_star - x_star0) / RAD_PER_ARCMIN,
-        "dy_arcmin": (b.y_star - y_star0) / RAD_PER_ARCMIN,
-        "log_sigma": math.log(b.sigma_arcmin),
-        "g1": eta * math.cos(2 * math.radians(b.eps_deg)),
-        "g2": eta * math.sin(2 * math.radians(b.eps_deg)),
-    }
-
-
-def _transit_data(ds, workdir: Path, noise_scale: float):
-    from beaminfer.formats.tod import load_transit, write_tod
-
-    path = write_tod(ds, workdir / "tod.nc", force=True)
-    td = load_transit(path)
-    if noise_scale != 1.0:
-        td = dataclasses.replace(td, sigma_mk=td.sigma_mk * noise_scale)
-    return td
-
-
-def _prior_model(cfg, sc, td):
-    from beaminfer.infer.models import BeamModel
-
-    return BeamModel(cfg.model, [td], priors=sc.priors)
-
-
-_PRIORS: dict[tuple, object] = {}
-
-
-def _beam_prior(cfg: EnsembleConfig, workdir: Path):
-    """The prior of the model for a design-beam transit (its beam part is data-independent)."""
-    from beaminfer.simulate.run import simulate_transit
-
-    key = (hashlib.sha256(cfg.scenario_toml.encode()).hexdigest(), cfg.model)
-    if key not in _PRIORS:
-        sc, geom, planet, number, ring_ids = _setup(cfg)
-        ds = simulate_transit(sc, geom, planet, number, ring_ids, 0)
-        _PRIORS[key] = _prior_model(cfg, sc, _transit_data(ds, workdir, 1.0)).prior
-    return _PRIORS[key]
-
-
-def simulate_one(cfg: EnsembleConfig, index: int, workdir: Path):
-    """Simulate simulation ``index``: returns (truth dict, TransitData)."""
-    from beaminfer.config.scenario import with_overrides
-    from beaminfer.simulate.run import simulate_transit
-
-    sc, geom, planet, number, ring_ids = _setup(cfg)
-    x0, y0 = sc.beam.x_star, sc.beam.y_star
-    rng = np.random.default_rng([cfg.seed, index, 7])
-    z = {k: float(rng.standard_normal()) for k in param_names(cfg.model)}
-    sim_seed = int(np.random.default_rng([cfg.seed, index, 11]).integers(2**31))
-    if cfg.mode == "sbc":
-        # the beam part of the prior depends only on the priors and the nominal centroid
-        spec = _beam_prior(cfg, workdir)
-        nat = {k: spec.mean[k] + spec.sd[k] * z[k] for k in param_names(cfg.model)[:-1]}
-        beam = beam_from_natural(nat, x0, y0)
-        if cfg.model == "circular":
-            beam["r"], beam["eps_deg"] = 1.0, 0.0
-        sim_sc = with_overrides(sc, beam=beam)
-    else:
-        sim_sc = sc
-    ds = simulate_transit(sim_sc, geom, planet, number, ring_ids, sim_seed)
-    ds.attrs["x_star_nominal"], ds.attrs["y_star_nominal"] = x0, y0
-    td = _transit_data(ds, workdir, 1.0)
-    spec = _prior_model(cfg, sc, td).prior
-    truth = natural_from_beam(sim_sc.beam, x0, y0)
-    if cfg.mode == "sbc":
-        log_rk = float(spec.mean["log_r_k"][0] + spec.sd["log_r_k"] * z["log_r_k"])
-        scale = math.exp(log_rk) / float(ds.attrs["true_r_k_mk"])
-        ds["signal_mk"] = ds["signal_mk"] * scale
-        ds["total_mk"] = ds["signal_mk"] + ds["noise_mk"]
-        ds.attrs["true_r_k_mk"] = math.exp(log_rk)
-        ds.attrs["t_b_k"] = float(ds.attrs["t_b_k"]) * scale
-    truth["log_r_k"] = math.log(float(ds.attrs["true_r_k_mk"]))
-    td = _transit_data(ds, workdir, cfg.noise_scale_in_likelihood)
-    truth = {k: truth[k] for k in param_names(cfg.model)}
-    return truth, td, sim_seed
-
-
-def rank_statistics(draws: np.ndarray, truth: float, n_ranks: int) -> dict:
-    """Rank of ``truth`` among ``n_ranks`` evenly thinned draws, and interval membership.
-
-    ``draws`` is (chain, draw). The rank is the number of thinned draws below the
-    truth (0..L, uniform for a calibrated posterior); ``u`` is the fraction of all
-    draws below it, and the truth lies in the central p interval when
-    |u - 1/2| <= p/2.
+    Parameters
+    ----------
+    cfg : EnsembleConfig
+        The ensemble.
     """
-    flat = np.asarray(draws, dtype=float).ravel()
-    idx = np.round(np.linspace(0, flat.size - 1, n_ranks)).astype(int)
-    thinned = flat[idx]
-    u = float(np.mean(flat < truth))
-    return {
-        "rank": int(np.sum(thinned < truth)),
-        "u": u,
-        "inside": {f"{p:.2f}": bool(abs(u - 0.5) <= p / 2) for p in INTERVALS},
-        "mean": float(flat.mean()),
-        "sd": float(flat.std(ddof=1)),
-    }
+
+    def __init__(self, cfg: EnsembleConfig):
+        self.cfg = cfg
+        self.name = plugin_name(cfg)
+        self.runner: SimulationRunner | None = None
+
+    def setup(self, worker) -> None:
+        """Give the worker its runner (nothing is built until the first simulation)."""
+        self.runner = SimulationRunner(self.cfg)
+
+    def teardown(self, worker) -> None:
+        """Drop the runner and what it built."""
+        self.runner = None
 
 
-def run_simulation(cfg: EnsembleConfig, index: int) -> dict:
-    """Simulate, fit and sample simulation ``index``; a result dict, never an exception.
+def plugin_name(cfg: EnsembleConfig) -> str:
+    """Name of the ensemble's worker plugin (and prefix of its task keys)."""
+    return f"beaminfer-sim-{cfg.digest()}"
 
-    A sampler that does not meet the convergence bar is recorded with
-    ``converged = False``; a simulation that fails outright (MAP diverged, no
-    samples) is recorded with ``status = "failed"`` and the error.
+
+def run_on_worker(name: str, index: int) -> dict:
+    """Dask task: run simulation ``index`` with this worker's runner of plugin ``name``.
+
+    Parameters
+    ----------
+    name : str
+        :func:`plugin_name` of the ensemble.
+    index : int
+        The simulation.
+
+    Returns
+    -------
+    dict
+        :meth:`SimulationRunner.run`'s result.
     """
-    import arviz as az
+    from distributed import get_worker
 
-    from beaminfer.infer.fit import fit_map
-    from beaminfer.infer.models import BeamModel
-    from beaminfer.infer.products import enable_compile_cache
-    from beaminfer.infer.sample import run_nuts, summarize, to_inference_data
-
-    enable_compile_cache()
-    t0 = time.perf_counter()
-    rec = {"index": int(index), "config_digest": cfg.digest()}
-    try:
-        with tempfile.TemporaryDirectory(prefix="beaminfer-validate-") as tmp:
-            truth, td, sim_seed = simulate_one(cfg, index, Path(tmp))
-            sc = _setup(cfg)[0]
-            model = BeamModel(cfg.model, [td], priors=sc.priors)
-            fit = fit_map(model)
-            mcmc, info = run_nuts(
-                model,
-                chains=cfg.chains,
-                draws=cfg.draws,
-                warmup=cfg.warmup,
-                seed=int(np.random.default_rng([cfg.seed, index, 13]).integers(2**31)),
-                progress=False,
-                map_result=fit,
-            )
-            idata = to_inference_data(model, mcmc, info)
-        _, diag = summarize(idata)
-        post = idata.posterior
-        params = {}
-        for name in param_names(cfg.model):
-            x = np.asarray(post[name])
-            if x.ndim == 3:  # log_r_k: (chain, draw, transit)
-                x = x[..., 0]
-            st = rank_statistics(x, truth[name], cfg.n_ranks)
-            st["truth"] = truth[name]
-            st["r_hat"] = float(az.rhat(x))
-            st["ess_bulk"] = float(az.ess(x, method="bulk"))
-            st["ess_tail"] = float(az.ess(x, method="tail"))
-            params[name] = st
-        r_hat = max(p["r_hat"] for p in params.values())
-        ess = min(min(p["ess_bulk"], p["ess_tail"]) for p in params.values())
-        ok = (
-            np.isfinite(r_hat)
-            and r_hat <= cfg.r_hat_max
-            and ess >= cfg.ess_min
-            and diag["divergences"] == 0
-        )
-        rec.update(
-            status="ok",
-            converged=bool(ok),
-            max_r_hat=float(r_hat),
-            min_ess=float(ess),
-            divergences=int(diag["divergences"]),
-            sim_seed=sim_seed,
-            n_samples=int(td.n),
-            chi2_dof_map=float(fit["chi2_dof"]),
-            params=params,
-        )
-    except (BeamInferError, np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:
-        rec.update(status="failed", converged=False, error=f"{type(exc).__name__}: {exc}")
-    rec["wall_s"] = time.perf_counter() - t0
-    return rec
+    return get_worker().plugins[name].runner.run(index)
 
 
-# -- the ensemble on Dask --------------------------------------------------------------------
 def result_path(out_dir: Path, index: int) -> Path:
+    """Where simulation ``index``'s result is kept: ``out_dir/sims/sim_NNNNN.json``."""
     return Path(out_dir) / "sims" / f"sim_{index:05d}.json"
 
 
 def _check_out_dir(cfg: EnsembleConfig, out_dir: Path, force: bool) -> None:
-    import json
-
     from beaminfer.formats.files import write_json_atomic
 
     marker = out_dir / "ensemble.json"
@@ -322,9 +91,20 @@ def _check_out_dir(cfg: EnsembleConfig, out_dir: Path, force: bool) -> None:
 
 
 def finished(cfg: EnsembleConfig, out_dir: Path) -> dict[int, dict]:
-    """Results already on disk for this configuration, by index."""
-    import json
+    """Results already on disk for this configuration.
 
+    Parameters
+    ----------
+    cfg : EnsembleConfig
+        The ensemble.
+    out_dir : pathlib.Path
+        Its folder.
+
+    Returns
+    -------
+    dict
+        Result dicts by simulation index.
+    """
     out = {}
     for i in range(cfg.n_sims):
         p = result_path(out_dir, i)
@@ -357,6 +137,34 @@ def run_ensemble(
     by this process (workers need no shared file system); a rerun submits only
     the missing ones. A task whose worker dies is rescheduled by Dask, and one
     that raises is retried ``retries`` times.
+
+    Parameters
+    ----------
+    cfg : EnsembleConfig
+        The ensemble.
+    out_dir : path-like
+        Its folder (``ensemble.json`` and ``sims/``).
+    scheduler : str, optional
+        Address of a running Dask scheduler.
+    n_workers : int, optional
+        LocalCluster workers (None or 0: one per core, at most one per simulation).
+    progress : bool
+        Show a progress bar.
+    force : bool
+        Discard the results of another ensemble in ``out_dir``.
+    retries : int
+        Retries of a task that raises.
+
+    Returns
+    -------
+    list of dict
+        Every simulation's result, by index.
+
+    Raises
+    ------
+    BeamInferError
+        A bad scheduler address or worker count, an unreachable scheduler, another
+        ensemble in ``out_dir`` (without ``force``), or simulations lost.
     """
     import os
 
@@ -365,6 +173,10 @@ def run_ensemble(
 
     from beaminfer.formats.files import write_json_atomic
 
+    if n_workers is not None and n_workers < 0:
+        raise BeamInferError(f"--workers must be >= 0, got {n_workers}")
+    if scheduler is not None and not scheduler.startswith(("tcp://", "tls://")):
+        raise BeamInferError(f"--scheduler must look like tcp://HOST:PORT, got {scheduler!r}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     _check_out_dir(cfg, out_dir, force)
@@ -387,15 +199,12 @@ def run_ensemble(
             if cluster is not None:
                 cluster.close()
             raise BeamInferError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from exc
+        name = plugin_name(cfg)
         try:
+            client.register_plugin(RunnerPlugin(cfg), name=name)
             futures = [
                 client.submit(
-                    run_simulation,
-                    cfg,
-                    i,
-                    key=f"beaminfer-sim-{cfg.digest()}-{i}",
-                    pure=False,
-                    retries=retries,
+                    run_on_worker, name, i, key=f"{name}-{i}", pure=False, retries=retries
                 )
                 for i in todo
             ]
@@ -419,6 +228,10 @@ def run_ensemble(
                     f"rerun to retry them); first: {lost[0]}"
                 )
         finally:
+            try:
+                client.unregister_worker_plugin(name)
+            except Exception:  # noqa: BLE001 - the scheduler is gone: nothing left to clean
+                pass
             client.close()
             if cluster is not None:
                 cluster.close()

@@ -1,0 +1,323 @@
+"""One simulation of a validation ensemble: draw or fix the truth, simulate, sample, rank.
+
+A simulation is a pure function of an :class:`~beaminfer.science.validate.config.EnsembleConfig`
+and its index: the truth, the noise and the sampler seed all derive from
+``(config.seed, index)``, so a rerun or a retried task reproduces the same result.
+The result is a small JSON-able dict; :func:`beaminfer.science.validate.ensemble.run_ensemble`
+schedules the simulations on Dask. Everything stays in memory: the simulated TOD is
+fitted as a Dataset, no file is written.
+
+In SBC mode the truth is drawn from the inference prior in the natural
+coordinates (``dx_arcmin, dy_arcmin, log_sigma, g1, g2, log_r_k``): the beam is
+simulated with the drawn (sigma, r, eps, x*, y*) and the planet signal is scaled
+so that its peak at the mean distance is the drawn r_k. The TOD keeps the
+scenario's design centroid as its nominal one, so the prior is centred on the
+design, not on the truth. In coverage mode the truth is the scenario's beam and
+brightness and only the noise changes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from beaminfer.errors import BeamInferError
+from beaminfer.science.validate.config import INTERVALS, EnsembleConfig, param_names
+
+
+@dataclass(frozen=True)
+class Scene:
+    """The scenario, its mission geometry and the transit an ensemble simulates."""
+
+    scenario: object
+    geometry: object
+    planet: str
+    number: int
+    ring_ids: object
+
+
+def build_scene(cfg: EnsembleConfig) -> Scene:
+    """Parse the scenario, build its mission geometry and find the transit (the slow part).
+
+    Parameters
+    ----------
+    cfg : EnsembleConfig
+        The ensemble.
+
+    Returns
+    -------
+    Scene
+        What every simulation of the ensemble shares.
+
+    Raises
+    ------
+    BeamInferError
+        The planet has fewer transits than the one asked for.
+    """
+    from beaminfer.config.scenario import loads
+    from beaminfer.simulate.mission import build_geometry
+    from beaminfer.simulate.transits import find_transits
+
+    sc = loads(cfg.scenario_toml, "<ensemble scenario>")
+    planet = cfg.planet or sc.targets.planets[0]
+    number = cfg.transit or sc.targets.transits[0]
+    geom = build_geometry(sc, planets=[planet])
+    h = math.radians(sc.scanning.patch_half_width_deg)
+    found = find_transits(geom, planet, sc.beam.x_star, h)
+    if number > len(found):
+        raise BeamInferError(
+            f"{planet} has only {len(found)} transit(s) in this mission, transit {number} asked for"
+        )
+    return Scene(sc, geom, planet, number, found[number - 1])
+
+
+def rank_statistics(draws: np.ndarray, truth: float, n_ranks: int) -> dict:
+    """Rank of ``truth`` among ``n_ranks`` evenly thinned draws, and interval membership.
+
+    Parameters
+    ----------
+    draws : numpy.ndarray
+        (chain, draw) posterior draws of one parameter.
+    truth : float
+        The true value.
+    n_ranks : int
+        L, the number of thinned draws.
+
+    Returns
+    -------
+    dict
+        ``rank``: the number of thinned draws below the truth (0..L, uniform for a
+        calibrated posterior); ``u``: the fraction of all draws below it; ``inside``:
+        whether the truth lies in each central p interval (|u - 1/2| <= p/2);
+        the draws' ``mean`` and ``sd``.
+    """
+    flat = np.asarray(draws, dtype=float).ravel()
+    idx = np.round(np.linspace(0, flat.size - 1, n_ranks)).astype(int)
+    thinned = flat[idx]
+    u = float(np.mean(flat < truth))
+    return {
+        "rank": int(np.sum(thinned < truth)),
+        "u": u,
+        "inside": {f"{p:.2f}": bool(abs(u - 0.5) <= p / 2) for p in INTERVALS},
+        "mean": float(flat.mean()),
+        "sd": float(flat.std(ddof=1)),
+    }
+
+
+class SimulationRunner:
+    """Runs the simulations of one ensemble, building what they share once.
+
+    One runner lives in each Dask worker (see
+    :mod:`beaminfer.science.validate.ensemble`) or in the calling process: it builds
+    the :class:`Scene`, the beam prior and the traced NUTS programs on first use and
+    keeps them for the next simulations. It pickles without that state.
+
+    Parameters
+    ----------
+    cfg : EnsembleConfig
+        The ensemble.
+    """
+
+    def __init__(self, cfg: EnsembleConfig):
+        self.cfg = cfg
+        self._scene: Scene | None = None
+        self._beam_prior = None
+        self._program_cache = None
+
+    def __getstate__(self):
+        return {"cfg": self.cfg}
+
+    def __setstate__(self, state):
+        self.__init__(state["cfg"])
+
+    @property
+    def scene(self) -> Scene:
+        """The ensemble's :class:`Scene`, built on first use."""
+        if self._scene is None:
+            self._scene = build_scene(self.cfg)
+        return self._scene
+
+    @property
+    def program_cache(self):
+        """The traced NUTS programs (user cache folder), made on first use."""
+        if self._program_cache is None:
+            from beaminfer.infer.products import enable_compile_cache
+
+            self._program_cache = enable_compile_cache()
+        return self._program_cache
+
+    def _transit_data(self, ds, noise_scale: float):
+        from beaminfer.formats.tod import load_transit
+
+        td = load_transit(ds)
+        if noise_scale != 1.0:
+            td = dataclasses.replace(td, sigma_mk=td.sigma_mk * noise_scale)
+        return td
+
+    def _prior(self, td):
+        from beaminfer.infer.models import BeamModel
+
+        return BeamModel(self.cfg.model, [td], priors=self.scene.scenario.priors).prior
+
+    def beam_prior(self):
+        """The prior of the model for a design-beam transit (its beam part is data-independent).
+
+        Returns
+        -------
+        PriorSpec
+            Means and standard deviations of the natural parameters.
+        """
+        if self._beam_prior is None:
+            from beaminfer.simulate.run import simulate_transit
+
+            s = self.scene
+            ds = simulate_transit(s.scenario, s.geometry, s.planet, s.number, s.ring_ids, 0)
+            self._beam_prior = self._prior(self._transit_data(ds, 1.0))
+        return self._beam_prior
+
+    def simulate(self, index: int):
+        """Simulate simulation ``index``.
+
+        Parameters
+        ----------
+        index : int
+            The simulation's number in the ensemble.
+
+        Returns
+        -------
+        tuple
+            ``(truth, transit, sim_seed)``: the true natural parameters, the
+            :class:`~beaminfer.formats.tod.TransitData` to fit and the noise seed.
+        """
+        from beaminfer.config.scenario import with_overrides
+        from beaminfer.infer.params import natural, reported
+        from beaminfer.simulate.run import simulate_transit
+
+        cfg, s = self.cfg, self.scene
+        sc = s.scenario
+        x0, y0 = sc.beam.x_star, sc.beam.y_star
+        rng = np.random.default_rng([cfg.seed, index, 7])
+        z = {k: float(rng.standard_normal()) for k in param_names(cfg.model)}
+        sim_seed = int(np.random.default_rng([cfg.seed, index, 11]).integers(2**31))
+        if cfg.mode == "sbc":
+            # the beam part of the prior depends only on the priors and the nominal centroid
+            spec = self.beam_prior()
+            nat = {k: spec.mean[k] + spec.sd[k] * z[k] for k in param_names(cfg.model)[:-1]}
+            beam = reported(nat, x0, y0, math)
+            if cfg.model == "circular":
+                beam["r"], beam["eps_deg"] = 1.0, 0.0
+            sim_sc = with_overrides(sc, beam=beam)
+        else:
+            sim_sc = sc
+        ds = simulate_transit(sim_sc, s.geometry, s.planet, s.number, s.ring_ids, sim_seed)
+        ds.attrs["x_star_nominal"], ds.attrs["y_star_nominal"] = x0, y0
+        spec = self._prior(self._transit_data(ds, 1.0))
+        b = sim_sc.beam
+        truth = natural(
+            {
+                "sigma_arcmin": b.sigma_arcmin,
+                "r": b.r,
+                "eps_deg": b.eps_deg,
+                "x_star": b.x_star,
+                "y_star": b.y_star,
+            },
+            x0,
+            y0,
+        )
+        if cfg.mode == "sbc":
+            log_rk = float(spec.mean["log_r_k"][0] + spec.sd["log_r_k"] * z["log_r_k"])
+            scale = math.exp(log_rk) / float(ds.attrs["true_r_k_mk"])
+            ds["signal_mk"] = ds["signal_mk"] * scale
+            ds["total_mk"] = ds["signal_mk"] + ds["noise_mk"]
+            ds.attrs["true_r_k_mk"] = math.exp(log_rk)
+            ds.attrs["t_b_k"] = float(ds.attrs["t_b_k"]) * scale
+        truth["log_r_k"] = math.log(float(ds.attrs["true_r_k_mk"]))
+        td = self._transit_data(ds, cfg.noise_scale_in_likelihood)
+        truth = {k: truth[k] for k in param_names(cfg.model)}
+        return truth, td, sim_seed
+
+    def run(self, index: int) -> dict:
+        """Simulate, fit and sample simulation ``index``; a result dict, never an exception.
+
+        A sampler that does not meet the convergence bar is recorded with
+        ``converged = False``; a simulation that fails outright (MAP diverged, no
+        samples) is recorded with ``status = "failed"`` and the error.
+
+        Parameters
+        ----------
+        index : int
+            The simulation's number in the ensemble.
+
+        Returns
+        -------
+        dict
+            JSON-able: index, config digest, status, convergence, per-parameter ranks.
+        """
+        from beaminfer.runtime import enable_float64
+
+        enable_float64()  # a Dask worker does not go through the command entry point
+        program_cache = self.program_cache  # also switches JAX's compilation cache on
+        import arviz as az
+
+        from beaminfer.infer.fit import fit_map
+        from beaminfer.infer.models import BeamModel
+        from beaminfer.infer.sample import converged, run_nuts, summarize, to_inference_data
+
+        cfg = self.cfg
+        t0 = time.perf_counter()
+        rec = {"index": int(index), "config_digest": cfg.digest()}
+        try:
+            truth, td, sim_seed = self.simulate(index)
+            model = BeamModel(cfg.model, [td], priors=self.scene.scenario.priors)
+            fit = fit_map(model)
+            mcmc, info = run_nuts(
+                model,
+                chains=cfg.chains,
+                draws=cfg.draws,
+                warmup=cfg.warmup,
+                seed=int(np.random.default_rng([cfg.seed, index, 13]).integers(2**31)),
+                progress=False,
+                map_result=fit,
+                program_cache=program_cache,
+            )
+            idata = to_inference_data(model, mcmc, info)
+            _, diag = summarize(idata)
+            post = idata.posterior
+            params = {}
+            for name in param_names(cfg.model):
+                x = np.asarray(post[name])
+                if x.ndim == 3:  # log_r_k: (chain, draw, transit)
+                    x = x[..., 0]
+                st = rank_statistics(x, truth[name], cfg.n_ranks)
+                st["truth"] = truth[name]
+                st["r_hat"] = float(az.rhat(x))
+                st["ess_bulk"] = float(az.ess(x, method="bulk"))
+                st["ess_tail"] = float(az.ess(x, method="tail"))
+                params[name] = st
+            r_hat = max(p["r_hat"] for p in params.values())
+            ess = min(min(p["ess_bulk"], p["ess_tail"]) for p in params.values())
+            bar = {
+                "max_r_hat": r_hat,
+                "min_ess_bulk": ess,
+                "min_ess_tail": ess,
+                "divergences": diag["divergences"],
+            }
+            rec.update(
+                status="ok",
+                converged=converged(bar, cfg.r_hat_max, cfg.ess_min),
+                max_r_hat=float(r_hat),
+                min_ess=float(ess),
+                divergences=int(diag["divergences"]),
+                sim_seed=sim_seed,
+                n_samples=int(td.n),
+                chi2_dof_map=float(fit["chi2_dof"]),
+                params=params,
+            )
+        except (BeamInferError, np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:
+            rec.update(status="failed", converged=False, error=f"{type(exc).__name__}: {exc}")
+        rec["wall_s"] = time.perf_counter() - t0
+        return rec
