@@ -1,0 +1,54 @@
+"""``beaminfer window``: the beam window function B_l with credible bands."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_parser(subparsers) -> None:
+    """Register ``beaminfer window``."""
+    p = subparsers.add_parser(
+        "window",
+        help="beam window function B_l^2 with credible bands, from beam posteriors",
+        description="For each posterior draw, the azimuthally symmetrised window B_l of the "
+        "main beam (B_0 = 1; optionally with a sidelobe fraction f_sl: (1 - f_sl) B_l for "
+        "l >= 1); the median and 68/95 %% bands of B_l and B_l^2, sd(B_l^2)/B_l^2 and the "
+        "leading eigenmodes of cov(B_l). Writes window.fits, window.csv, window.png, "
+        "window_eigenmodes.csv and window.json. See docs/window.md.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument(
+        "posteriors", nargs="+", metavar="POSTERIOR.nc", help="posterior files of one beam fit"
+    )
+    p.add_argument("--lmax", type=int, required=True, help="largest multipole (>= 2)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument(
+        "--sidelobe-fraction", type=float, default=None, help="f_sl (None: main beam only)"
+    )
+    p.add_argument(
+        "--sidelobe-rel-error", type=float, default=None, help="1-sigma relative error of f_sl"
+    )
+    p.add_argument("--modes", type=int, default=5, help="covariance eigenmodes to write")
+    p.add_argument("--seed", type=int, default=0, help="seed of the f_sl draws")
+    p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``beaminfer window``."""
+    from beaminfer.science.window.products import window_products
+
+    paths = window_products(
+        args.posteriors,
+        args.out,
+        lmax=args.lmax,
+        sidelobe_fraction=args.sidelobe_fraction,
+        sidelobe_rel_error=args.sidelobe_rel_error,
+        force=args.force,
+        n_modes=args.modes,
+        seed=args.seed,
+    )
+    for path in paths:
+        print(f"wrote {path}")
+    return 0

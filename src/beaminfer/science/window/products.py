@@ -1,0 +1,209 @@
+"""The window products of some posterior files: read, compute, write (``beaminfer window``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from beaminfer.errors import BeamInferError
+from beaminfer.formats.files import refuse_existing
+from beaminfer.science.window.compute import (
+    BANDS,
+    BL2_FLOOR,
+    WindowError,
+    beam_window,
+    check_lmax,
+    draw_windows,
+    needed_lmax,
+    sidelobe_draws,
+    sky_sigmas,
+    window_stats,
+    with_sidelobes,
+)
+from beaminfer.science.window.output import OUTPUT_NAMES, write_window
+from beaminfer.science.window.read import input_beam, read_window_draws
+
+DEFINITION = (
+    "azimuthally symmetrised beam: B_l = b_l0 sqrt(4 pi/(2l+1)) / (sqrt(4 pi) b_00), B_0 = 1"
+)
+PROJECTION = "Eq. 1 direction-cosine beam mapped to the sky tangent plane at (x*, y*)"
+SIDELOBE_APPROXIMATION = (
+    "B_l = (1 - f_sl) B_l(main) for l >= 1, B_0 = 1: far-sidelobe window taken as zero "
+    "for l >= 1 (exact at high l, low by <= f_sl B_l(far) at l below ~20)"
+)
+
+
+def _truth_check(truth, stats) -> dict:
+    if truth is None:
+        return {"available": False}
+    t2, q, upto = truth**2, stats.bl2, stats.l_floor
+    out = {"available": True, "checked_up_to_l": upto}
+    for name, _, _ in BANDS:
+        lo, hi = q[f"lo{name}"][: upto + 1], q[f"hi{name}"][: upto + 1]
+        miss = np.nonzero((t2[: upto + 1] < lo) | (t2[: upto + 1] > hi))[0]
+        out[f"outside_{name}"] = [int(x) for x in miss]
+    return out
+
+
+def window_result(
+    posterior_paths,
+    *,
+    lmax: int,
+    sidelobe_fraction: float | None = None,
+    sidelobe_rel_error: float | None = None,
+    n_modes: int = 5,
+    seed: int = 0,
+) -> dict:
+    """The window function of posterior draws, its bands and eigenmodes (nothing written).
+
+    Parameters
+    ----------
+    posterior_paths : sequence of path-like
+        Posterior files of one beam fit (pooled: see
+        :func:`~beaminfer.science.window.read.read_window_draws`).
+    lmax : int
+        Largest multipole (>= 2; the median B_l^2 must reach 1e-3 by lmax).
+    sidelobe_fraction : float, optional
+        f_sl: the window of main beam plus far sidelobes, normalised over 4 pi; None:
+        the main beam alone.
+    sidelobe_rel_error : float, optional
+        1-sigma relative error of f_sl, drawn per posterior draw (default 0).
+    n_modes : int
+        Covariance eigenmodes kept.
+    seed : int
+        Seed of the f_sl draws.
+
+    Returns
+    -------
+    dict
+        ``stats`` (:class:`~beaminfer.science.window.compute.WindowStats`), ``truth``
+        (the input beam's B_l or None), ``truth_check``, ``inputs``, ``settings``,
+        ``n_draws``, ``notes``.
+
+    Raises
+    ------
+    BeamInferError
+        Bad options, an unusable posterior, or lmax too small for the beam.
+    """
+    lmax = check_lmax(lmax)
+    if isinstance(n_modes, bool) or not isinstance(n_modes, int) or n_modes < 1:
+        raise WindowError(f"n_modes must be an integer >= 1, got {n_modes!r}")
+    if sidelobe_fraction is None and sidelobe_rel_error is not None:
+        raise WindowError("sidelobe_rel_error needs sidelobe_fraction")
+    draws = read_window_draws(posterior_paths)
+    f_sl = None
+    if sidelobe_fraction is not None:
+        rel = 0.0 if sidelobe_rel_error is None else sidelobe_rel_error
+        f_sl = sidelobe_draws(draws.n_draws, sidelobe_fraction, rel, seed)
+    sp, sm = sky_sigmas(
+        np.median(draws.sigma_arcmin),
+        np.median(draws.r),
+        0.0,
+        float(np.mean(draws.x_star)),
+        float(np.mean(draws.y_star)),
+    )
+    need = needed_lmax(float(sp), float(sm))
+    if need > lmax:
+        raise WindowError(
+            f"lmax = {lmax} is too small for this beam: B_l^2 is still above {BL2_FLOOR:g} "
+            f"at lmax (it reaches it at l = {need}; use --lmax {need} or more)"
+        )
+    stats = window_stats(draw_windows(draws, lmax, f_sl), n_modes)
+    beam, note = input_beam(draws.attrs)
+    truth = None
+    notes = [f"input beam: {note}"]
+    if beam is not None:
+        try:
+            truth = beam_window(beam, lmax)
+        except BeamInferError as exc:
+            notes.append(f"input beam's window not computed: {exc}")
+        else:
+            if sidelobe_fraction is not None:
+                f_true = _true_fsl(draws.attrs)
+                truth = with_sidelobes(truth, f_true)
+                if abs(f_true - sidelobe_fraction) > 1e-12:
+                    notes.append(
+                        f"the simulation used f_sl = {f_true:g}, the window assumes "
+                        f"f_sl = {sidelobe_fraction:g}"
+                    )
+    settings = {
+        "lmax": lmax,
+        "sidelobe_fraction": sidelobe_fraction,
+        "sidelobe_rel_error": (
+            None if sidelobe_fraction is None else float(sidelobe_rel_error or 0.0)
+        ),
+        "n_modes": n_modes,
+        "seed": seed,
+        "definition": DEFINITION,
+        "projection": PROJECTION,
+        "sidelobe_approximation": None if sidelobe_fraction is None else SIDELOBE_APPROXIMATION,
+        "bands": {name: [lo, hi] for name, lo, hi in BANDS},
+    }
+    return {
+        "stats": stats,
+        "truth": truth,
+        "truth_check": _truth_check(truth, stats) | {"source": note},
+        "inputs": draws.inputs,
+        "settings": settings,
+        "n_draws": draws.n_draws,
+        "notes": notes,
+    }
+
+
+def _true_fsl(attrs) -> float:
+    from beaminfer.infer.products import embedded_scenario
+
+    sc = embedded_scenario(attrs, "<posterior scenario>")
+    return float(sc.beam.sidelobe_fraction) if sc is not None else 0.0
+
+
+def window_products(
+    posterior_paths,
+    out_dir,
+    *,
+    lmax: int,
+    sidelobe_fraction: float | None = None,
+    sidelobe_rel_error: float | None = None,
+    force: bool = False,
+    n_modes: int = 5,
+    seed: int = 0,
+) -> list[Path]:
+    """Compute the window function of posterior draws and write its products.
+
+    Parameters
+    ----------
+    posterior_paths : sequence of path-like
+        Posterior files of one beam fit.
+    out_dir : path-like
+        Output folder (made if missing).
+    lmax, sidelobe_fraction, sidelobe_rel_error, n_modes, seed
+        See :func:`window_result`.
+    force : bool
+        Overwrite existing outputs (refused before any work otherwise).
+
+    Returns
+    -------
+    list of Path
+        ``window.fits``, ``window.csv``, ``window.png``, ``window_eigenmodes.csv``,
+        ``window.json``.
+
+    Raises
+    ------
+    BeamInferError
+        As :func:`window_result`; an existing output without ``force``; ``out_dir``
+        not a folder. Nothing is written then.
+    """
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise BeamInferError(f"--out: not a folder: {out}")
+    refuse_existing([out / name for name in OUTPUT_NAMES], force)
+    result = window_result(
+        posterior_paths,
+        lmax=lmax,
+        sidelobe_fraction=sidelobe_fraction,
+        sidelobe_rel_error=sidelobe_rel_error,
+        n_modes=n_modes,
+        seed=seed,
+    )
+    return write_window(result, out, force=force)

@@ -1,0 +1,182 @@
+"""Beam draws for the window function, read from posterior files through the format layer."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR
+from beaminfer.errors import BeamInferError
+from beaminfer.formats.files import sha256_file
+from beaminfer.formats.posterior import PosteriorError, read_posterior
+from beaminfer.formats.tod import read_tod
+
+
+@dataclass(frozen=True)
+class WindowDraws:
+    """Posterior draws of the Eq. 1 beam parameters, pooled over posterior files.
+
+    Attributes
+    ----------
+    sigma_arcmin, r, eps_deg, x_star, y_star : numpy.ndarray, shape (n,)
+        The draws (a circular model's: r = 1, eps = 0).
+    inputs : tuple of dict
+        Per file: ``path``, ``sha256``, ``model``, ``n_draws``.
+    attrs : dict
+        The first posterior's attributes (its embedded scenario included).
+    """
+
+    sigma_arcmin: np.ndarray
+    r: np.ndarray
+    eps_deg: np.ndarray
+    x_star: np.ndarray
+    y_star: np.ndarray
+    inputs: tuple
+    attrs: dict
+
+    @property
+    def n_draws(self) -> int:
+        """Number of pooled draws."""
+        return int(self.sigma_arcmin.size)
+
+
+def _is_tod(path: Path) -> bool:
+    try:
+        read_tod(path)
+    except BeamInferError:
+        return False
+    return True
+
+
+def _flat(post, name: str) -> np.ndarray:
+    da = post[name]
+    if tuple(da.dims) != ("chain", "draw"):
+        raise PosteriorError(f"{name} has dims {da.dims}, expected (chain, draw)")
+    return np.asarray(da.values, dtype=np.float64).reshape(-1)
+
+
+def _one(path: Path) -> tuple[dict, dict]:
+    try:
+        idata = read_posterior(path)
+    except PosteriorError:
+        if path.is_file() and _is_tod(path):
+            raise PosteriorError(
+                f"{path}: this is a TOD, not a posterior: sample it first "
+                "(beaminfer sample TOD --out DIR) and pass the posterior.nc"
+            ) from None
+        raise
+    post = idata.posterior
+    model = str(post.attrs.get("model", ""))
+    if "sigma_arcmin" not in post:
+        raise PosteriorError(f"{path}: the posterior has no sigma_arcmin draws")
+    try:
+        d = {"sigma_arcmin": _flat(post, "sigma_arcmin")}
+        has = [k for k in ("r", "eps_deg") if k in post]
+        if len(has) == 2:
+            d["r"], d["eps_deg"] = _flat(post, "r"), _flat(post, "eps_deg")
+        elif model == "circular" and not has:
+            d["r"], d["eps_deg"] = np.ones_like(d["sigma_arcmin"]), np.zeros_like(d["sigma_arcmin"])
+        else:
+            raise PosteriorError(
+                f"the posterior (model {model or 'unknown'!r}) has no r and eps_deg draws: "
+                "an elliptical beam needs both (a circular one: model = 'circular')"
+            )
+        for k, nominal, design in (
+            ("x_star", "x_star_nominal", DESIGN_X_STAR),
+            ("y_star", "y_star_nominal", DESIGN_Y_STAR),
+        ):
+            centre = float(post.attrs.get(nominal, design))
+            d[k] = _flat(post, k) if k in post else np.full_like(d["sigma_arcmin"], centre)
+    except PosteriorError as exc:
+        raise PosteriorError(f"{path}: {exc}") from None
+    bad = [k for k, v in d.items() if not np.all(np.isfinite(v))]
+    if bad or not np.all(d["sigma_arcmin"] > 0) or not np.all(d["r"] > 0):
+        raise PosteriorError(f"{path}: non-finite or non-positive beam draws ({bad or 'sigma/r'})")
+    if d["sigma_arcmin"].size < 2:
+        raise PosteriorError(f"{path}: need at least 2 posterior draws")
+    record = {
+        "path": str(path),
+        "sha256": sha256_file(path),
+        "model": model,
+        "n_draws": int(d["sigma_arcmin"].size),
+    }
+    return d, {"record": record, "attrs": dict(post.attrs)}
+
+
+def read_window_draws(paths) -> WindowDraws:
+    """The beam draws of one or more posterior files, pooled.
+
+    Several files are read as runs of the same beam fit (chains sampled in separate
+    jobs, say): their draws are pooled with equal weight per draw. They must share
+    their model.
+
+    Parameters
+    ----------
+    paths : sequence of path-like
+        ArviZ posterior netCDF files (:func:`beaminfer.formats.posterior.read_posterior`).
+
+    Returns
+    -------
+    WindowDraws
+        The pooled draws and the inputs' records.
+
+    Raises
+    ------
+    PosteriorError
+        No file, a missing or unreadable file, a TOD instead of a posterior, a
+        posterior without sigma_arcmin (or r and eps_deg for an elliptical model), or
+        files of different models.
+    """
+    paths = [Path(p) for p in paths]
+    if not paths:
+        raise PosteriorError("no posterior file given")
+    parts = [_one(p) for p in paths]
+    models = {info["record"]["model"] for _, info in parts}
+    if len(models) > 1:
+        raise PosteriorError(
+            f"posteriors of different models {sorted(models)}: pass one beam fit at a time"
+        )
+    cat = {k: np.concatenate([d[k] for d, _ in parts]) for k in parts[0][0]}
+    return WindowDraws(
+        **cat,
+        inputs=tuple(info["record"] for _, info in parts),
+        attrs=parts[0][1]["attrs"],
+    )
+
+
+def input_beam(attrs) -> tuple[object | None, str]:
+    """The simulated (true) beam a posterior's embedded scenario describes, where known.
+
+    Parameters
+    ----------
+    attrs : mapping
+        The posterior's attributes (``scenario_toml``).
+
+    Returns
+    -------
+    tuple
+        ``(beam, note)``: a :class:`~beaminfer.instrument.beams.GaussianBeam` or a
+        :class:`~beaminfer.instrument.grid_beam.GridBeam` (None when no scenario is
+        embedded or its grid file cannot be found), and a line saying where it came from.
+    """
+    from beaminfer.infer.products import embedded_scenario
+    from beaminfer.instrument.beams import GaussianBeam
+
+    try:
+        sc = embedded_scenario(attrs, "<posterior scenario>")
+    except BeamInferError as exc:
+        return None, f"embedded scenario unreadable: {exc}"
+    if sc is None:
+        return None, "no scenario embedded: the true beam is unknown"
+    b = sc.beam
+    if b.kind == "gaussian":
+        beam = GaussianBeam(b.sigma_arcmin, b.r, b.eps_deg, b.x_star, b.y_star)
+        return beam, f"scenario {sc.name!r}: Gaussian beam (closed form)"
+    from beaminfer.instrument.realistic import load_grid_beam
+
+    try:
+        return load_grid_beam(sc), f"scenario {sc.name!r}: grid beam {b.grid_file} (transform)"
+    except BeamInferError as exc:
+        return None, f"scenario {sc.name!r}: grid beam not loaded ({exc})"
