@@ -26,6 +26,7 @@ COMMANDS = (
     "validate",
     "straylight",
     "cmb",
+    "window",
 )
 
 
