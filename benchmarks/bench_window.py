@@ -1,0 +1,78 @@
+"""Window-function speed: B_l of 4000 posterior draws to lmax 1000 (issue 17: <= 30 s on 2 cores).
+
+Times (a) the closed-form windows of 4000 elliptical-Gaussian draws, (b) their bands,
+fractional error and eigenmodes, and (c) ``window_products`` end to end on a synthetic
+4000-draw posterior file (reading, computing, writing the FITS, CSVs, PNG and JSON).
+
+Run: python benchmarks/bench_window.py   (figures go to docs/window.md)
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import tempfile
+import time
+from datetime import date
+from pathlib import Path
+
+import numpy as np
+
+
+def synthetic_posterior(path: Path, n_chains: int = 4, n_draws: int = 1000) -> Path:
+    """A posterior file of Jupiter-I-like beam draws (no embedded scenario)."""
+    import arviz as az
+
+    from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR, RAD_PER_ARCMIN
+    from beaminfer.formats.posterior import write_posterior
+
+    rng = np.random.default_rng(0)
+    shape = (n_chains, n_draws)
+    post = {
+        "sigma_arcmin": 14.01381 * np.exp(0.001 * rng.standard_normal(shape)),
+        "r": 1.3 * np.exp(0.003 * rng.standard_normal(shape)),
+        "eps_deg": 0.5 * rng.standard_normal(shape),
+        "x_star": DESIGN_X_STAR + 0.05 * RAD_PER_ARCMIN * rng.standard_normal(shape),
+        "y_star": DESIGN_Y_STAR + 0.05 * RAD_PER_ARCMIN * rng.standard_normal(shape),
+    }
+    idata = az.from_dict(posterior=post)
+    idata.posterior.attrs["model"] = "elliptical"
+    return write_posterior(idata, path)
+
+
+def main() -> None:
+    from beaminfer.runtime import configure
+
+    configure(compile_cache=False)
+    from beaminfer.science.window.compute import gaussian_window, sky_sigmas, window_stats
+    from beaminfer.science.window.products import window_products
+
+    n, lmax = 4000, 1000
+    rng = np.random.default_rng(1)
+    sig = 14.01381 * np.exp(0.001 * rng.standard_normal(n))
+    r = 1.3 * np.exp(0.003 * rng.standard_normal(n))
+    t = time.perf_counter()
+    sp, sm = sky_sigmas(sig, r, 0.0, -5.76035e-2, 7.91971e-2)
+    bl = gaussian_window(sp, sm, lmax)
+    t_bl = time.perf_counter() - t
+    t = time.perf_counter()
+    window_stats(bl, 5)
+    t_stats = time.perf_counter() - t
+    with tempfile.TemporaryDirectory() as d:
+        post = synthetic_posterior(Path(d) / "posterior.nc")
+        t = time.perf_counter()
+        window_products(
+            [post], Path(d) / "w", lmax=lmax, sidelobe_fraction=0.02, sidelobe_rel_error=0.3
+        )
+        t_all = time.perf_counter() - t
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"{date.today()}"
+    )
+    print(f"B_l of {n} draws to lmax {lmax} (closed form): {t_bl:6.2f} s")
+    print(f"bands, fractional error, 5 eigenmodes:        {t_stats:6.2f} s")
+    print(f"window_products end to end (read+compute+write): {t_all:6.2f} s")
+
+
+if __name__ == "__main__":
+    main()
