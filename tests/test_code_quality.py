@@ -36,3 +36,37 @@ def test_imports_only_go_down_the_layers():
     )
     assert res.returncode == 0, res.stdout[-4000:] + res.stderr[-2000:]
     assert "1 kept, 0 broken" in res.stdout
+
+
+def test_command_modules_are_thin():
+    """Each command module only parses arguments and calls the library (about 80 lines)."""
+    long = {}
+    for path in sorted((ROOT / "src" / "beaminfer" / "cli").glob("*.py")):
+        lines = [ln for ln in path.read_text().splitlines() if ln.strip()]
+        if len(lines) > 80:
+            long[path.name] = len(lines)
+    assert not long, f"command modules over 80 non-blank lines: {long}"
+
+
+def test_no_global_state_changed_on_import():
+    """Importing every module leaves JAX in float32 and matplotlib's backend unset."""
+    code = (
+        "import importlib, pkgutil, sys, beaminfer\n"
+        "names = [m.name for m in pkgutil.walk_packages(beaminfer.__path__, 'beaminfer.')\n"
+        "         if not m.name.endswith('__main__')]\n"
+        "for n in names: importlib.import_module(n)\n"
+        "import jax\n"
+        "assert not jax.config.jax_enable_x64, 'float64 switched on by an import'\n"
+        "mpl = sys.modules.get('matplotlib')\n"
+        "assert mpl is None or mpl.rcParams._get_backend_or_none() is None, 'backend chosen'\n"
+        "print(len(names))\n"
+    )
+    res = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env={"PATH": "/usr/bin:/bin", "MPLBACKEND": ""},
+    )
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert int(res.stdout.split()[-1]) > 50
