@@ -264,3 +264,175 @@ def test_cli_rejects_bad_scheduler_and_mode(tmp_path):
         args.func(args)
     with pytest.raises(SystemExit):
         parser.parse_args(["validate", str(scen), "--out", "x", "--mode", "sbd"])
+
+
+# -- issue 14: nothing written before the scheduler, no silent wait, loopback only ------------
+def test_nothing_written_when_the_scheduler_is_unreachable(tmp_path):
+    """An unreachable scheduler leaves no ``ensemble.json``, so a rerun with another
+    configuration is not refused as "another ensemble"."""
+    from beaminfer.errors import BeamInferError
+
+    out = tmp_path / "out"
+    addr = f"tcp://127.0.0.1:{_free_port()}"
+    for seed in (0, 1):
+        with pytest.raises(BeamInferError, match="cannot reach the Dask scheduler"):
+            run_ensemble(
+                tiny_config(seed=seed), out, scheduler=addr, progress=False, connect_timeout_s=1
+            )
+        assert not (out / "ensemble.json").exists()
+
+
+def _listening(procs) -> set:
+    import psutil
+
+    out = set()
+    for p in procs:
+        for c in p.net_connections(kind="inet"):
+            if c.status == psutil.CONN_LISTEN:
+                out.add((c.laddr.ip, c.laddr.port))
+    return out
+
+
+@pytest.mark.slow
+def test_ensemble_local_cluster_listens_on_loopback_only(tmp_path, monkeypatch):
+    """Every socket of the LocalCluster the ensemble starts (scheduler, dashboard,
+    nanny, worker) listens on 127.0.0.1, and nothing is written before it runs."""
+    import distributed
+    import psutil
+
+    seen = {}
+
+    class Probe(distributed.LocalCluster):
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            me = psutil.Process()
+            seen["sockets"] = _listening([me, *me.children(recursive=True)])
+            seen["dashboard"] = self.dashboard_link
+            self.close()
+            raise KeyboardInterrupt("probe done")
+
+    monkeypatch.setattr(distributed, "LocalCluster", Probe)
+    with pytest.raises(KeyboardInterrupt, match="probe done"):
+        run_ensemble(tiny_config(), tmp_path / "out", n_workers=1, progress=False)
+    assert not (tmp_path / "out" / "ensemble.json").exists()
+    ips = {ip for ip, _ in seen["sockets"]}
+    assert len(seen["sockets"]) >= 4  # scheduler, dashboard, nanny, worker
+    assert ips == {"127.0.0.1"}, seen["sockets"]
+    assert seen["dashboard"].startswith("http://127.0.0.1:")
+
+
+@pytest.mark.slow
+def test_dashboard_switched_off_still_listens_on_loopback_only():
+    """``dashboard_address=None``: Dask keeps its HTTP endpoints, on 127.0.0.1 and a free
+    port (not 0.0.0.0, not the fixed 8787 two ensembles would fight over)."""
+    import psutil
+
+    from beaminfer.science.validate.ensemble import local_cluster
+
+    with local_cluster(1, dashboard_address=None) as cluster:
+        me = psutil.Process()
+        sockets = _listening([me, *me.children(recursive=True)])
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        assert ":8787/" not in cluster.dashboard_link
+    assert {ip for ip, _ in sockets} == {"127.0.0.1"}, sockets
+
+
+def test_no_worker_fails_with_one_line_after_a_bounded_wait(tmp_path):
+    """A scheduler without workers: a one-line error after ``worker_timeout_s``, not a
+    silent wait (run in a subprocess so that a hang fails the test instead of the suite)."""
+    script = f"""
+import sys
+sys.path[:0] = {sys.path!r}
+from distributed import LocalCluster
+from beaminfer.errors import BeamInferError
+from beaminfer.science.validate.config import EnsembleConfig
+from beaminfer.science.validate.ensemble import run_ensemble
+text = open({str(tmp_path / "s.toml")!r}).read()
+cfg = EnsembleConfig(text, mode="sbc", model="circular", n_sims=2, chains=2, draws=50,
+                     warmup=50, n_ranks=19)
+with LocalCluster(n_workers=0, processes=False, protocol="tcp", host="127.0.0.1",
+                  dashboard_address=None) as c:
+    try:
+        run_ensemble(cfg, {str(tmp_path / "out")!r}, scheduler=c.scheduler_address,
+                     progress=False, worker_timeout_s=2)
+    except BeamInferError as exc:
+        print("ERROR", exc)
+"""
+    (tmp_path / "s.toml").write_text(tiny_scenario())
+    t0 = time.perf_counter()
+    proc = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=90
+    )
+    assert time.perf_counter() - t0 < 60
+    line = [x for x in proc.stdout.splitlines() if x.startswith("ERROR")]
+    assert line and "no Dask worker joined" in line[0] and "within 2 s" in line[0], proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_all_workers_lost_fails_and_leaves_no_temporary_folder(tmp_path):
+    """The only worker is SIGKILLed mid-ensemble: the run stops with one line within
+    the worker timeout (the task cannot run anywhere), and the killed worker left no
+    ``beaminfer-*`` folder in its temporary directory."""
+    import signal
+    import threading
+
+    from distributed import Client, LocalCluster
+
+    from beaminfer.errors import BeamInferError
+
+    wtmp = tmp_path / "worker_tmp"
+    wtmp.mkdir()
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path), TMPDIR=str(wtmp))
+    with LocalCluster(
+        n_workers=0, processes=False, protocol="tcp", host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        addr = cluster.scheduler_address
+        worker = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "distributed.cli.dask_worker",
+                addr,
+                "--no-nanny",
+                "--nthreads",
+                "1",
+                "--no-dashboard",
+            ],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        try:
+            with Client(addr, timeout="30s") as c:
+                c.wait_for_workers(1, timeout=60)
+
+                # kill once the worker holds a task
+                def kill_when_busy():
+                    for _ in range(300):
+                        if any(c.processing().values()):
+                            break
+                        time.sleep(0.1)
+                    time.sleep(1.0)
+                    worker.send_signal(signal.SIGKILL)
+
+                killer = threading.Thread(target=kill_when_busy, daemon=True)
+                killer.start()
+                t0 = time.perf_counter()
+                with pytest.raises(BeamInferError, match="no Dask worker left") as err:
+                    run_ensemble(
+                        tiny_config(n_sims=2),
+                        tmp_path / "out",
+                        scheduler=addr,
+                        progress=False,
+                        worker_timeout_s=3,
+                    )
+                killer.join(timeout=30)
+                assert "\n" not in str(err.value)
+                assert time.perf_counter() - t0 < 40
+        finally:
+            worker.kill()
+            worker.wait(timeout=20)
+    assert worker.returncode == -signal.SIGKILL
+    assert not list(wtmp.glob("beaminfer-*")), list(wtmp.iterdir())
+    assert not (tmp_path / "out" / "ensemble.json").exists()

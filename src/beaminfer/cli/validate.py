@@ -36,6 +36,12 @@ def add_parser(sub) -> None:
         default=1.0,
         help="multiply the likelihood's noise sigma (0.5: a deliberately miscalibrated model)",
     )
+    p.add_argument(
+        "--dashboard",
+        default="127.0.0.1:0",
+        help="LocalCluster dashboard HOST:PORT ('none': off; 0.0.0.0:8787 to expose it)",
+    )
+    p.add_argument("--worker-timeout", type=float, default=60.0, help="s without any worker")
     p.add_argument("--force", action="store_true", help="discard another ensemble's results")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -66,6 +72,8 @@ def run(args) -> int:
         n_workers=args.workers,
         progress=not args.quiet,
         force=args.force,
+        dashboard_address=None if args.dashboard.lower() == "none" else args.dashboard,
+        worker_timeout_s=args.worker_timeout,
     )
     print(summary_text(summary, args.out))
     return 0

@@ -260,6 +260,7 @@ def validate(
     n_workers: int | None = None,
     progress: bool = True,
     force: bool = False,
+    **cluster,
 ) -> dict:
     """Run (or finish) an ensemble on Dask and write its report.
 
@@ -271,6 +272,9 @@ def validate(
         Its folder: results in ``sims/``, the report in :data:`REPORT_FILES`.
     scheduler, n_workers, progress, force
         As :func:`~beaminfer.science.validate.ensemble.run_ensemble` takes them.
+    **cluster
+        ``dashboard_address``, ``worker_timeout_s``, ``retries``: passed on to
+        :func:`~beaminfer.science.validate.ensemble.run_ensemble`.
 
     Returns
     -------
@@ -280,7 +284,13 @@ def validate(
     from beaminfer.science.validate.ensemble import run_ensemble
 
     results = run_ensemble(
-        cfg, out_dir, scheduler=scheduler, n_workers=n_workers, progress=progress, force=force
+        cfg,
+        out_dir,
+        scheduler=scheduler,
+        n_workers=n_workers,
+        progress=progress,
+        force=force,
+        **cluster,
     )
     return write_report(cfg, results, out_dir)
 

@@ -11,6 +11,7 @@ process, which writes them (workers need no shared file system).
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 from distributed import WorkerPlugin
@@ -73,21 +74,116 @@ def result_path(out_dir: Path, index: int) -> Path:
     return Path(out_dir) / "sims" / f"sim_{index:05d}.json"
 
 
-def _check_out_dir(cfg: EnsembleConfig, out_dir: Path, force: bool) -> None:
+def _check_out_dir(cfg: EnsembleConfig, out_dir: Path, force: bool) -> bool:
+    """Refuse another ensemble's folder (without ``force``); writes nothing.
+
+    Returns
+    -------
+    bool
+        Whether ``out_dir`` holds another ensemble's results, to discard when the
+        first result of this one arrives.
+    """
+    marker = out_dir / "ensemble.json"
+    if not marker.exists():
+        return False
+    try:
+        old = json.loads(marker.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError, OSError) as exc:
+        raise BeamInferError(f"{marker} is unreadable ({exc}); use another --out") from exc
+    if old.get("digest") == cfg.digest():
+        return False
+    if not force:
+        raise BeamInferError(
+            f"{out_dir} holds another ensemble (config digest {old.get('digest')}, this one "
+            f"{cfg.digest()}); use another --out or --force to start over"
+        )
+    return True
+
+
+def _claim_out_dir(cfg: EnsembleConfig, out_dir: Path, discard: bool) -> None:
+    """Make ``out_dir``, discard another ensemble's results, write ``ensemble.json``."""
     from beaminfer.formats.files import write_json_atomic
 
-    marker = out_dir / "ensemble.json"
-    if marker.exists():
-        old = json.loads(marker.read_text())
-        if old.get("digest") != cfg.digest() and not force:
-            raise BeamInferError(
-                f"{out_dir} holds another ensemble (config digest {old.get('digest')}, this one "
-                f"{cfg.digest()}); use another --out or --force to start over"
-            )
-        if old.get("digest") != cfg.digest():
-            for p in (out_dir / "sims").glob("sim_*.json"):
-                p.unlink()
-    write_json_atomic(marker, {"digest": cfg.digest(), "config": cfg.to_dict()})
+    (out_dir / "sims").mkdir(parents=True, exist_ok=True)
+    if discard:
+        for p in (out_dir / "sims").glob("sim_*.json"):
+            p.unlink()
+    write_json_atomic(out_dir / "ensemble.json", {"digest": cfg.digest(), "config": cfg.to_dict()})
+
+
+#: where the LocalCluster listens unless asked otherwise: this machine only
+LOCAL_HOST = "127.0.0.1"
+#: the LocalCluster's dashboard: on this machine only, a free port
+DASHBOARD_ADDRESS = f"{LOCAL_HOST}:0"
+#: seconds to wait for a first worker, or for one to come back when all are lost
+WORKER_TIMEOUT_S = 60.0
+
+
+def local_cluster(n_workers: int, *, dashboard_address: str | None = DASHBOARD_ADDRESS):
+    """A LocalCluster of single-threaded worker processes listening on 127.0.0.1 only.
+
+    The scheduler, the workers, their nannies and the dashboard bind the loopback
+    interface, so nothing is reachable from another machine.
+
+    Parameters
+    ----------
+    n_workers : int
+        Worker processes.
+    dashboard_address : str or None
+        ``HOST:PORT`` of the scheduler's dashboard (``127.0.0.1:0``: loopback, a
+        free port); None switches it off. Only this address is the user's to widen.
+
+    Returns
+    -------
+    distributed.LocalCluster
+        The running cluster; the caller closes it.
+    """
+    import os
+
+    from distributed import LocalCluster
+
+    # off: Dask still serves its HTTP endpoints (health, metrics), on loopback and a free port
+    return LocalCluster(
+        n_workers=n_workers,
+        threads_per_worker=1,
+        processes=True,
+        host=LOCAL_HOST,
+        dashboard_address=dashboard_address or DASHBOARD_ADDRESS,
+        scheduler_kwargs={"dashboard": dashboard_address is not None},
+        worker_dashboard_address=None,
+        env={"OMP_NUM_THREADS": "1", "XLA_FLAGS": os.environ.get("XLA_FLAGS", "")},
+    )
+
+
+def _n_workers(client) -> int:
+    """Workers the scheduler knows now (asks it; a cached count could be stale)."""
+    return len(client.nthreads())
+
+
+def wait_for_a_worker(client, timeout_s: float, where: str) -> None:
+    """Wait until the scheduler has a worker; a one-line error after ``timeout_s``.
+
+    Parameters
+    ----------
+    client : distributed.Client
+        Connected to the scheduler.
+    timeout_s : float
+        Seconds to wait.
+    where : str
+        Names the scheduler in the error.
+
+    Raises
+    ------
+    BeamInferError
+        No worker joined in time.
+    """
+    try:
+        client.wait_for_workers(1, timeout=timeout_s)
+    except TimeoutError as exc:
+        raise BeamInferError(
+            f"no Dask worker joined the scheduler {where} within {timeout_s:g} s; "
+            "start workers (dask worker ADDRESS) or run without --scheduler"
+        ) from exc
 
 
 def finished(cfg: EnsembleConfig, out_dir: Path) -> dict[int, dict]:
@@ -127,16 +223,23 @@ def run_ensemble(
     progress: bool = True,
     force: bool = False,
     retries: int = 2,
+    dashboard_address: str | None = DASHBOARD_ADDRESS,
+    worker_timeout_s: float = WORKER_TIMEOUT_S,
+    connect_timeout_s: float = 30.0,
 ) -> list[dict]:
     """Run (or finish) the ensemble in ``out_dir``; returns every simulation's result.
 
     Without ``scheduler`` a ``dask.distributed.LocalCluster`` of single-threaded
-    worker processes, one per core (or ``n_workers``), is started and closed;
-    with a ``tcp://host:port`` address that cluster is used. Each result is
-    written atomically to ``out_dir/sims/sim_NNNNN.json`` as soon as it arrives,
-    by this process (workers need no shared file system); a rerun submits only
-    the missing ones. A task whose worker dies is rescheduled by Dask, and one
-    that raises is retried ``retries`` times.
+    worker processes, one per core (or ``n_workers``), is started and closed
+    (:func:`local_cluster`: it listens on 127.0.0.1 only); with a
+    ``tcp://host:port`` address that cluster is used. Nothing is written before the
+    scheduler is reached and the first result arrives: then ``ensemble.json``, and
+    each result atomically to ``out_dir/sims/sim_NNNNN.json`` as it arrives, by this
+    process (workers need no shared file system); a rerun submits only the missing
+    ones. A task whose worker dies is rescheduled by Dask, and one that raises is
+    retried ``retries`` times. When the scheduler has no worker (none joined, or all
+    were lost) for ``worker_timeout_s``, the run stops with a one-line error; the
+    progress bar shows the number of workers.
 
     Parameters
     ----------
@@ -154,6 +257,13 @@ def run_ensemble(
         Discard the results of another ensemble in ``out_dir``.
     retries : int
         Retries of a task that raises.
+    dashboard_address : str or None
+        The LocalCluster's dashboard, ``HOST:PORT`` (default 127.0.0.1, a free
+        port); None switches it off. Unused with ``scheduler``.
+    worker_timeout_s : float
+        Seconds without any worker before giving up.
+    connect_timeout_s : float
+        Seconds to try to reach the scheduler.
 
     Returns
     -------
@@ -163,12 +273,13 @@ def run_ensemble(
     Raises
     ------
     BeamInferError
-        A bad scheduler address or worker count, an unreachable scheduler, another
-        ensemble in ``out_dir`` (without ``force``), or simulations lost.
+        A bad scheduler address or worker count, an unreachable scheduler, no worker
+        (none joined or all lost), another ensemble in ``out_dir`` (without
+        ``force``), or simulations lost.
     """
     import os
 
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, wait
     from tqdm.auto import tqdm
 
     from beaminfer.formats.files import write_json_atomic
@@ -177,62 +288,82 @@ def run_ensemble(
         raise BeamInferError(f"--workers must be >= 0, got {n_workers}")
     if scheduler is not None and not scheduler.startswith(("tcp://", "tls://")):
         raise BeamInferError(f"--scheduler must look like tcp://HOST:PORT, got {scheduler!r}")
+    if not worker_timeout_s > 0:
+        raise BeamInferError(f"worker timeout must be > 0 s, got {worker_timeout_s}")
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    _check_out_dir(cfg, out_dir, force)
-    done = finished(cfg, out_dir)
+    discard = _check_out_dir(cfg, out_dir, force)
+    done = {} if discard else finished(cfg, out_dir)
     todo = [i for i in range(cfg.n_sims) if i not in done]
-    if todo:
-        cluster = None
-        if scheduler is None:
-            n = n_workers or min(len(todo), os.cpu_count() or 1)
-            cluster = LocalCluster(
-                n_workers=n,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=":0",
-                env={"OMP_NUM_THREADS": "1", "XLA_FLAGS": os.environ.get("XLA_FLAGS", "")},
-            )
-        try:
-            client = Client(cluster if cluster is not None else scheduler, timeout="30s")
-        except OSError as exc:
-            if cluster is not None:
-                cluster.close()
-            raise BeamInferError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from exc
-        name = plugin_name(cfg)
-        try:
-            client.register_plugin(RunnerPlugin(cfg), name=name)
-            futures = [
-                client.submit(
-                    run_on_worker, name, i, key=f"{name}-{i}", pure=False, retries=retries
-                )
-                for i in todo
-            ]
-            bar = tqdm(
-                total=cfg.n_sims, initial=len(done), desc="simulations", disable=not progress
-            )
-            lost = []
-            for fut in as_completed(futures):
+    if not todo:
+        return [done[i] for i in range(cfg.n_sims)]
+    cluster = None
+    if scheduler is None:
+        cluster = local_cluster(
+            n_workers or min(len(todo), os.cpu_count() or 1), dashboard_address=dashboard_address
+        )
+    try:
+        client = Client(
+            cluster if cluster is not None else scheduler, timeout=f"{connect_timeout_s}s"
+        )
+    except OSError as exc:
+        if cluster is not None:
+            cluster.close()
+        raise BeamInferError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from exc
+    name = plugin_name(cfg)
+    claimed = False
+    try:
+        where = scheduler or cluster.scheduler_address
+        wait_for_a_worker(client, worker_timeout_s, where)
+        client.register_plugin(RunnerPlugin(cfg), name=name)
+        pending = {
+            client.submit(run_on_worker, name, i, key=f"{name}-{i}", pure=False, retries=retries)
+            for i in todo
+        }
+        bar = tqdm(total=cfg.n_sims, initial=len(done), desc="simulations", disable=not progress)
+        lost = []
+        no_worker_since = None
+        while pending:
+            try:
+                finished_now, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                finished_now = ()
+            for fut in finished_now:
                 try:
                     rec = fut.result()
                 except Exception as exc:  # KilledWorker after repeated deaths, or a bug
                     lost.append(f"{fut.key}: {type(exc).__name__}: {exc}")
                     continue
+                if not claimed:
+                    _claim_out_dir(cfg, out_dir, discard)
+                    claimed = True
                 write_json_atomic(result_path(out_dir, rec["index"]), rec)
                 done[rec["index"]] = rec
                 bar.update(1)
-            bar.close()
-            if lost:
+            n_alive = _n_workers(client) if pending else 1
+            bar.set_postfix(workers=n_alive, refresh=False)
+            if n_alive:
+                no_worker_since = None
+                continue
+            no_worker_since = no_worker_since or time.monotonic()
+            if time.monotonic() - no_worker_since > worker_timeout_s:
+                bar.close()
                 raise BeamInferError(
-                    f"{len(lost)} simulation(s) lost (the others are saved in {out_dir}; "
-                    f"rerun to retry them); first: {lost[0]}"
+                    f"no Dask worker left on {where} for {worker_timeout_s:g} s; "
+                    f"{len(pending)} simulation(s) unfinished ({len(done)} saved in {out_dir}; "
+                    "rerun to finish)"
                 )
-        finally:
-            try:
-                client.unregister_worker_plugin(name)
-            except Exception:  # noqa: BLE001 - the scheduler is gone: nothing left to clean
-                pass
-            client.close()
-            if cluster is not None:
-                cluster.close()
+        bar.close()
+        if lost:
+            raise BeamInferError(
+                f"{len(lost)} simulation(s) lost (the others are saved in {out_dir}; "
+                f"rerun to retry them); first: {lost[0]}"
+            )
+    finally:
+        try:
+            client.unregister_worker_plugin(name)
+        except Exception:  # noqa: BLE001 - the scheduler is gone: nothing left to clean
+            pass
+        client.close()
+        if cluster is not None:
+            cluster.close()
     return [done[i] for i in range(cfg.n_sims)]
