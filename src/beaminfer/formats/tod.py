@@ -9,7 +9,13 @@ good), ``jac_x_d1``, ``jac_x_d2``, ``jac_y_d1``, ``jac_y_d2`` (d(x, y) per
 radian of spin-axis offset along e1, e2), ``smear_x``, ``smear_y`` (change of
 x, y over one sample); on the ``ring_id`` dimension: ``pointing_offset_d1_arcmin``,
 ``pointing_offset_d2_arcmin`` (the true offsets). Attributes hold the true
-parameters, the scenario text, the seed and the package version.
+parameters, the scenario text (and its SHA-256, ``scenario_sha256``), the
+seed, the package version and, once written by :func:`write_tod`, ``data_sha256``:
+the :func:`data_checksum` of the data variables, which :func:`read_tod` verifies.
+
+``jac_*`` and ``smear_*`` are optional: a fit needs them only with the pointing
+model (``--pointing``) or with smearing (``--smearing``), and then they must be
+present and finite (:func:`require_optional`).
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ import numpy as np
 from beaminfer import __version__
 from beaminfer.errors import TODError
 from beaminfer.formats.files import atomic_path
+from beaminfer.formats.provenance import SCENARIO_ATTR, sha256_text
 
 REQUIRED_VARS = ("time_s", "ring", "x_t", "y_t", "distance_km", "total_mk", "flags")
 REQUIRED_ATTRS = (
@@ -33,6 +40,42 @@ REQUIRED_ATTRS = (
 )
 FORMAT_NAME = "beaminfer-transit-tod"
 FORMAT_VERSION = 1
+#: The attribute holding the SHA-256 of the data variables (:func:`data_checksum`).
+CHECKSUM_ATTR = "data_sha256"
+#: The attribute holding the SHA-256 of the embedded scenario text.
+SCENARIO_SHA_ATTR = "scenario_sha256"
+#: The optional variables of each model option that needs them.
+OPTIONAL_VARS = {
+    "pointing": ("jac_x_d1", "jac_x_d2", "jac_y_d1", "jac_y_d2"),
+    "smearing": ("smear_x", "smear_y"),
+}
+
+
+def data_checksum(ds) -> str:
+    """SHA-256 of a TOD's data variables, in a fixed order.
+
+    The variables are taken in sorted name order; for each, its name, dtype,
+    shape and C-ordered bytes enter the hash, so a changed value, a dropped or
+    added variable and a changed type all change the checksum.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A TOD Dataset.
+
+    Returns
+    -------
+    str
+        64 hexadecimal digits.
+    """
+    import hashlib
+
+    h = hashlib.sha256()
+    for name in sorted(ds.data_vars):
+        values = np.ascontiguousarray(ds[name].values)
+        h.update(repr((str(name), values.dtype.str, values.shape)).encode())
+        h.update(values.tobytes())
+    return h.hexdigest()
 
 
 def make_dataset(samples, signal_mk, noise_mk, attrs: dict):
@@ -75,6 +118,8 @@ def make_dataset(samples, signal_mk, noise_mk, attrs: dict):
             **attrs,
         }
     )
+    if SCENARIO_ATTR in attrs:
+        ds.attrs[SCENARIO_SHA_ATTR] = sha256_text(str(attrs[SCENARIO_ATTR]))
     return ds
 
 
@@ -91,16 +136,27 @@ def _clean_attrs(attrs: dict) -> dict:
 
 
 def write_tod(ds, path, *, force: bool = False) -> Path:
-    """Write a TOD Dataset atomically as netCDF (h5netcdf engine)."""
+    """Write a TOD Dataset atomically as netCDF (h5netcdf engine), with its checksum.
+
+    The attribute ``data_sha256`` is set to :func:`data_checksum` of the data
+    written (replacing any the Dataset carried), so that :func:`read_tod` can
+    tell an edited or damaged file.
+    """
     ds = ds.copy()
     ds.attrs = _clean_attrs(ds.attrs)
+    ds.attrs[CHECKSUM_ATTR] = data_checksum(ds)
     with atomic_path(path, force=force) as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf")
     return Path(path)
 
 
 def read_tod(path):
-    """Read and validate a TOD file; raises TODError naming the problem."""
+    """Read and validate a TOD file; raises TODError naming the problem.
+
+    Besides :func:`check_tod`, the data must match the ``data_sha256`` checksum
+    when the file has one (files written before it existed have none and are
+    read as they are).
+    """
     import xarray as xr
 
     p = Path(path)
@@ -111,6 +167,12 @@ def read_tod(path):
     except Exception as exc:  # h5py/netCDF raise many types for a corrupt file
         raise TODError(f"{p}: not a readable netCDF TOD file ({type(exc).__name__})") from exc
     check_tod(ds, p)
+    recorded = ds.attrs.get(CHECKSUM_ATTR)
+    if recorded is not None and str(recorded) != data_checksum(ds):
+        raise TODError(
+            f"{p}: data do not match their checksum ({CHECKSUM_ATTR}): the file was edited "
+            "or damaged after it was written"
+        )
     return ds
 
 
@@ -153,6 +215,39 @@ class TransitData:
     smear: np.ndarray  # (2, n)
     mean_distance_km: float
     attrs: dict
+    #: optional variables (:data:`OPTIONAL_VARS`) the TOD lacks; zeros stand in for them
+    absent: frozenset = frozenset()
+
+    def require(self, option: str) -> None:
+        """Check the optional variables a model option needs: present and finite.
+
+        Parameters
+        ----------
+        option : {"pointing", "smearing"}
+            The model option (the ``--pointing`` / ``--smearing`` flag of the commands).
+
+        Raises
+        ------
+        TODError
+            A variable the option needs is missing or holds NaN/inf values; the
+            message names the variable and the option.
+        """
+        rows = {
+            **dict(zip(OPTIONAL_VARS["pointing"], self.jac, strict=True)),
+            **dict(zip(OPTIONAL_VARS["smearing"], self.smear, strict=True)),
+        }
+        for name in OPTIONAL_VARS[option]:
+            if name in self.absent:
+                raise TODError(
+                    f"{self.path}: variable {name!r} is missing, and the {option} model "
+                    f"(--{option}) needs it"
+                )
+            n_bad = int(np.sum(~np.isfinite(rows[name])))
+            if n_bad:
+                raise TODError(
+                    f"{self.path}: variable {name!r} has {n_bad} NaN/inf values, and the "
+                    f"{option} model (--{option}) needs it"
+                )
 
     @property
     def n(self) -> int:
@@ -200,6 +295,9 @@ class TransitData:
             smear=np.stack([var("smear_x"), var("smear_y")]),
             mean_distance_km=mean_d,
             attrs=dict(ds.attrs),
+            absent=frozenset(
+                name for names in OPTIONAL_VARS.values() for name in names if name not in ds
+            ),
         )
 
 

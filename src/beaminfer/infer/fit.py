@@ -12,6 +12,15 @@ from scipy.optimize import least_squares
 
 from beaminfer import __version__
 from beaminfer.errors import BeamInferError
+from beaminfer.infer.checks import (
+    PatchTooSmallError,
+    UnconstrainedError,
+    chi2_check,
+    contraction,
+    patch_check,
+    unconstrained_message,
+    warn,
+)
 from beaminfer.infer.models import BeamModel
 from beaminfer.infer.params import REPORTED, natural, reported
 
@@ -55,8 +64,40 @@ def propagate(model: BeamModel, vec, cov) -> dict:
     return out
 
 
-def fit_map(model: BeamModel, *, max_nfev: int = 200) -> dict:
-    """MAP estimate, Hessian errors and chi2/DOF of a :class:`BeamModel`."""
+def fit_map(model: BeamModel, *, max_nfev: int = 200, strict: bool = True) -> dict:
+    """MAP estimate, Hessian errors and chi2/DOF of a :class:`BeamModel`, checked.
+
+    The checks of :mod:`beaminfer.infer.checks` are recorded in the result:
+    ``contraction`` (prior-to-posterior, per natural parameter, from the Hessian
+    covariance against the prior) and ``constrained``; ``chi2_band`` and
+    ``chi2_outside_band``; ``patch`` (the patch half-width against the fitted
+    beam); ``warnings`` (the messages of the failed checks).
+
+    Parameters
+    ----------
+    model : BeamModel
+        The model and its data.
+    max_nfev : int
+        Most evaluations of the least-squares solver.
+    strict : bool
+        Refuse (raise) a fit whose data do not constrain the beam or whose beam is
+        too wide for the patch; False says so in a warning on stderr and goes on.
+        A chi2/DOF outside its band is always a warning.
+
+    Returns
+    -------
+    dict
+        The fit record (see :func:`~beaminfer.formats.products.write_fit`);
+        ``_vec`` and ``_cov`` hold the MAP vector and its covariance.
+
+    Raises
+    ------
+    UnconstrainedError
+        ``strict`` and the centroid or width contract by less than
+        :data:`~beaminfer.infer.checks.CONTRACTION_MIN` from their prior.
+    PatchTooSmallError
+        ``strict`` and the patch half-width is below 3.4 fitted major-axis sigmas.
+    """
     t0 = time.perf_counter()
     residuals, jac = model.map_objective
     x0 = model.initial_vector()
@@ -84,6 +125,8 @@ def fit_map(model: BeamModel, *, max_nfev: int = 200) -> dict:
     # less for one (a far ring's pointing offset) that mostly its prior holds
     p_eff = float(np.trace(jd.T @ jd @ cov))
     dof = model.n_data - p_eff
+    params = propagate(model, vec, cov)
+    checks = _checks(model, params, cov, chi2 / dof, dof, strict)
     return {
         "beaminfer_version": __version__,
         "model": model.kind,
@@ -97,14 +140,46 @@ def fit_map(model: BeamModel, *, max_nfev: int = 200) -> dict:
         "dof": dof,
         "chi2": chi2,
         "chi2_dof": chi2 / dof,
-        "params": propagate(model, vec, cov),
+        "params": params,
         "natural": {"names": [n for n, _ in model.layout()], "vector": vec.tolist()},
         "covariance": cov.tolist() if n_free <= 64 else None,
         "converged": bool(sol.success),
         "n_evaluations": int(sol.nfev),
         "wall_time_s": time.perf_counter() - t0,
+        **checks,
         "_cov": cov,
         "_vec": vec,
+    }
+
+
+def _checks(model: BeamModel, params: dict, cov, chi2_dof: float, dof: float, strict: bool):
+    """The fit's checks (:mod:`beaminfer.infer.checks`): raise, or warn, and record."""
+    _, sd = model.prior_vectors()
+    contr = contraction(model.layout(), np.diag(cov), sd)
+    patches = [patch_check(params, t.attrs) for t in model.transits]
+    patches = [p for p in patches if p is not None]
+    patch = min(patches, key=lambda p: p["patch_half_width_deg"]) if patches else None
+    chi2 = chi2_check(chi2_dof, dof)
+    messages = []
+    for error, message in (
+        (UnconstrainedError, unconstrained_message(contr, "MAP fit")),
+        (PatchTooSmallError, patch["message"] if patch and patch["too_small"] else None),
+    ):
+        if message is None:
+            continue
+        if strict:
+            raise error(message)
+        messages.append(message)
+    messages += [chi2["message"]] if chi2["outside"] else []
+    for message in messages:
+        warn(message)
+    return {
+        "contraction": contr,
+        "constrained": unconstrained_message(contr, "MAP fit") is None,
+        "chi2_band": chi2["band"],
+        "chi2_outside_band": chi2["outside"],
+        "patch": patch,
+        "warnings": messages,
     }
 
 
@@ -135,27 +210,64 @@ def format_table(result: dict, truth: dict | None = None) -> str:
     return "\n".join(lines)
 
 
-def truth_from_attrs(model: BeamModel) -> dict | None:
-    """The simulation's true reported parameters, when the TODs carry them."""
-    a = model.transits[0].attrs
-    if "true_sigma_arcmin" not in a:
+#: reported parameter -> the TOD attribute holding its simulated value
+TRUTH_ATTRS = {
+    "sigma_arcmin": "true_sigma_arcmin",
+    "x_star": "true_x_star",
+    "y_star": "true_y_star",
+    "r": "true_r",
+    "eps_deg": "true_eps_deg",
+}
+
+
+def _attr_float(attrs, key) -> float | None:
+    """A finite float attribute, else None (absent, empty or not a number)."""
+    try:
+        value = float(attrs[key])
+    except (KeyError, TypeError, ValueError):
         return None
-    out = {
-        "sigma_arcmin": float(a["true_sigma_arcmin"]),
-        "x_star": float(a["true_x_star"]),
-        "y_star": float(a["true_y_star"]),
-        "r_k_mk": [float(t.attrs["true_r_k_mk"]) for t in model.transits],
-    }
-    if model.kind == "elliptical":
-        out["r"] = float(a["true_r"])
-        out["eps_deg"] = float(a["true_eps_deg"])
+    return value if np.isfinite(value) else None
+
+
+def truth_from_attrs(model: BeamModel) -> dict | None:
+    """The simulation's true reported parameters, as far as the TODs carry them.
+
+    Parameters
+    ----------
+    model : BeamModel
+        The model whose transits' ``true_*`` attributes are read.
+
+    Returns
+    -------
+    dict or None
+        The reported parameters with a finite ``true_*`` attribute (``r`` and
+        ``eps_deg`` for the elliptical model only; ``r_k_mk`` only when every
+        transit has one); a missing one is left out. None when none is known.
+    """
+    a = model.transits[0].attrs
+    names = [n for n in TRUTH_ATTRS if model.kind == "elliptical" or n not in ("r", "eps_deg")]
+    out = {}
+    for name in names:
+        value = _attr_float(a, TRUTH_ATTRS[name])
+        if value is not None:
+            out[name] = value
+    if "sigma_arcmin" not in out:  # not a Gaussian-beam simulation: no beam truth to show
+        return None
+    r_k = [_attr_float(t.attrs, "true_r_k_mk") for t in model.transits]
+    if all(v is not None for v in r_k):
+        out["r_k_mk"] = r_k
     return out
 
 
 def truth_vector(model: BeamModel) -> np.ndarray | None:
-    """The true parameters as a flat natural vector (pointing offsets included)."""
+    """The true parameters as a flat natural vector (pointing offsets included).
+
+    None when the TODs do not carry every true parameter of the model.
+    """
     t = truth_from_attrs(model)
-    if t is None:
+    needed = ("sigma_arcmin", "x_star", "y_star", "r_k_mk")
+    needed += ("r", "eps_deg") if model.kind == "elliptical" else ()
+    if t is None or any(name not in t for name in needed):
         return None
     p = natural(t, model.x_star_nominal, model.y_star_nominal)
     p["log_r_k"] = np.log(t["r_k_mk"])

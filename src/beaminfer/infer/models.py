@@ -93,6 +93,14 @@ class BeamModel:
             raise BeamInferError(f"unknown model {self.kind!r}: choose one of {MODELS}")
         if not self.transits:
             raise BeamInferError("no TOD file given")
+        for t in self.transits:
+            if t.n == 0:
+                raise BeamInferError(
+                    f"{t.path}: every sample is flagged (flags != 0): no data left to fit"
+                )
+            for option in ("pointing", "smearing"):
+                if getattr(self, option):
+                    t.require(option)
         first = self.transits[0]
         derived = {
             "x_star_nominal": float(first.attrs["x_star_nominal"]),

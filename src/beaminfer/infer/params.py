@@ -10,6 +10,10 @@ sigma_arcmin, r = exp(sqrt(g1^2 + g2^2)) >= 1, eps_deg = 1/2 atan2(g2, g1) in
 
 :func:`reported` and :func:`natural` are the one conversion each way; every
 module that converts (the models, the MAP fit, the validation ensembles) calls them.
+
+epsilon is an axis angle (period 180 deg): draws of it are summarised with
+:func:`axis_mean_deg` and :func:`axis_centred`, not by linear moments of the
+wrapped values (which fail for a posterior straddling +-90 deg).
 """
 
 from __future__ import annotations
@@ -92,3 +96,50 @@ def natural(rep: dict, x_star_nominal: float, y_star_nominal: float) -> dict:
         out["g1"] = eta * math.cos(2 * math.radians(rep["eps_deg"]))
         out["g2"] = eta * math.sin(2 * math.radians(rep["eps_deg"]))
     return out
+
+
+def axis_mean_deg(eps_deg) -> float:
+    """Circular mean of axis angles (period 180 deg), by the doubled-angle method.
+
+    Parameters
+    ----------
+    eps_deg : array_like
+        Angles in degrees (any range).
+
+    Returns
+    -------
+    float
+        ``1/2 atan2(<sin 2 eps>, <cos 2 eps>)`` in degrees, in (-90, 90]; NaN for
+        no angles.
+    """
+    import numpy as np
+
+    two = np.radians(2.0 * np.asarray(eps_deg, dtype=float).ravel())
+    if two.size == 0:
+        return math.nan
+    mean = 0.5 * math.degrees(math.atan2(float(np.mean(np.sin(two))), float(np.mean(np.cos(two)))))
+    return 90.0 if mean == -90.0 else mean
+
+
+def axis_centred(eps_deg, centre_deg: float):
+    """Axis angles moved by multiples of 180 deg to within 90 deg of ``centre_deg``.
+
+    Parameters
+    ----------
+    eps_deg : array_like
+        Angles in degrees.
+    centre_deg : float
+        The centre (e.g. :func:`axis_mean_deg` of the draws, or the MAP's angle).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``eps + 180 k`` with the integer k that brings each angle within 90 deg of
+        the centre: the same axes on one continuous branch, so that linear moments
+        and intervals mean something. Angles already within 90 deg are returned
+        unchanged, bit for bit.
+    """
+    import numpy as np
+
+    eps = np.asarray(eps_deg, dtype=float)
+    return eps + 180.0 * np.rint((centre_deg - eps) / 180.0)

@@ -187,12 +187,48 @@ def _disk_key(key: tuple) -> str | None:
 
 
 def _load(path: Path):
+    """The exported program in ``path`` (a :class:`jax.export.Exported`), None if unreadable."""
     from jax import export
 
     try:
-        return export.deserialize(bytearray(path.read_bytes())).call
+        return export.deserialize(bytearray(path.read_bytes()))
     except Exception:  # noqa: BLE001 - a stale or damaged cache entry is retraced
         return None
+
+
+def _avals(leaves) -> list[tuple]:
+    """(shape, dtype) of each leaf (arrays, scalars or abstract values)."""
+    out = []
+    for x in leaves:
+        dtype = x.dtype if hasattr(x, "dtype") else np.asarray(x).dtype
+        out.append((tuple(np.shape(x)), np.dtype(dtype)))
+    return out
+
+
+def _fits(init, chunk, args, length: int) -> bool:
+    """Whether loaded ``init`` and ``chunk`` programs take and give what this model needs.
+
+    A cache entry is trusted only when the init program takes exactly the
+    arguments' structure, shapes and dtypes, the chunk program takes the init's
+    state and the same data and gives the state back with (length, chains, n) draws.
+    A well-formed program of another model under this key fails the test and is
+    retraced.
+    """
+    seed, z0, arrays, whitening = args
+    rest = (z0, arrays, whitening)
+    try:
+        state = _avals(init.out_avals)
+        n_state = len(state)
+        return bool(
+            init.in_tree == jax.tree.structure((args, {}))
+            and _avals(init.in_avals) == _avals(jax.tree.leaves(args))
+            and chunk.in_tree == jax.tree.structure((([0] * n_state, *rest), {}))
+            and _avals(chunk.in_avals) == state + _avals(jax.tree.leaves(rest))
+            and _avals(chunk.out_avals)[:n_state] == state
+            and _avals(chunk.out_avals)[n_state][0] == (length, *np.shape(z0))
+        )
+    except (AttributeError, IndexError, TypeError, ValueError):
+        return False
 
 
 def _save(path: Path, fn, *args):
@@ -252,6 +288,10 @@ def get_programs(
     init = chunk = None
     if base is not None:
         init, chunk = _load(base.with_suffix(".init")), _load(base.with_suffix(".chunk"))
+        if init is not None and chunk is not None and _fits(init, chunk, args, length):
+            init, chunk = init.call, chunk.call
+        else:  # missing, damaged or another model's programs: retraced and overwritten
+            init = chunk = None
     if init is None or chunk is None:
         init, chunk = _trace(model, chains, length, warmup, target_accept)
         if base is not None:

@@ -30,9 +30,10 @@ from beaminfer.constants import (
     R_HAT_MAX,
     RAD_PER_ARCMIN,
 )
+from beaminfer.infer.checks import chi2_check, contraction, unconstrained_message, warn
 from beaminfer.infer.fit import fit_map
 from beaminfer.infer.models import BeamModel
-from beaminfer.infer.params import REPORTED, reported
+from beaminfer.infer.params import REPORTED, axis_centred, axis_mean_deg, reported
 from beaminfer.infer.programs import STAT_NAMES, ProgramCache
 
 DIAG_VARS = ("sigma_arcmin", "r", "eps_deg", "x_star", "y_star", "r_k_mk")
@@ -284,24 +285,139 @@ def to_inference_data(model: BeamModel, result: NutsDraws, info: dict, extra_att
         "scenario_toml": str(model.transits[0].attrs.get("scenario_toml", "")),
         "log_likelihood_note": "per ring: the sum over each ring's samples",
     }
+    attrs.update(_check_attrs(model, posterior, info))
     attrs.update(extra_attrs or {})
     idata.posterior.attrs.update(attrs)
     return idata
 
 
-def summarize(idata) -> tuple:
-    """(pandas DataFrame, dict): mean, sd, 94 % HDI, R-hat, ESS bulk/tail; divergences."""
+def draws_contraction(model: BeamModel, draws: dict) -> dict:
+    """Prior-to-posterior contraction ``1 - var_post / var_prior`` of the draws.
+
+    Parameters
+    ----------
+    model : BeamModel
+        The model sampled (its layout and prior).
+    draws : dict
+        (chain, draw, ...) arrays of the natural parameters
+        (:func:`posterior_draws`).
+
+    Returns
+    -------
+    dict
+        :func:`~beaminfer.infer.checks.contraction` with the draws' variance
+        (over all chains and draws) as the posterior variance.
+    """
+    _, sd = model.prior_vectors()
+    var = []
+    for name, _ in model.layout():
+        x = np.asarray(draws[name], dtype=float)
+        x = x.reshape(x.shape[0] * x.shape[1], -1)
+        var.append(x.var(axis=0))
+    return contraction(model.layout(), np.concatenate(var), sd)
+
+
+def _check_attrs(model: BeamModel, posterior: dict, info: dict) -> dict:
+    """Posterior attributes for :func:`summarize`'s checks: contraction, the MAP's chi2."""
+    import json
+
+    out = {"contraction_json": json.dumps(draws_contraction(model, posterior))}
+    fit = info.get("map") or {}
+    if "chi2_dof" in fit and "dof" in fit:
+        out["map_chi2_dof"] = float(fit["chi2_dof"])
+        out["map_dof"] = float(fit["dof"])
+    return out
+
+
+def summarize(idata, *, quiet: bool = False) -> tuple:
+    """(pandas DataFrame, dict): mean, sd, 94 % HDI, R-hat, ESS bulk/tail; divergences; checks.
+
+    epsilon is an axis angle (period 180 deg): its row takes circular statistics.
+    The draws are centred on their doubled-angle circular mean
+    (:func:`~beaminfer.infer.params.axis_mean_deg`), i.e. each is moved by a
+    multiple of 180 deg to within 90 deg of it, before the moments, HDI, R-hat
+    and ESS; the row is then shifted by 180 deg where needed so that its mean lies
+    in (-90, 90] (the HDI may then reach past +-90 deg: it is an arc through +-90).
+
+    Parameters
+    ----------
+    idata : arviz.InferenceData
+        A posterior of :func:`to_inference_data`.
+    quiet : bool
+        Do not print the checks' warnings on stderr.
+
+    Returns
+    -------
+    tuple
+        ``(DataFrame, diagnostics)``; the diagnostics hold ``divergences``,
+        ``max_r_hat``, ``min_ess_bulk``, ``min_ess_tail`` and, where the posterior
+        records them, ``contraction`` and ``constrained`` (the draws'
+        prior-to-posterior contraction, :mod:`beaminfer.infer.checks`),
+        ``chi2_dof``, ``chi2_band`` and ``chi2_outside_band`` (the MAP's), and
+        ``warnings``. An unconstrained posterior is said on stderr unless ``quiet``
+        (a chi2/DOF outside its band was said by the MAP fit already).
+    """
     import arviz as az
+    import pandas as pd
 
     names = [v for v in DIAG_VARS if v in idata.posterior]
-    df = az.summary(idata, var_names=names, hdi_prob=0.94, round_to="none")
+    linear = [v for v in names if v != "eps_deg"]
+    df = az.summary(idata, var_names=linear, hdi_prob=0.94, round_to="none")
+    if "eps_deg" in names:
+        eps = _eps_summary(idata.posterior["eps_deg"])
+        before = names[: names.index("eps_deg")]
+        at = sum(1 for idx in df.index if str(idx).split("[")[0] in before)
+        df = pd.concat([df.iloc[:at], eps, df.iloc[at:]])
     div = int(np.asarray(idata.sample_stats["diverging"]).sum())
-    return df, {
+    diag = {
         "divergences": div,
         "max_r_hat": float(df["r_hat"].max()),
         "min_ess_bulk": float(df["ess_bulk"].min()),
         "min_ess_tail": float(df["ess_tail"].min()),
     }
+    diag.update(_checks(idata.posterior.attrs))
+    if "eps_deg" in names:
+        diag["eps_deg_statistics"] = "circular (axial, period 180 deg)"
+    if not quiet and diag.get("constrained") is False:
+        warn(unconstrained_message(diag["contraction"], "posterior"))
+    return df, diag
+
+
+def _eps_summary(eps):
+    """The ArviZ summary row of epsilon draws, by circular (axial) statistics."""
+    import arviz as az
+
+    values = np.asarray(eps.values, dtype=float)
+    centred = axis_centred(values, axis_mean_deg(values))
+    row = az.summary({"eps_deg": centred}, var_names=["eps_deg"], hdi_prob=0.94, round_to="none")
+    shift = -180.0 * np.floor((row["mean"].iloc[0] + 90.0) / 180.0)  # mean into [-90, 90)
+    if row["mean"].iloc[0] + shift == -90.0:
+        shift += 180.0  # ... and then into (-90, 90]
+    for col in ("mean", "hdi_3%", "hdi_97%"):
+        row[col] = row[col] + shift
+    return row
+
+
+def _checks(attrs) -> dict:
+    """The posterior's checks from its attributes (:func:`to_inference_data`)."""
+    import json
+
+    out, messages = {}, []
+    if "contraction_json" in attrs:
+        contr = json.loads(str(attrs["contraction_json"]))
+        message = unconstrained_message(contr, "posterior")
+        out["contraction"] = contr
+        out["constrained"] = message is None
+        messages += [message] if message else []
+    if "map_chi2_dof" in attrs and "map_dof" in attrs:
+        chi2 = chi2_check(float(attrs["map_chi2_dof"]), float(attrs["map_dof"]))
+        out["chi2_dof"] = float(attrs["map_chi2_dof"])
+        out["chi2_band"] = chi2["band"]
+        out["chi2_outside_band"] = chi2["outside"]
+        messages += [chi2["message"]] if chi2["outside"] else []
+    if out:
+        out["warnings"] = messages
+    return out
 
 
 def converged(diag: dict, r_hat: float = R_HAT_MAX, ess: float = ESS_MIN) -> bool:

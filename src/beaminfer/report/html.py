@@ -74,8 +74,19 @@ def _img(png: bytes, alt: str) -> str:
     return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{b64}">'
 
 
+def _same_branch(centre, *angles):
+    """Axis angles (deg) moved by multiples of 180 deg to within 90 deg of ``centre``."""
+    from beaminfer.infer.params import axis_centred
+
+    return tuple(None if a is None else float(axis_centred(a, float(centre))) for a in angles)
+
+
 def parameter_rows(fit: dict, summary: dict, fisher: dict, truth: dict | None) -> list[dict]:
-    """Table-2 rows: input, MAP +- Hessian error, posterior statistics, Fisher bound."""
+    """Table-2 rows: input, MAP +- Hessian error, posterior statistics, Fisher bound.
+
+    epsilon's MAP and input are shown on the branch of its posterior's circular
+    mean (the same axis, moved by 180 deg where needed), so that the columns compare.
+    """
     rows = []
     for name, pe in fit["params"].items():
         vals = pe["value"] if isinstance(pe["value"], list) else [pe["value"]]
@@ -88,6 +99,8 @@ def parameter_rows(fit: dict, summary: dict, fisher: dict, truth: dict | None) -
             tv = None
             if truth and name in truth:
                 tv = truth[name][i] if isinstance(truth[name], list) else truth[name]
+            if name == "eps_deg" and post.get("mean") is not None:
+                v, tv = _same_branch(post["mean"], v, tv)
             rows.append(
                 {
                     "parameter": key,
@@ -226,9 +239,65 @@ def _beam(sigma, r, eps, x, y):
     return GaussianBeam(float(sigma), max(float(r), 1.0), float(eps), float(x), float(y))
 
 
+def shown_posterior(idata, post: dict):
+    """The posterior as the figures show it: epsilon's draws on the summary's branch.
+
+    epsilon is an axis angle (period 180 deg); draws wrapped into (-90, 90] split a
+    posterior straddling +-90 deg in two. They are moved by multiples of 180 deg to
+    within 90 deg of the summary's circular mean (unchanged otherwise).
+
+    Parameters
+    ----------
+    idata : arviz.InferenceData
+        The posterior.
+    post : dict
+        The summary's parameters (``eps_deg`` with its ``mean``).
+
+    Returns
+    -------
+    arviz.InferenceData
+        ``idata`` itself when nothing moves, else a copy with ``eps_deg`` centred.
+    """
+    from beaminfer.infer.params import axis_centred
+
+    centre = post.get("eps_deg", {}).get("mean")
+    if "eps_deg" not in idata.posterior or centre is None:
+        return idata
+    eps = idata.posterior["eps_deg"]
+    centred = axis_centred(eps.values, float(centre))
+    if np.array_equal(centred, eps.values):
+        return idata
+    shown = idata.copy()
+    shown.posterior["eps_deg"] = eps.copy(data=centred)
+    return shown
+
+
+def warning_lines(fit: dict, diag: dict) -> list[str]:
+    """The checks' warnings of the fit and the posterior, each once.
+
+    Parameters
+    ----------
+    fit : dict
+        The fit product (its ``warnings``).
+    diag : dict
+        The summary's diagnostics (its ``warnings``).
+
+    Returns
+    -------
+    list of str
+        In order, without repeats.
+    """
+    out = []
+    for line in [*fit.get("warnings", []), *diag.get("warnings", [])]:
+        if line not in out:
+            out.append(line)
+    return out
+
+
 def _figures(idata, transits, post: dict, truth: dict | None, ppc: dict) -> dict:
     """The report's figures as PNG bytes with their alt text, keyed by file stem."""
     figs: dict[str, tuple[bytes, str]] = {}
+    idata = shown_posterior(idata, post)
     names = [v for v in plots.LABELS if v in idata.posterior]
     figs["trace"] = (plots.png_bytes(plots.trace_figure(idata, names)), "trace plots")
     figs["rank"] = (plots.png_bytes(plots.rank_figure(idata, names)), "rank plots")
@@ -258,7 +327,7 @@ def _figures(idata, transits, post: dict, truth: dict | None, ppc: dict) -> dict
     e_m = post.get("eps_deg", {}).get("mean", 0.0)
     fit_beam = _beam(post["sigma_arcmin"]["mean"], r_m, e_m, x0, y0)
     true_beam = None
-    if truth:
+    if truth and all(k in truth for k in ("sigma_arcmin", "x_star", "y_star")):
         true_beam = _beam(
             truth["sigma_arcmin"],
             truth.get("r", 1.0),
@@ -378,6 +447,9 @@ def build_report(run_dir, *, manifest: dict | None = None) -> list[Path]:
         else f'<p class="bad">NOT converged by the bar {bar}: '
         "sample longer (--draws, --warmup) before trusting the posterior</p>"
     )
+    warned = "".join(
+        f'<p class="bad warning">warning: {html.escape(w)}</p>' for w in warning_lines(fit, diag)
+    )
     body = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8">
 <title>beaminfer run: {html.escape(str(manifest.get("scenario_name")))}</title>
@@ -391,6 +463,7 @@ def build_report(run_dir, *, manifest: dict | None = None) -> list[Path]:
 <p>Layout of the paper's Table 2. MAP errors from the Gauss-Newton Hessian; posterior mean, sd,
 94% HDI, rank-normalised R-hat and ESS from ArviZ; the Fisher bound is the marginal
 Cramer-Rao bound of the likelihood at the MAP. x*, y* are shown ×10².</p>
+{warned}
 {_param_table(rows)}
 {_kv_table(fitstats, "fit-stats")}
 <h2 id="diagnostics">Sampler diagnostics</h2>

@@ -11,11 +11,16 @@ from beaminfer import __version__
 from beaminfer.config.scenario import Scenario
 from beaminfer.constants import PLANETS
 from beaminfer.errors import BeamInferError
-from beaminfer.formats.files import refuse_existing
+from beaminfer.formats.files import atomic_group, refuse_existing
 from beaminfer.formats.provenance import SCENARIO_ATTR
 from beaminfer.formats.tod import make_dataset, write_tod
 from beaminfer.instrument.beams import GaussianBeam
-from beaminfer.instrument.noise import one_over_f_noise, white_sigma_from_net
+from beaminfer.instrument.noise import (
+    default_f_min_hz,
+    one_over_f_noise,
+    ring_averaged_one_over_f,
+    white_sigma_from_net,
+)
 from beaminfer.instrument.planet_disc import disc_area_km2
 from beaminfer.simulate.mission import MissionGeometry, build_geometry
 from beaminfer.simulate.transits import (
@@ -50,6 +55,39 @@ def noise_sigma_mk(sc: Scenario, sample_rate_hz: float, circles_per_ring: int) -
     return n.white_sigma_mk
 
 
+def one_over_f_attrs(sc: Scenario, geom: MissionGeometry, sigma_raw: float, n_avg: int):
+    """The TOD attributes the noise estimate and the correlated likelihood need."""
+    return {
+        "noise_white_raw_mk": float(sigma_raw),
+        "noise_circles_averaged": int(n_avg),
+        "circles_per_ring": int(geom.law.circles_per_ring),
+        "spin_rate_rpm": float(sc.scanning.spin_rate_rpm),
+        "spin_period_s": float(geom.law.spin_period_s),
+        "noise_psd_model": "ou_sum",
+    }
+
+
+def draw_one_over_f(sc: Scenario, geom: MissionGeometry, smp, sigma_raw, n_avg, rng):
+    """The 1/f noise of a transit and the lowest frequency modelled (docs/noise.md).
+
+    Every-circle mode: the raw process at the sample times. Ring mode: the raw process
+    at the in-patch phases of every circle of each ring, averaged over the circles.
+    """
+    t = (smp.jd - smp.jd[0]) * 86400.0
+    rate, n = sc.scanning.sample_rate_hz, sc.noise
+    if n_avg == 1:
+        f_min = default_f_min_hz(t, rate)
+        return one_over_f_noise(t, sigma_raw, rate, n.f_knee_hz, n.slope, rng, f_min), f_min
+    first = t - sc.scanning.pointing_period_h * 1800.0  # the ring's first circle
+    period = geom.law.spin_period_s
+    raw_span = first[-1] + (n_avg - 1) * period - first[0]
+    f_min = default_f_min_hz([0.0, raw_span], rate)
+    x = ring_averaged_one_over_f(
+        first, smp.ring, n_avg, period, sigma_raw, rate, n.f_knee_hz, n.slope, rng, f_min
+    )
+    return x, f_min
+
+
 def transit_name(planet: str, number: int) -> str:
     """The transit's name as the paper writes it ("Jupiter I")."""
     return f"{planet.capitalize()} {ROMAN.get(number, str(number))}"
@@ -73,15 +111,13 @@ def simulate_transit(
     rate = sc.scanning.sample_rate_hz
     sigma = noise_sigma_mk(sc, rate, geom.law.circles_per_ring)
     noise = rng_noise.normal(0.0, sigma, smp.jd.size)
+    n_avg = geom.law.circles_per_ring if sc.scanning.sampling == "ring" else 1
+    sigma_raw = sigma * math.sqrt(n_avg)  # white rms per raw-rate sample
+    noise_attrs = one_over_f_attrs(sc, geom, sigma_raw, n_avg)
     if sc.noise.f_knee_hz > 0:
-        noise = noise + one_over_f_noise(
-            (smp.jd - smp.jd[0]) * 86400.0,
-            sigma,
-            rate,
-            sc.noise.f_knee_hz,
-            sc.noise.slope,
-            rng_noise,
-        )
+        noise_1f, f_min = draw_one_over_f(sc, geom, smp, sigma_raw, n_avg, rng_noise)
+        noise = noise + noise_1f
+        noise_attrs["noise_f_min_hz"] = f_min
     mean_d = float(np.mean(smp.distance_km))
     attrs = {
         "title": f"beaminfer simulated transit: {transit_name(planet, number)}",
@@ -95,12 +131,14 @@ def simulate_transit(
         "mission_start_tdb": sc.mission.start,
         "sampling": sc.scanning.sampling,
         "sample_step_arcmin": sc.scanning.sample_step_arcmin,
+        "patch_half_width_deg": sc.scanning.patch_half_width_deg,
         "phase_step_rad": phase_step_rad(sc),
         "alpha_deg": sc.scanning.alpha_deg,
         "pointing_period_h": sc.scanning.pointing_period_h,
         "noise_sigma_mk": float(sigma),
         "f_knee_hz": sc.noise.f_knee_hz,
         "noise_slope": sc.noise.slope,
+        **noise_attrs,
         "sample_rate_hz": rate,
         "pointing_error": sc.systematics.pointing_error,
         "pointing_error_arcmin": sc.systematics.pointing_error_arcmin,
@@ -137,9 +175,40 @@ def simulate_transit(
 
 
 def simulate(
-    sc: Scenario, out_dir, *, seed: int | None = None, force: bool = False, progress: bool = True
+    sc: Scenario,
+    out_dir,
+    *,
+    seed: int | None = None,
+    force: bool = False,
+    progress: bool = True,
+    check=None,
 ) -> list[Path]:
-    """Simulate all transits of the scenario into ``out_dir``; returns the files written."""
+    """Simulate all transits of the scenario into ``out_dir``; returns the files written.
+
+    All or nothing: every transit is written to a temporary file and the files are
+    renamed into place together at the end, so that an error or an interrupt leaves
+    none of them (and an earlier simulation's files, with ``force``, untouched).
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario.
+    out_dir : path-like
+        The output folder.
+    seed : int or None
+        The simulation seed (default the scenario's).
+    force : bool
+        Overwrite existing TOD files.
+    progress : bool
+        Show a progress bar.
+    check : callable, optional
+        Called before the files are put in place (an interrupt latch's ``check``).
+
+    Returns
+    -------
+    list of Path
+        The TOD files, one per transit.
+    """
     from tqdm.auto import tqdm
 
     seed = sc.seed if seed is None else seed
@@ -156,11 +225,11 @@ def simulate(
                 f"targets.transits: {p} has only {len(found[p])} transit(s) in this mission, "
                 f"transit {k} asked for"
             )
-    written = []
-    for p, k in tqdm(wanted, desc="transits", disable=not progress):
-        ds = simulate_transit(sc, geom, p, k, found[p][k - 1], seed)
-        written.append(write_tod(ds, paths[(p, k)], force=force))
-    return written
+    bar = tqdm(wanted, desc="transits", disable=not progress)
+    with atomic_group(paths.values(), force=force, check=check) as tmps:
+        for (p, k), tmp in zip(bar, tmps, strict=True):
+            write_tod(simulate_transit(sc, geom, p, k, found[p][k - 1], seed), tmp, force=True)
+    return list(paths.values())
 
 
 __all__ = ["simulate", "simulate_transit", "make_beam", "transit_name", "__version__"]
