@@ -9,7 +9,9 @@ Three checks, each recorded in the products and said on stderr (one line) when i
   fix, 0 for one they leave at its prior (a posterior that *is* the prior: no
   planet in the patch, or a planet too faint). The beam is *constrained* when the
   centroid (``dx_arcmin``, ``dy_arcmin``) and width (``log_sigma``) each have
-  ``c >= CONTRACTION_MIN``; a real transit gives ``c > 0.999``.
+  ``c >= CONTRACTION_MIN`` (0.9); paper Jupiter I gives ``c > 0.9999``, the same TOD with
+  its planet signal removed 0.2-0.4 for ``log_sigma`` and 0.3-0.7 for the centroid
+  (eight noise draws), with 3 % of its signal 0.98.
 - **chi2/DOF** against its band ``1 +- CHI2_BAND_SIGMAS * sqrt(2 / DOF)``: outside it
   the model does not describe the data (misfit: a wrong beam model, an unmodelled
   pointing error or smearing), the noise level in the TOD is wrong, or the noise is
