@@ -123,7 +123,7 @@ def test_coverage_full_budget(coverage_sims):
     true c and f_sl were drawn from it, the 68 % interval covers 152 K (same tolerance)."""
     inside, z2 = 0, []
     for sim in coverage_sims:
-        res = tb_budget([sim["draws"]], presets=(), n_mc=1 << 15)
+        res = tb_budget([sim["draws"]], sidelobe_fraction=F_SL, presets=(), n_mc=1 << 15)
         t = res["targets"][0]
         assert t["disc"] == "paper"  # followed the simulation's convention
         lo, hi = t["t_b_k"]["ci68"]
@@ -144,7 +144,7 @@ def _laplace_beam_rel_var(sim) -> float:
 def test_total_matches_analytic_combination(coverage_sims):
     """Total relative error of T_b = quadrature sum of the linearised inputs, within 10 %."""
     sim = coverage_sims[0]
-    res = tb_budget([sim["draws"]])
+    res = tb_budget([sim["draws"]], sidelobe_fraction=F_SL)
     t = res["targets"][0]
     d = t["mean_distance_km"][0]
     analytic = math.sqrt(
@@ -187,7 +187,9 @@ def test_single_sources_have_their_analytic_width(coverage_sims):
 
     def alone(src, **kw):
         others = [s for s in SOURCES if s != src]
-        return tb_budget([draws], exclude=others, presets=(), **kw)["targets"][0]
+        return tb_budget([draws], exclude=others, sidelobe_fraction=F_SL, presets=(), **kw)[
+            "targets"
+        ][0]
 
     assert alone("calibration")["relative_error"] == pytest.approx(CAL, rel=0.01)
     sl = alone("sidelobe")["relative_error"]
@@ -401,3 +403,27 @@ def test_write_refuses_existing(coverage_sims, tmp_path):
     assert [p.name for p in paths] == ["budget.json", "budget.csv", "budget_shares.png"]
     with pytest.raises(OutputExistsError):
         write_budget(res, tmp_path)
+
+
+def test_sidelobe_fraction_defaults_to_the_datas(coverage_sims):
+    """Without sidelobe_fraction the budget takes the f_sl the data were simulated with (as
+    ``beaminfer run`` does), says so, and a given value overrides it; data that record none
+    get the documented 0.025 with a note."""
+    sim = coverage_sims[0]
+    draws = sim["draws"]
+    assert draws.meta["sim_sidelobe_fraction"] == pytest.approx(sim["f_sl"])
+    res = tb_budget([draws], presets=(), n_mc=4096)
+    assert res["inputs"]["sidelobe_fraction"] == pytest.approx(sim["f_sl"])
+    assert any(n.startswith(f"f_sl = {sim['f_sl']:g} from the data") for n in res["notes"])
+    given = tb_budget([draws], sidelobe_fraction=0.01, presets=(), n_mc=4096)
+    assert given["inputs"]["sidelobe_fraction"] == 0.01
+    assert not any("from the data" in n for n in given["notes"])
+    # T_b scales by (1 - f_given) / (1 - f_data) at the central values
+    ratio = given["targets"][0]["t_b_k"]["central"] / res["targets"][0]["t_b_k"]["central"]
+    assert ratio == pytest.approx((1 - sim["f_sl"]) / (1 - 0.01), rel=1e-9)
+    bare = BeamDraws(
+        draws.sigma_arcmin, draws.r_k_mk, draws.events, draws.planets, draws.mean_distance_km
+    )
+    res = tb_budget([bare], presets=(), n_mc=4096)
+    assert res["inputs"]["sidelobe_fraction"] == 0.025
+    assert any("f_sl = 0.025 assumed" in n for n in res["notes"])

@@ -313,3 +313,101 @@ def test_sigint_leaves_no_partial_file_then_resumes_bit_for_bit(run_dir, tmp_pat
     b = az.from_netcdf(str(out / f"posterior_{STEM}.nc"), engine="h5netcdf").posterior
     for v in a.data_vars:
         assert np.array_equal(a[v].values, b[v].values), v
+
+
+def _copy_run(run_dir, tmp_path) -> Path:
+    dst = tmp_path / "copy"
+    shutil.copytree(run_dir, dst)
+    return dst
+
+
+def _snapshot(d: Path) -> dict:
+    return {p.name: p.read_bytes() for p in d.iterdir() if p.is_file()}
+
+
+@pytest.mark.parametrize("damage", ["edited fit", "truncated posterior", "killed after simulate"])
+def test_report_refuses_a_damaged_or_unfinished_run(run_dir, tmp_path, capsys, damage):
+    """``beaminfer report`` checks the manifest's checksums first: an edited or truncated
+    product, or a run killed after simulate, is a one-line error (exit 2), nothing written."""
+    from beaminfer.cli import main
+
+    d = _copy_run(run_dir, tmp_path)
+    if damage == "edited fit":
+        fit = d / f"fit_{STEM}.json"
+        fit.write_text(fit.read_text() + " ")  # still valid JSON, silently rendered before
+        needle = f"fit_{STEM}.json was changed after the run"
+    elif damage == "truncated posterior":
+        post = d / f"posterior_{STEM}.nc"
+        post.write_bytes(post.read_bytes()[:4096])
+        needle = f"posterior_{STEM}.nc was changed after the run"
+    else:
+        man = json.loads((d / "manifest.json").read_text())
+        man["steps"] = {"simulate": man["steps"]["simulate"]}
+        (d / "manifest.json").write_text(json.dumps(man))
+        for name in PRODUCTS[2:]:
+            (d / name).unlink()
+        needle = "the run did not finish (not done: sample, budget, ppc)"
+    before = _snapshot(d)
+    assert main(["report", str(d)]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1, err
+    assert _snapshot(d) == before
+
+
+@pytest.mark.slow
+def test_a_second_run_on_the_same_directory_is_refused(tmp_path):
+    """While one ``beaminfer run`` holds DIR, a second run and a report refuse at once with
+    a one-line message naming its PID; the first is not disturbed."""
+    out = tmp_path / "busy"
+    first = subprocess.Popen(
+        [sys.executable, "-c", RUNNER, "run", str(SCENARIO), "--out", str(out), *TINY],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=_env(),
+    )
+    try:
+        t0 = time.monotonic()
+        while not (out / "manifest.json").exists() and time.monotonic() - t0 < 120:
+            time.sleep(0.05)
+        for argv in (["run", SCENARIO, "--out", out, *TINY], ["report", out]):
+            res = beaminfer(*argv)
+            assert res.returncode == 2, res.stderr[-2000:]
+            lines = res.stderr.strip().splitlines()
+            assert len(lines) == 1 and f"in use by another beaminfer process (PID {first.pid})" in (
+                lines[0]
+            ), res.stderr
+        assert first.poll() is None  # still running
+    finally:
+        first.send_signal(signal.SIGINT)
+        first.communicate(timeout=120)
+    assert first.returncode == 130
+
+
+def test_budget_command_and_run_budget_agree(run_dir, tmp_path, capsys):
+    """The same posterior gives the same T_b from ``beaminfer budget`` (its defaults) and
+    from the run's budget step: both take f_sl from the data (0 in the paper scenario),
+    and the budget says so."""
+    from beaminfer.cli import main
+
+    out = tmp_path / "b"
+    assert main(["budget", str(run_dir / f"posterior_{STEM}.nc"), "--out", str(out)]) == 0
+    assert "f_sl = 0 from the data" in capsys.readouterr().out
+    a = json.loads((run_dir / "budget.json").read_text())
+    b = json.loads((out / "budget.json").read_text())
+    assert a["inputs"]["sidelobe_fraction"] == b["inputs"]["sidelobe_fraction"] == 0.0
+    assert a["targets"][0]["t_b_k"] == b["targets"][0]["t_b_k"]
+
+
+def test_manifest_records_the_git_commit(run_dir):
+    """Installed from a checkout, the manifest and the JSON products name the commit."""
+    if not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout")
+    for name in ("manifest.json", f"fit_{STEM}.json", f"summary_{STEM}.json"):
+        doc = json.loads((run_dir / name).read_text())
+        commit = doc["git_commit"]
+        assert isinstance(doc["git_dirty"], bool)
+        # that commit is HEAD's, or an ancestor of it (the tree may have moved on since)
+        git = ["git", "-C", str(ROOT), "merge-base", "--is-ancestor", commit, "HEAD"]
+        res = subprocess.run(git)
+        assert res.returncode == 0, (name, commit)

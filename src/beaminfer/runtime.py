@@ -32,8 +32,17 @@ def cache_root() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "beaminfer"
 
 
+#: Cache folders this process has checked, and the answer (the root or None).
+_CHECKED: dict = {}
+
+
 def enable_compile_cache(root: Path | None = None) -> Path | None:
-    """JAX's persistent compilation cache under ``root / "jax"``.
+    """JAX's persistent compilation cache under ``root / "jax"``, checked first.
+
+    A cache folder that cannot be written switches the cache off, and entries that
+    cannot be read (truncated or damaged files) are deleted, each with one line on
+    stderr, instead of JAX warning about every entry on every run. The check runs
+    once per folder and process.
 
     Parameters
     ----------
@@ -43,19 +52,94 @@ def enable_compile_cache(root: Path | None = None) -> Path | None:
     Returns
     -------
     pathlib.Path or None
-        ``root``, or None where the folder cannot be made (a read-only home): the
-        run then compiles every time, which is slower but correct.
+        ``root``, or None where the folder cannot be made or written (a read-only
+        home): the run then compiles every time, which is slower but correct.
     """
     import jax
 
     root = cache_root() if root is None else Path(root)
-    try:
-        (root / "jax").mkdir(parents=True, exist_ok=True)
-        jax.config.update("jax_compilation_cache_dir", str(root / "jax"))
+    if root in _CHECKED:
+        return _CHECKED[root]
+    folder = root / "jax"
+    usable = _writable(folder)
+    if not usable:
+        _say(f"the compile cache {folder} cannot be written; compiling without it (slower)")
+    else:
+        bad = _remove_unreadable_entries(folder)
+        if bad:
+            what = "entry" if bad == 1 else "entries"
+            _say(f"removed {bad} unreadable {what} from the compile cache {folder}")
+        jax.config.update("jax_compilation_cache_dir", str(folder))
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    except OSError:  # pragma: no cover - read-only home
-        return None
-    return root
+    _CHECKED[root] = root if usable else None
+    return _CHECKED[root]
+
+
+def _say(text: str) -> None:
+    import sys
+
+    print(f"beaminfer: {text}", file=sys.stderr, flush=True)
+
+
+def _writable(folder: Path) -> bool:
+    """Whether ``folder`` can be made and a file written into it (tried, not guessed)."""
+    import tempfile
+
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".probe-"):
+            pass
+        for entry in folder.iterdir():  # JAX rewrites entries' access times
+            if not os.access(entry, os.R_OK | os.W_OK):
+                return False
+    except OSError:
+        return False
+    return True
+
+
+#: Marks the last check of a cache folder: only entries written since are read again.
+CHECKED_STAMP = ".beaminfer-checked"
+
+
+def _remove_unreadable_entries(folder: Path) -> int:
+    """Delete the cache entries that do not decompress (JAX would warn on each); a count.
+
+    Only entries written (or changed) since the folder's last check are read: an entry
+    is damaged when its write was cut short, so this costs little on every run.
+    """
+    import time
+
+    from jax._src.compilation_cache import decompress_executable
+
+    stamp = folder / CHECKED_STAMP
+    started = time.time()
+    since = stamp.stat().st_mtime - 2.0 if stamp.exists() else -1.0
+    bad = 0
+    for entry in folder.glob("*-cache"):
+        try:
+            if entry.stat().st_mtime < since:
+                continue
+            data = entry.read_bytes()
+            if len(data) < 8:
+                raise ValueError("too short")
+            decompress_executable(data)
+        except FileNotFoundError:  # evicted meanwhile by another process
+            continue
+        except Exception:  # noqa: BLE001 - any failure to read means a bad entry
+            for f in (entry, entry.with_name(entry.name[: -len("-cache")] + "-atime")):
+                try:
+                    f.unlink()
+                except FileNotFoundError:
+                    pass
+                except OSError:
+                    return bad
+            bad += 1
+    try:
+        stamp.touch()
+        os.utime(stamp, (started, started))
+    except OSError:
+        pass
+    return bad
 
 
 def configure(*, compile_cache: bool = True) -> Path | None:

@@ -9,7 +9,12 @@ from pathlib import Path
 NUMBERS = (
     ("calibration", float, "1-sigma relative calibration error"),
     ("calibration_factor", float, "central calibration correction, true/assumed scale"),
-    ("sidelobe_fraction", float, "fraction of the beam power outside the main beam, f_sl"),
+    (
+        "sidelobe_fraction",
+        float,
+        "fraction of the beam power outside the main beam, f_sl (None: the data's, the "
+        "simulated beam.sidelobe_fraction)",
+    ),
     ("sidelobe_rel_error", float, "1-sigma relative error of f_sl"),
     ("radius_error_scale", float, "multiply the IAU planet-radius errors (0: off)"),
     ("distance_error_km", float, "1-sigma error of <d> (None: the ephemeris's figure)"),
@@ -56,7 +61,12 @@ def add_parser(subparsers) -> None:
     out_help = "output folder (None: beside the first posterior)"
     p.add_argument("--out", type=Path, default=None, metavar="DIR", help=out_help)
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, out_folder=out_folder)
+
+
+def out_folder(args: argparse.Namespace) -> Path:
+    """The output folder: ``--out``, else the first posterior's folder."""
+    return args.out if args.out is not None else Path(args.posteriors[0]).parent
 
 
 def run(args: argparse.Namespace) -> int:

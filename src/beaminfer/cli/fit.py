@@ -44,7 +44,7 @@ def add_parser(sub) -> None:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     add_common(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, out_folder=out_dir)
 
 
 def out_dir(args) -> Path:

@@ -13,7 +13,7 @@ def add_parser(sub) -> None:
         "and update DIR/manifest.json.",
     )
     r.add_argument("dir", help="run directory written by beaminfer run")
-    r.set_defaults(func=run)
+    r.set_defaults(func=run, out_folder=lambda args: args.dir)
 
 
 def run(args) -> int:

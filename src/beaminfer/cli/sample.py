@@ -45,7 +45,7 @@ def add_parser(sub) -> None:
     add_common(p)
     add_nuts_options(p, "sampler seed")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, out_folder=out_dir)
 
 
 def run(args) -> int:

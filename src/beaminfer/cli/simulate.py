@@ -35,13 +35,22 @@ def run(args) -> int:
     """Run ``beaminfer simulate``."""
     from beaminfer.config.scenario import load
     from beaminfer.simulate.run import simulate
+    from beaminfer.workflow.interrupt import Interrupt
 
     sc = load(args.scenario)
     if args.seed is not None and args.seed < 0:
         from beaminfer.errors import ScenarioError
 
         raise ScenarioError("--seed must be >= 0")
-    paths = simulate(sc, args.out, seed=args.seed, force=args.force, progress=not args.quiet)
+    with Interrupt() as interrupt:  # an interrupt a library swallows still stops it
+        paths = simulate(
+            sc,
+            args.out,
+            seed=args.seed,
+            force=args.force,
+            progress=not args.quiet,
+            check=interrupt.check,
+        )
     for path in paths:
         print(path)
     return 0

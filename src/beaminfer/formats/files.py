@@ -1,7 +1,10 @@
 """Atomic file output: write to a temporary file in the target folder, then rename.
 
 Every product of beaminfer goes through these helpers so that an interrupted
-run never leaves a half-written file behind.
+run never leaves a half-written file behind. A temporary file is named
+``.<name>.<random>.<pid>.part``, ``<pid>`` the writing process: a temporary whose
+writer is gone (a SIGKILL) is stale, and :func:`remove_stale_temporaries` removes
+it; one whose writer is alive is never touched.
 """
 
 from __future__ import annotations
@@ -10,8 +13,10 @@ import contextlib
 import hashlib
 import json
 import os
+import signal
 import tempfile
-from collections.abc import Callable, Iterator
+import threading
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 from beaminfer.errors import OutputExistsError
@@ -28,6 +33,23 @@ def refuse_existing(paths, force: bool = False) -> None:
             raise OutputExistsError(f"output exists: {p} (use --force to overwrite)")
 
 
+#: The suffix of every temporary file.
+PART_SUFFIX = ".part"
+
+
+def _temporary(path: Path) -> Path:
+    """A new empty temporary file next to ``path``, named after it and this process."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(
+        prefix=f".{path.name}.", suffix=f".{os.getpid()}{PART_SUFFIX}", dir=path.parent
+    )
+    os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs get the usual mode
+    return Path(tmp)
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike, *, force: bool = True) -> Iterator[Path]:
     """Yield a temporary path next to ``path``; rename it onto ``path`` on success.
@@ -37,13 +59,7 @@ def atomic_path(path: str | os.PathLike, *, force: bool = True) -> Iterator[Path
     """
     path = Path(path)
     refuse_existing([path], force)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp makes 0600; outputs get the usual mode
+    tmp_path = _temporary(path)
     try:
         yield tmp_path
         os.replace(tmp_path, path)
@@ -51,6 +67,148 @@ def atomic_path(path: str | os.PathLike, *, force: bool = True) -> Iterator[Path
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
         raise
+
+
+@contextlib.contextmanager
+def atomic_group(
+    paths: Iterable[str | os.PathLike],
+    *,
+    force: bool = True,
+    check: Callable[[], None] | None = None,
+) -> Iterator[list[Path]]:
+    """All-or-nothing output of several files: yield one temporary path per file.
+
+    On success every temporary is renamed onto its file; on any exception (an
+    interrupt included) every temporary is removed and no file is touched.
+
+    Parameters
+    ----------
+    paths : iterable of path-like
+        The files to write.
+    force : bool
+        Overwrite existing files (otherwise OutputExistsError before anything).
+    check : callable, optional
+        Called just before the renames (e.g. an interrupt latch's ``check``); an
+        exception it raises aborts the group.
+
+    Yields
+    ------
+    list of Path
+        The temporaries, in the order of ``paths``.
+
+    Notes
+    -----
+    During the renames (a few milliseconds) SIGINT is deferred: it is raised as
+    KeyboardInterrupt once every file is in place, so that a group is never left
+    half renamed.
+    """
+    paths = [Path(p) for p in paths]
+    refuse_existing(paths, force)
+    tmps: list[Path] = []
+    try:
+        for p in paths:
+            tmps.append(_temporary(p))
+        yield tmps
+        with _sigint_deferred() as deferred:
+            if check is not None:
+                check()
+            if deferred:
+                raise KeyboardInterrupt
+            for tmp, p in zip(tmps, paths, strict=True):
+                os.replace(tmp, p)
+    except BaseException:
+        for tmp in tmps:
+            with contextlib.suppress(FileNotFoundError):
+                tmp.unlink()
+        raise
+
+
+@contextlib.contextmanager
+def _sigint_deferred() -> Iterator[list]:
+    """Hold SIGINT back inside the block; raise KeyboardInterrupt after it if one came.
+
+    The yielded list is non-empty once a SIGINT arrived. Only the main thread can
+    handle signals; elsewhere this does nothing.
+    """
+    hits: list = []
+    if threading.current_thread() is not threading.main_thread():
+        yield hits
+        return
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: hits.append(signum))
+    try:
+        yield hits
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if hits:
+        raise KeyboardInterrupt
+
+
+def writer_pid(part: str | os.PathLike) -> int | None:
+    """The PID a temporary file's name records, None for another name.
+
+    Parameters
+    ----------
+    part : path-like
+        A file named ``.<name>.<random>.<pid>.part`` (or ``.<name>.<pid>.part``).
+
+    Returns
+    -------
+    int or None
+        ``<pid>``, or None when the name holds none (a temporary of an older version).
+    """
+    name = Path(part).name
+    if not (name.startswith(".") and name.endswith(PART_SUFFIX)):
+        return None
+    stem = name[: -len(PART_SUFFIX)]
+    tail = stem.rsplit(".", 1)[-1]
+    return int(tail) if tail.isdigit() and stem.count(".") >= 2 else None
+
+
+def process_alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists (one of another user counts as alive)."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    except OSError:  # pragma: no cover - e.g. an out-of-range PID
+        return False
+    return True
+
+
+def remove_stale_temporaries(folder, *, unnamed: bool = False) -> list[Path]:
+    """Remove the temporary files of writers that are gone (killed) from ``folder``.
+
+    Parameters
+    ----------
+    folder : path-like
+        An output folder (nothing happens when it does not exist).
+    unnamed : bool
+        Also remove temporaries whose name records no PID (written by an older
+        version); only a caller that holds the folder, as a locked run directory,
+        may ask for it.
+
+    Returns
+    -------
+    list of Path
+        The files removed. A temporary of a live process (this one included) is
+        never removed.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    removed = []
+    for part in sorted(folder.glob(f".*{PART_SUFFIX}")):
+        pid = writer_pid(part)
+        stale = unnamed if pid is None else pid != os.getpid() and not process_alive(pid)
+        if stale and part.is_file():
+            with contextlib.suppress(FileNotFoundError):
+                part.unlink()
+                removed.append(part)
+    return removed
 
 
 def write_atomic(path: str | os.PathLike, writer: Callable[[Path], None], *, force=True) -> Path:

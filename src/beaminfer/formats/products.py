@@ -18,7 +18,7 @@ import numpy as np
 
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.files import atomic_path, write_json_atomic, write_text_atomic
-from beaminfer.formats.provenance import version_record
+from beaminfer.formats.provenance import version_attrs, version_record
 
 #: The run directory's manifest (files, steps, checksums).
 MANIFEST = "manifest.json"
@@ -143,7 +143,7 @@ def write_fit(path, result: dict, inputs: list[dict], table: str, *, force=True)
     Path
         ``path``.
     """
-    rec = jsonable(result)
+    rec = {**version_record(), **jsonable(result)}
     rec["inputs"] = inputs
     rec["table"] = table
     return write_json_atomic(path, rec, force=force)
@@ -319,7 +319,7 @@ def write_map_model(path, transits, signals, truth: dict | None, *, force=True) 
         }
     )
     ds.attrs.update(
-        {"format": MAP_MODEL_FORMAT, **version_record(), "truth_json": json.dumps(truth)}
+        {"format": MAP_MODEL_FORMAT, **version_attrs(), "truth_json": json.dumps(truth)}
     )
     with atomic_path(path, force=force) as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf")

@@ -12,7 +12,8 @@ class Interrupt:
     An interrupt a library swallows (one landing in a garbage-collector
     callback) still stops the run at the next step boundary, before that step is
     recorded as done. Use as a context manager; it installs itself only on the
-    main thread.
+    main thread. Latches nest: an enclosing one learns of an interrupt an inner
+    one caught.
     """
 
     def __init__(self):
@@ -37,4 +38,6 @@ class Interrupt:
     def __exit__(self, *exc):
         if self.previous is not None:
             signal.signal(signal.SIGINT, self.previous)
+        if self.hit and isinstance(self.previous, Interrupt):
+            self.previous.hit = True  # an enclosing latch learns of it too
         return False

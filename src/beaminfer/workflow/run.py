@@ -12,11 +12,10 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
-from beaminfer import __version__
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.files import write_text_atomic
 from beaminfer.formats.products import MANIFEST, PPC, REPORT, SCENARIO_COPY, sample_paths
-from beaminfer.formats.provenance import sha256_text
+from beaminfer.formats.provenance import sha256_text, version_record
 from beaminfer.workflow.interrupt import Interrupt
 from beaminfer.workflow.rundir import RunDir, now
 from beaminfer.workflow.settings import RunSettings
@@ -56,8 +55,6 @@ def run_pipeline(settings: RunSettings, out_dir, *, force: bool = False, progres
 
 def _run(settings: RunSettings, out_dir, force, progress, interrupt) -> Path:
     from beaminfer.config.scenario import load
-    from beaminfer.infer.ppc import PPC_DRAWS
-    from beaminfer.workflow.sample import sample_products
 
     scenario_path = Path(settings.scenario)
     sc = load(scenario_path)
@@ -67,14 +64,21 @@ def _run(settings: RunSettings, out_dir, force, progress, interrupt) -> Path:
             f"{scenario_path}: targets.planets = {planets}; beaminfer run fits one planet "
             "(run beaminfer simulate and beaminfer sample per planet instead)"
         )
-    rd = RunDir(out_dir, force=force, interrupt=interrupt)
+    with RunDir(out_dir, force=force, interrupt=interrupt) as rd:
+        return _run_steps(settings, sc, scenario_path, rd, progress, interrupt)
+
+
+def _run_steps(settings: RunSettings, sc, scenario_path: Path, rd: RunDir, progress, interrupt):
+    from beaminfer.infer.ppc import PPC_DRAWS
+    from beaminfer.workflow.sample import sample_products
+
     t_start = time.perf_counter()
     total = 5
     sim_seed = sc.seed if settings.sim_seed is None else settings.sim_seed
     run_params = asdict(settings)
     rd.manifest.update(
         {
-            "beaminfer_version": __version__,
+            **version_record(),
             "created": rd.manifest.get("created", now()),
             "updated": now(),
             "command": " ".join(["beaminfer", *sys.argv[1:]]) if sys.argv else "beaminfer run",
@@ -96,7 +100,7 @@ def _run(settings: RunSettings, out_dir, force, progress, interrupt) -> Path:
     if not rd.up_to_date("simulate", sim_params, []):
         t0 = time.perf_counter()
         write_text_atomic(scen_copy, sc.text, force=True)
-        tods = simulate_step(sc, rd.path, sim_seed, progress)
+        tods = simulate_step(sc, rd.path, sim_seed, progress, check=interrupt.check)
         rd.record("simulate", sim_params, [], [scen_copy, *tods], time.perf_counter() - t0)
     tods = [p for p in rd.outputs("simulate") if p.suffix == ".nc"]
 
@@ -131,10 +135,9 @@ def _run(settings: RunSettings, out_dir, force, progress, interrupt) -> Path:
 
     # 3. brightness-temperature budget
     _step(3, total, "budget", "T_b and its error budget")
+    # the budget takes the sidelobe fraction the data record (the simulated one), as
+    # beaminfer budget does, unless the scenario's [budget] table says otherwise
     bud_opts = dict(sc.extensions.get("budget") or {})
-    # the budget assumes the sidelobe fraction the scenario simulated, unless [budget] says
-    # otherwise (the paper scenarios have f_sl = 0: set beam.sidelobe_fraction to study 2-3 %)
-    bud_opts.setdefault("sidelobe_fraction", sc.beam.sidelobe_fraction)
     bud_params = {"options": bud_opts}
     bud_inputs = [sp["posterior"], sp["fit"]]
     if not rd.up_to_date("budget", bud_params, bud_inputs):
@@ -168,6 +171,10 @@ def _run(settings: RunSettings, out_dir, force, progress, interrupt) -> Path:
 def rebuild_report(run_dir) -> Path:
     """Rebuild the report of a run directory from its products; update its manifest.
 
+    The products are checked against the manifest first: every step the report
+    reads must be done and every file it recorded present with its recorded
+    SHA-256; otherwise nothing is written.
+
     Parameters
     ----------
     run_dir : path-like
@@ -181,17 +188,57 @@ def rebuild_report(run_dir) -> Path:
     Raises
     ------
     BeamInferError
-        ``run_dir`` holds no manifest, or a product the report reads is missing.
+        ``run_dir`` holds no manifest, its run did not finish, a product is missing
+        or differs from its checksum, or another process holds the directory.
     """
     d = Path(run_dir)
     if not (d / MANIFEST).is_file():
         raise BeamInferError(f"{d}: no {MANIFEST}; not a beaminfer run directory")
-    rd = RunDir(d, force=False)
-    try:
+    with RunDir(d, force=False) as rd:
+        verify_products(rd)
         inputs = [p for s in REPORT_INPUTS for p in rd.outputs(s)]
-        outs = report_step(d, rd.manifest)
-    except KeyError as exc:
-        raise BeamInferError(f"{d}: incomplete run directory ({exc})") from exc
-    rd.record("report", {}, inputs, outs, 0.0)
-    rd.write_manifest()
+        try:
+            outs = report_step(d, rd.manifest)
+        except (KeyError, OSError, ValueError) as exc:
+            raise BeamInferError(f"{d}: cannot read its products ({exc})") from exc
+        rd.record("report", {}, inputs, outs, 0.0)
+        rd.write_manifest()
     return d / REPORT
+
+
+def verify_products(rd: RunDir) -> None:
+    """Check that the steps the report reads are done and their files intact.
+
+    Parameters
+    ----------
+    rd : RunDir
+        The run directory.
+
+    Raises
+    ------
+    BeamInferError
+        A step is not done, or a file it recorded is missing or differs from the
+        SHA-256 the manifest records.
+    """
+    from beaminfer.formats.files import sha256_file
+
+    steps = rd.manifest.get("steps", {})
+    missing = [s for s in REPORT_INPUTS if s not in steps]
+    if missing:
+        raise BeamInferError(
+            f"{rd.path}: the run did not finish (not done: {', '.join(missing)}); "
+            f"rerun beaminfer run into it to finish it"
+        )
+    for step in REPORT_INPUTS:
+        for name, sha in steps[step].get("outputs", {}).items():
+            f = rd.path / name
+            if not f.is_file():
+                raise BeamInferError(
+                    f"{rd.path}: {name} is missing (made by the {step} step); "
+                    "rerun beaminfer run into it to remake it"
+                )
+            if sha256_file(f) != sha:
+                raise BeamInferError(
+                    f"{rd.path}: {name} was changed after the run (its SHA-256 differs from "
+                    f"the manifest's); rerun beaminfer run into it to remake it"
+                )

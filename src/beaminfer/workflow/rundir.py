@@ -5,16 +5,106 @@ records for each step its settings and the checksums of its inputs. On a rerun
 without ``force`` a step whose record matches (same settings, same input
 checksums, outputs present with the recorded checksums) is skipped
 ("resuming: ..."); any other step is redone, and so is everything after it.
+
+A :class:`RunDir` holds an OS lock (``fcntl.flock`` on :data:`LOCK_NAME`) from
+its opening to :meth:`RunDir.close`: a second run (or report) on the same
+directory refuses at once, naming the holder's PID.
 """
 
 from __future__ import annotations
 
+import contextlib
 import datetime
+import os
 from pathlib import Path
 
 from beaminfer.errors import BeamInferError, OutputExistsError
-from beaminfer.formats.files import sha256_file, write_json_atomic
+from beaminfer.formats.files import remove_stale_temporaries, sha256_file, write_json_atomic
 from beaminfer.formats.products import MANIFEST, ProductError, read_json
+
+#: The lock file of a run directory (it holds the PID of the run that holds the lock).
+LOCK_NAME = ".beaminfer.lock"
+
+
+class RunDirBusyError(BeamInferError):
+    """Another process holds the run directory's lock."""
+
+
+class DirLock:
+    """The OS lock of a run directory, shared by the RunDirs of one process.
+
+    ``fcntl.flock`` on :data:`LOCK_NAME`, whose text is the holder's PID. Other
+    processes are refused; within one process the lock is counted, so a library
+    caller may open the same directory again before closing it.
+
+    Parameters
+    ----------
+    path : Path
+        The run directory (made if absent).
+
+    Raises
+    ------
+    RunDirBusyError
+        Another process holds it.
+    """
+
+    _held: dict = {}  # resolved path -> [open lock file, count], this process's locks
+
+    def __init__(self, path: Path):
+        self.open = False
+        path.mkdir(parents=True, exist_ok=True)
+        self.key = path.resolve()
+        entry = DirLock._held.get(self.key)
+        if entry is None:
+            entry = DirLock._held[self.key] = [self._acquire(path), 0]
+        entry[1] += 1
+        self.open = True
+
+    @staticmethod
+    def _acquire(path: Path):
+        import fcntl
+
+        lock = path / LOCK_NAME
+        while True:
+            fh = open(lock, "a+")  # noqa: SIM115 - held open for the whole run
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                fh.seek(0)
+                holder = fh.read().strip() or "unknown"
+                fh.close()
+                raise RunDirBusyError(
+                    f"{path} is in use by another beaminfer process (PID {holder}); wait for "
+                    "it to finish or choose another --out"
+                ) from None
+            try:  # the holder before us removes the file as it lets go: lock the live one
+                same = os.stat(lock).st_ino == os.fstat(fh.fileno()).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            fh.close()
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"{os.getpid()}\n")
+        fh.flush()
+        return fh
+
+    def release(self) -> None:
+        """Release this hold; the process's last hold removes the lock file and unlocks."""
+        if not self.open:
+            return
+        self.open = False
+        entry = DirLock._held[self.key]
+        entry[1] -= 1
+        if entry[1] == 0:
+            del DirLock._held[self.key]
+            with contextlib.suppress(OSError):
+                (self.key / LOCK_NAME).unlink()
+            entry[0].close()
+
+    def __del__(self):
+        self.release()
 
 
 def now() -> str:
@@ -47,6 +137,17 @@ class RunDir:
         self.force = force
         self.manifest_path = self.path / MANIFEST
         self.manifest = {"steps": {}}
+        existed = self.path.exists()
+        self._lock = DirLock(self.path)
+        try:
+            self._open(existed)
+        except BaseException:
+            self.close()
+            raise
+        self.redo = force
+        self.interrupt = interrupt
+
+    def _open(self, existed: bool) -> None:
         if self.manifest_path.exists():
             try:
                 self.manifest = read_json(self.manifest_path)
@@ -54,17 +155,27 @@ class RunDir:
                 raise BeamInferError(
                     f"{self.manifest_path}: not a valid manifest ({exc.__cause__}); use --force"
                 ) from exc
-        elif self.path.exists() and any(self.path.iterdir()) and not force:
+        elif existed and any(p.name != LOCK_NAME for p in self.path.iterdir()) and not self.force:
             raise OutputExistsError(
                 f"{self.path} is not empty and holds no {MANIFEST}: not a beaminfer run "
                 "directory (use --force to write into it anyway)"
             )
-        self.path.mkdir(parents=True, exist_ok=True)
-        for part in sorted(self.path.glob(".*.part")):
+        # the lock is held: a temporary file here is a killed run's, whatever its name
+        for part in remove_stale_temporaries(self.path, unnamed=True):
             print(f"removing a temporary file left by a killed run: {part.name}")
-            part.unlink()
-        self.redo = force
-        self.interrupt = interrupt
+
+    def close(self) -> None:
+        """Release the directory's lock (idempotent)."""
+        if self._lock is not None:
+            self._lock.release()
+            self._lock = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
 
     def rel(self, p) -> str:
         """``p`` relative to the run directory (as the manifest names files)."""

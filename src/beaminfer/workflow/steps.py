@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 
-def simulate_step(sc, out_dir, seed: int, progress: bool) -> list[Path]:
+def simulate_step(sc, out_dir, seed: int, progress: bool, check=None) -> list[Path]:
     """Simulate the scenario's transits into ``out_dir``.
 
     Parameters
@@ -22,15 +22,17 @@ def simulate_step(sc, out_dir, seed: int, progress: bool) -> list[Path]:
         The simulation seed.
     progress : bool
         Show a progress bar.
+    check : callable, optional
+        The run's interrupt check, called before the TOD files are put in place.
 
     Returns
     -------
     list of Path
-        The TOD files.
+        The TOD files (all of them or, on an error or interrupt, none).
     """
     from beaminfer.simulate.run import simulate
 
-    return simulate(sc, out_dir, seed=seed, force=True, progress=progress)
+    return simulate(sc, out_dir, seed=seed, force=True, progress=progress, check=check)
 
 
 def budget_step(posterior_path, out_dir, options: dict) -> list[Path]:

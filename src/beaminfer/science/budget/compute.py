@@ -48,11 +48,14 @@ LABELS = {
     "total": "total",
 }
 PRESETS = ("paper", "planck")
-#: The budget's options and their defaults (the keyword arguments of :func:`tb_budget`).
+#: f_sl assumed for posteriors whose data do not record one (not simulated, or mixed).
+ASSUMED_SIDELOBE_FRACTION = 0.025
+#: The budget's options and their defaults (the keyword arguments of :func:`tb_budget`);
+#: ``sidelobe_fraction`` None: the fraction the data record (the simulated one).
 DEFAULTS = {
     "calibration": 0.01,
     "calibration_factor": 1.0,
-    "sidelobe_fraction": 0.025,
+    "sidelobe_fraction": None,
     "sidelobe_rel_error": 0.3,
     "radius_error_scale": 1.0,
     "distance_error_km": None,
@@ -440,7 +443,7 @@ def tb_budget(
     *,
     calibration: float = DEFAULTS["calibration"],
     calibration_factor: float = DEFAULTS["calibration_factor"],
-    sidelobe_fraction: float = DEFAULTS["sidelobe_fraction"],
+    sidelobe_fraction: float | None = DEFAULTS["sidelobe_fraction"],
     sidelobe_rel_error: float = DEFAULTS["sidelobe_rel_error"],
     radius_error_scale: float = DEFAULTS["radius_error_scale"],
     distance_error_km: float | None = DEFAULTS["distance_error_km"],
@@ -465,7 +468,9 @@ def tb_budget(
         Central calibration correction c (1: the data's scale is right).
     sidelobe_fraction, sidelobe_rel_error : float
         f_sl ~ N(f, (rel f)^2) truncated to [0, 1): the power outside the main
-        beam. Common to all transits.
+        beam. Common to all transits. ``sidelobe_fraction`` None (the default)
+        takes the fraction the data record (the simulated ``beam.sidelobe_fraction``),
+        :data:`ASSUMED_SIDELOBE_FRACTION` when they record none; a note says which.
     radius_error_scale : float
         Multiplies the radius errors of :mod:`beaminfer.constants` (0: off).
     distance_error_km : float or None
@@ -494,6 +499,8 @@ def tb_budget(
         ``inputs``, ``posteriors``, ``targets`` (one per transit, then the combined
         ones), ``notes``; the T_b draws of each target under ``_t_b_draws``.
     """
+    draws = list(draws)
+    sidelobe_fraction, fsl_note = _sidelobe_default(draws, sidelobe_fraction)
     opts = {
         "calibration": calibration,
         "calibration_factor": calibration_factor,
@@ -509,7 +516,6 @@ def tb_budget(
         "seed": seed,
     }
     _check_options(opts)
-    draws = list(draws)
     if not draws:
         raise BudgetError("no posterior given")
     for d in draws:
@@ -524,7 +530,7 @@ def tb_budget(
                     f, k, d.events[k], d.planets[k], d.mean_distance_km[k], d.disc, float(truth[k])
                 )
             )
-    notes = _notes(draws, opts)
+    notes = ([fsl_note] if fsl_note else []) + _notes(draws, opts)
     groups = [[t] for t in transits]
     if same_tb:
         for pl in dict.fromkeys(t.planet for t in transits):
@@ -546,6 +552,23 @@ def tb_budget(
         "targets": targets,
         "notes": notes,
     }
+
+
+def _sidelobe_default(draws: list, given: float | None) -> tuple:
+    """f_sl: the one given, else the one the data record; and a note saying which."""
+    if given is not None:
+        return given, None
+    recorded = {
+        d.meta.get("sim_sidelobe_fraction") for d in draws if isinstance(d, BeamDraws)
+    }
+    if len(recorded) == 1 and None not in recorded:
+        f = float(recorded.pop())
+        return f, f"f_sl = {f:g} from the data (the simulated beam.sidelobe_fraction)"
+    f = ASSUMED_SIDELOBE_FRACTION
+    return f, (
+        f"f_sl = {f:g} assumed: the data record no (or no single) sidelobe fraction; "
+        "pass sidelobe_fraction (--sidelobe-fraction) for your beam"
+    )
 
 
 def _posterior_entry(d: BeamDraws) -> dict:

@@ -1,0 +1,217 @@
+"""Interrupts and kills of real ``beaminfer`` processes: exit codes and what they leave."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = ROOT / "models"
+RUNNER = "import sys\nfrom beaminfer.cli import main\nsys.exit(main(sys.argv[1:]))\n"
+TINY = ["--chains", "2", "--draws", "100", "--warmup", "100", "--seed", "1", "--quiet"]
+
+
+def _env(cache: Path | None = None) -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT / "src") + os.pathsep + env.get("PYTHONPATH", "")
+    env.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=1")
+    if cache is not None:
+        env["XDG_CACHE_HOME"] = str(cache)  # a cold cache: NUTS is traced and compiled
+    return env
+
+
+def _start(*args, cache=None) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-c", RUNNER, *map(str, args)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=_env(cache),
+    )
+
+
+def _parts(folder: Path) -> list[Path]:
+    return sorted(folder.glob(".*.part")) + sorted(folder.glob("*.part"))
+
+
+def _dead_pid() -> int:
+    """The PID of a process that has exited."""
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
+
+
+@pytest.fixture(scope="module")
+def tod(tmp_path_factory) -> Path:
+    from helpers import simulate_one
+
+    return simulate_one(MODELS / "paper_jupiter1_elliptical.toml", tmp_path_factory.mktemp("k"))[0]
+
+
+@pytest.mark.slow
+def test_sigint_while_nuts_is_traced_or_compiled_exits_130(tod, tmp_path):
+    """SIGINT at several moments of a cold-cache ``sample`` (argument parsing and the JAX
+    import, the MAP fit, NUTS tracing and compilation): exit 130 each time, with the
+    message, and nothing written (no product, no temporary)."""
+    delays = (1.0, 4.0, 6.0, 8.0, 10.0)
+    procs = []
+    for i, delay in enumerate(delays):
+        out = tmp_path / f"out{i}"
+        proc = _start("sample", tod, "--out", out, *TINY, cache=tmp_path / f"cache{i}")
+        procs.append((delay, out, proc))
+    t0 = time.monotonic()
+    for delay, _, proc in procs:  # the processes run side by side; each gets its moment
+        time.sleep(max(0.0, t0 + delay - time.monotonic()))
+        proc.send_signal(signal.SIGINT)
+    for delay, out, proc in procs:
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == 130, (delay, proc.returncode, err[-1500:])
+        assert err.strip().splitlines()[-1].endswith("interrupted; no partial output was left")
+        assert "Traceback" not in err, err[-1500:]
+        left = sorted(out.iterdir()) if out.exists() else []
+        assert left == [], (delay, left)
+
+
+def _wait_for_names(folder: Path, proc, n: int, timeout: float = 60.0) -> None:
+    """Wait until ``n`` distinct file names (temporaries included) appeared in ``folder``."""
+    seen: set = set()
+    t0 = time.monotonic()
+    while len(seen) < n and proc.poll() is None and time.monotonic() - t0 < timeout:
+        if folder.exists():
+            seen.update(os.listdir(folder))
+        time.sleep(0.005)
+
+
+@pytest.mark.slow
+def test_sigint_to_simulate_is_all_or_nothing(tmp_path):
+    """A four-transit simulation interrupted at several moments (in the imports, while the
+    first transit is written, while the third is): always exit 130 and no TOD file at all
+    (never the transits done before the interrupt), no temporary."""
+    for i, names in enumerate((0, 5, 7)):
+        out = tmp_path / f"sim{i}"
+        proc = _start("simulate", MODELS / "paper_elliptical.toml", "--out", out, "--quiet")
+        if names:
+            _wait_for_names(out, proc, names)
+        else:
+            time.sleep(1.0)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == 130, (names, proc.returncode, err[-1500:])
+        left = sorted(p.name for p in out.iterdir()) if out.exists() else []
+        assert left == [], (names, left)
+
+
+@pytest.mark.slow
+def test_sigkill_leaves_a_temporary_the_next_command_removes(tmp_path):
+    """SIGKILL mid-simulation leaves a hidden temporary named after the killed PID; the
+    next ``simulate`` into the folder removes it and says so."""
+    out = tmp_path / "sim"
+    scenario = MODELS / "paper_elliptical.toml"
+    proc = _start("simulate", scenario, "--out", out, "--quiet")
+    t0 = time.monotonic()
+    while not _parts(out) and time.monotonic() - t0 < 60:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=60)
+    stale = _parts(out)
+    assert stale and all(f".{proc.pid}.part" in p.name for p in stale)
+    res = subprocess.run(
+        [sys.executable, "-c", RUNNER, "simulate", scenario, "--out", out, "--quiet", "--force"],
+        capture_output=True,
+        text=True,
+        env=_env(),
+        timeout=300,
+    )
+    assert res.returncode == 0, res.stderr[-1500:]
+    assert "removed a temporary file left by a killed process" in res.stderr
+    assert _parts(out) == []
+    assert len(list(out.glob("*.nc"))) == 4
+
+
+@pytest.mark.slow
+def test_every_command_removes_stale_temporaries_not_live_ones(tod, tmp_path, capsys):
+    """A stale ``.<name>.<pid of a dead process>.part`` in the output folder is removed by
+    the next simulate, fit, sample and budget; a live writer's is left alone."""
+    from beaminfer.cli import main
+
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
+    try:
+        out = tmp_path / "out"
+        out.mkdir()
+
+        def plant():
+            stale = out / f".jupiter_1.nc.{_dead_pid()}.part"
+            kept = out / f".posterior_elliptical.nc.x1y2z3.{live.pid}.part"
+            for p in (stale, kept):
+                p.write_text("half")
+            return stale, kept
+
+        scenario = MODELS / "paper_jupiter1_elliptical.toml"
+        tod_out = out / "jupiter_1.nc"
+        commands = [
+            ["simulate", scenario, "--out", out, "--quiet"],
+            ["fit", tod_out],
+            ["sample", tod_out, "--chains", "1", "--draws", "10", "--warmup", "10", "--force"],
+            ["budget", out / "posterior_elliptical.nc", "--n-mc", "4096"],
+        ]
+        for argv in commands:
+            stale, kept = plant()
+            assert main([str(a) for a in argv]) == 0, argv[0]
+            assert not stale.exists(), argv[0]
+            assert kept.exists(), argv[0]
+            assert stale.name in capsys.readouterr().err
+    finally:
+        live.kill()
+        live.wait()
+
+
+def test_writer_pid_and_liveness(tmp_path):
+    """Temporary names record their writer; only dead writers' temporaries are stale."""
+    from beaminfer.formats.files import (
+        atomic_path,
+        process_alive,
+        remove_stale_temporaries,
+        writer_pid,
+    )
+
+    with atomic_path(tmp_path / "a.json") as tmp:
+        assert writer_pid(tmp) == os.getpid()
+        assert remove_stale_temporaries(tmp_path) == []  # this process's own: kept
+        assert tmp.exists()
+    assert writer_pid(tmp_path / ".a.json.123.part") == 123
+    assert writer_pid(tmp_path / ".a.json.abc.part") is None
+    assert writer_pid(tmp_path / "a.json") is None
+    dead = _dead_pid()
+    assert process_alive(os.getpid()) and not process_alive(dead)
+    legacy = tmp_path / ".b.nc.k3j2h1.part"
+    legacy.write_text("x")
+    (tmp_path / f".c.nc.{dead}.part").write_text("x")
+    assert [p.name for p in remove_stale_temporaries(tmp_path)] == [f".c.nc.{dead}.part"]
+    assert legacy.exists()  # no PID: only a caller that holds the folder removes it
+    assert remove_stale_temporaries(tmp_path, unnamed=True) == [legacy]
+
+
+def test_atomic_group_is_all_or_nothing(tmp_path):
+    """An error (or an interrupt the check reports) before the renames leaves no file."""
+    from beaminfer.formats.files import atomic_group
+
+    paths = [tmp_path / "a.txt", tmp_path / "b.txt"]
+
+    def latch():
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt), atomic_group(paths, check=latch) as tmps:
+        for t in tmps:
+            t.write_text("x")
+    assert sorted(tmp_path.iterdir()) == []
+    with atomic_group(paths) as tmps:
+        for t, text in zip(tmps, "AB", strict=True):
+            t.write_text(text)
+    assert [p.read_text() for p in paths] == ["A", "B"]
+    assert _parts(tmp_path) == []

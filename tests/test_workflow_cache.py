@@ -1,0 +1,82 @@
+"""JAX's persistent compile cache: unusable folders switch it off, bad entries are removed;
+each with one line, not a warning per entry."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PROGRAM = """
+import sys
+from pathlib import Path
+from beaminfer.runtime import enable_compile_cache, enable_float64
+enable_float64()
+print("cache:", enable_compile_cache(Path(sys.argv[1])))
+import jax, jax.numpy as jnp
+for n in range(1, 6):
+    jax.jit(lambda x: jnp.sin(x) * n + jnp.cos(x) ** n)(jnp.arange(float(n))).block_until_ready()
+"""
+
+
+def _run(root: Path) -> subprocess.CompletedProcess:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT / "src") + os.pathsep + env.get("PYTHONPATH", "")
+    return subprocess.run(
+        [sys.executable, "-c", PROGRAM, str(root)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+
+
+def _lines(stderr: str) -> list[str]:
+    return [line for line in stderr.splitlines() if "cache" in line.lower()]
+
+
+def test_truncated_entries_are_removed_with_one_line(tmp_path):
+    first = _run(tmp_path)
+    assert first.returncode == 0, first.stderr[-2000:]
+    entries = sorted((tmp_path / "jax").glob("*-cache"))
+    assert len(entries) >= 5
+    for e in entries:  # cut short, as by a kill mid-write
+        e.write_bytes(e.read_bytes()[: max(1, e.stat().st_size // 2)])
+    second = _run(tmp_path)
+    assert second.returncode == 0, second.stderr[-2000:]
+    assert "Error reading persistent compilation cache" not in second.stderr
+    assert _lines(second.stderr) == [
+        f"beaminfer: removed {len(entries)} unreadable entries from the compile cache "
+        f"{tmp_path / 'jax'}"
+    ]
+    third = _run(tmp_path)  # repaired: rewritten by the second run, read cleanly now
+    assert _lines(third.stderr) == [], third.stderr[-2000:]
+
+
+def test_a_cache_folder_that_cannot_be_made_switches_the_cache_off(tmp_path):
+    (tmp_path / "jax").write_text("a file where the folder should be")
+    res = _run(tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "cache: None" in res.stdout
+    assert _lines(res.stderr) == [
+        f"beaminfer: the compile cache {tmp_path / 'jax'} cannot be written; "
+        "compiling without it (slower)"
+    ]
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a read-only folder")
+def test_a_read_only_cache_folder_switches_the_cache_off(tmp_path):
+    first = _run(tmp_path)
+    assert first.returncode == 0, first.stderr[-2000:]
+    (tmp_path / "jax").chmod(0o555)
+    try:
+        res = _run(tmp_path)
+    finally:
+        (tmp_path / "jax").chmod(0o755)
+    assert res.returncode == 0 and "cache: None" in res.stdout, res.stderr[-2000:]
+    assert "Error" not in res.stderr
+    assert len(_lines(res.stderr)) == 1 and "cannot be written" in res.stderr
