@@ -374,8 +374,9 @@ def test_a_second_run_on_the_same_directory_is_refused(tmp_path):
             res = beaminfer(*argv)
             assert res.returncode == 2, res.stderr[-2000:]
             lines = res.stderr.strip().splitlines()
-            assert len(lines) == 1 and f"in use by another beaminfer process (PID {first.pid})" in (
-                lines[0]
+            assert (
+                len(lines) == 1
+                and f"in use by another beaminfer process (PID {first.pid})" in (lines[0])
             ), res.stderr
         assert first.poll() is None  # still running
     finally:

@@ -558,9 +558,7 @@ def _sidelobe_default(draws: list, given: float | None) -> tuple:
     """f_sl: the one given, else the one the data record; and a note saying which."""
     if given is not None:
         return given, None
-    recorded = {
-        d.meta.get("sim_sidelobe_fraction") for d in draws if isinstance(d, BeamDraws)
-    }
+    recorded = {d.meta.get("sim_sidelobe_fraction") for d in draws if isinstance(d, BeamDraws)}
     if len(recorded) == 1 and None not in recorded:
         f = float(recorded.pop())
         return f, f"f_sl = {f:g} from the data (the simulated beam.sidelobe_fraction)"
