@@ -22,7 +22,7 @@ def _tool(name: str) -> str:
 
 def test_ruff_passes():
     res = subprocess.run(
-        [_tool("ruff"), "check", "src", "tests", "benchmarks", "scripts"],
+        [_tool("ruff"), "check", "src", "tests", "benchmarks", "scripts", "examples"],
         cwd=ROOT,
         capture_output=True,
         text=True,
