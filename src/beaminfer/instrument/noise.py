@@ -12,15 +12,35 @@ samples in between.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
+
+from beaminfer.instrument.noise_psd import PER_DECADE, ou_rates, ou_variances
 
 
 def white_sigma_from_net(
     net_uk_sqrt_s: float, sample_time_s: float, n_average: int = 1, n_radiometers: int = 1
 ) -> float:
-    """White-noise rms per sample (mK) from the NET, integration time and averaging."""
+    """White-noise rms per sample (mK) from the NET, integration time and averaging.
+
+    Parameters
+    ----------
+    net_uk_sqrt_s : float
+        Noise-equivalent temperature (uK s^1/2).
+    sample_time_s : float
+        Integration time of one raw sample (s).
+    n_average : int
+        Raw samples averaged per output sample (circles per ring in ring mode).
+    n_radiometers : int
+        Radiometers combined.
+
+    Returns
+    -------
+    float
+        NET 1e-3 / sqrt(t n_average n_radiometers).
+    """
     return net_uk_sqrt_s * 1e-3 / math.sqrt(sample_time_s * n_average * n_radiometers)
 
 
@@ -30,21 +50,107 @@ def ou_components(
     f_knee_hz: float,
     slope: float,
     f_min_hz: float,
-    per_decade: int = 6,
+    per_decade: int = PER_DECADE,
 ):
-    """Damping rates (1/s) and variances (mK^2) of the OU processes that make 1/f noise."""
+    """Damping rates (1/s) and variances (mK^2) of the OU processes that make 1/f noise.
+
+    ``sigma_mk`` is the white rms per raw sample; see :mod:`beaminfer.instrument.noise_psd`.
+    """
     if not 0.0 < slope < 2.0:
         raise ValueError("1/f slope must lie in (0, 2)")
-    p_white = 2.0 * sigma_mk**2 / sample_rate_hz
-    amp = p_white * (2.0 * math.pi * f_knee_hz) ** slope
-    c = amp * math.cos(math.pi * (1.0 - slope) / 2.0) / (2.0 * math.pi)
-    lo = 2.0 * math.pi * f_min_hz / 10.0
-    hi = 2.0 * math.pi * sample_rate_hz * 10.0
-    n = int(math.ceil(per_decade * math.log10(hi / lo))) + 1
-    lam = np.geomspace(lo, hi, n)
-    dlog = math.log(lam[1] / lam[0])
-    var = c * lam ** (1.0 - slope) * dlog
-    return lam, var
+    lam = ou_rates(sample_rate_hz, f_min_hz, per_decade)
+    return lam, ou_variances(lam, sigma_mk, sample_rate_hz, f_knee_hz, slope)
+
+
+def default_f_min_hz(time_s, sample_rate_hz: float) -> float:
+    """The lowest frequency the simulator models: 1 / (the span of the raw sample times)."""
+    t = np.asarray(time_s, dtype=float)
+    return 1.0 / max(float(t[-1] - t[0]), 1.0 / sample_rate_hz)
+
+
+def ring_averaged_one_over_f(
+    first_time_s,
+    ring,
+    n_circles: int,
+    period_s: float,
+    sigma_raw_mk: float,
+    sample_rate_hz: float,
+    f_knee_hz: float,
+    slope: float,
+    rng: np.random.Generator,
+    f_min_hz: float | None = None,
+):
+    """Ring-averaged 1/f noise (mK): the raw process averaged over the circles of each ring.
+
+    Each output sample of ring r is the mean of the raw 1/f process at the N raw times
+    ``first_time_s + c T`` (c = 0 .. N-1): the raw process is simulated exactly (OU
+    updates across every gap, :func:`one_over_f_noise`) at the in-patch phases of every
+    circle, then averaged. Its covariance within a ring is
+    :func:`beaminfer.instrument.noise_psd.ring_kernel`; no white part.
+
+    Parameters
+    ----------
+    first_time_s : array
+        For each output sample, the time (s) of its raw sample on the ring's first
+        circle; samples grouped by ring in time order, sorted within each ring, and each
+        ring's samples spanning less than one spin period.
+    ring : array
+        Ring id of each sample.
+    n_circles : int
+        N, circles per ring.
+    period_s : float
+        T, the spin period (s).
+    sigma_raw_mk : float
+        White rms per raw sample (mK): it sets the 1/f amplitude.
+    sample_rate_hz, f_knee_hz, slope : float
+        Raw sample rate, knee frequency and slope of the raw PSD.
+    rng : numpy.random.Generator
+        Random numbers.
+    f_min_hz : float, optional
+        Lowest frequency modelled (default: 1 / the span of the raw times).
+
+    Returns
+    -------
+    numpy.ndarray
+        One value per output sample.
+    """
+    t0 = np.asarray(first_time_s, dtype=float)
+    ring = np.asarray(ring)
+    if t0.size == 0:
+        return np.zeros(0)
+    starts = np.flatnonzero(np.r_[True, ring[1:] != ring[:-1]])
+    bounds = np.r_[starts, t0.size]
+    offsets = np.arange(n_circles) * period_s
+    raw = np.concatenate(
+        [
+            (offsets[:, None] + t0[a:b][None, :]).ravel()
+            for a, b in zip(bounds[:-1], bounds[1:], strict=True)
+        ]
+    )
+    if f_min_hz is None:
+        f_min_hz = default_f_min_hz(raw, sample_rate_hz)
+    x = one_over_f_noise(raw, sigma_raw_mk, sample_rate_hz, f_knee_hz, slope, rng, f_min_hz)
+    out = np.empty(t0.size)
+    pos = 0
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        k = n_circles * (b - a)
+        out[a:b] = x[pos : pos + k].reshape(n_circles, b - a).mean(axis=0)
+        pos += k
+    return out
+
+
+@functools.cache
+def _ou_scan():
+    """The jitted OU recursion x_i = a_i x_{i-1} + d_i (an associative scan), summed over
+    components; built once per process so that repeated draws do not recompile."""
+    import jax
+
+    def combine(left, right):
+        a_l, b_l = left
+        a_r, b_r = right
+        return a_l * a_r, a_r * b_l + b_r
+
+    return jax.jit(lambda a, d: jax.lax.associative_scan(combine, (a, d))[1].sum(axis=1))
 
 
 def one_over_f_noise(
@@ -57,7 +163,6 @@ def one_over_f_noise(
     f_min_hz: float | None = None,
 ):
     """1/f noise (mK) at sorted sample times (s), exact across gaps; no white part."""
-    import jax
     import jax.numpy as jnp
 
     t = np.asarray(time_s, dtype=float)
@@ -70,12 +175,7 @@ def one_over_f_noise(
     lam, var = ou_components(sigma_mk, sample_rate_hz, f_knee_hz, slope, f_min)
     dt = np.diff(t, prepend=t[0])
 
-    def combine(left, right):
-        a_l, b_l = left
-        a_r, b_r = right
-        return a_l * a_r, a_r * b_l + b_r
-
-    scan = jax.jit(lambda a, d: jax.lax.associative_scan(combine, (a, d))[1].sum(axis=1))
+    scan = _ou_scan()
     out = np.zeros(t.size)
     group = 8  # components per pass, to bound memory at (n, 8) arrays
     for j in range(0, lam.size, group):
