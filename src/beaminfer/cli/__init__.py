@@ -23,12 +23,14 @@ COMMANDS = (
     "simulate",
     "fit",
     "sample",
+    "compare",
     "budget",
     "shape",
     "validate",
     "straylight",
     "cmb",
     "window",
+    "noise",
 )
 
 

@@ -1,0 +1,42 @@
+"""``beaminfer noise``: white level, f_knee and slope from a TOD's off-beam samples."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_parser(sub) -> None:
+    """Add the ``noise`` sub-command to ``sub`` (an argparse sub-parsers object)."""
+    p = sub.add_parser(
+        "noise",
+        help="estimate the white level, f_knee and slope of the noise of TODs",
+        description="Fit the white rms per sample, the knee frequency and the slope of the "
+        "raw 1/f PSD P(f) = P_w (1 + (f_knee/f)^slope) to the samples of the rings that lie "
+        "wholly outside a radius from the nominal beam centre: a block-composite Gaussian "
+        "likelihood with the ring-averaged (ring mode) or raw (every-circle mode) "
+        "covariance, inverse-Hessian errors. Writes noise_<tod stem>.json (beside the TOD "
+        "unless --out). See docs/noise.md.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("tods", nargs="+", help="TOD netCDF file(s)")
+    p.add_argument("--out", default=None, help="output directory (default: each TOD's)")
+    p.add_argument(
+        "--radius-arcmin",
+        type=float,
+        default=None,
+        help="off-beam radius from the nominal beam centre (default: 6 sigma_+ of a "
+        "simulated Gaussian beam; required for other TODs)",
+    )
+    p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``beaminfer noise`` with parsed arguments; the exit code."""
+    from beaminfer.science.noise import format_noise, make_noise
+
+    for path, est in make_noise(
+        args.tods, args.out, radius_arcmin=args.radius_arcmin, force=args.force
+    ):
+        print(format_noise(path, est))
+    return 0
