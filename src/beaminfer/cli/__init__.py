@@ -23,7 +23,6 @@ COMMANDS = (
     "simulate",
     "fit",
     "sample",
-    "compare",
     "budget",
     "shape",
     "validate",
