@@ -427,3 +427,74 @@ def test_sidelobe_fraction_defaults_to_the_datas(coverage_sims):
     res = tb_budget([bare], presets=(), n_mc=4096)
     assert res["inputs"]["sidelobe_fraction"] == 0.025
     assert any("f_sl = 0.025 assumed" in n for n in res["notes"])
+
+
+def test_sphere_solid_angle_and_the_plane_beside_it():
+    """Draws with a beam centre: Omega_main on the sphere (quadrature of the beam, not the
+    closed form), the paper's plane integral recorded beside it, T_b higher by <1/z>."""
+    from beaminfer.instrument.beams import GaussianBeam
+    from beaminfer.instrument.solid_angle import sphere_solid_angle_sr
+    from beaminfer.science.budget.draws import sphere_factor
+
+    rng = np.random.default_rng(5)
+    n = 4000
+    sig = 14.0 * np.exp(1e-3 * rng.standard_normal(n))
+    rk = 35.8 * np.exp(1e-3 * rng.standard_normal((n, 1)))
+    x0, y0 = -5.76035e-2, 7.91971e-2
+    fac = sphere_factor(sig, x0, y0, 1.3, 0.0)
+    base = BeamDraws(sig, rk, ("Jupiter I",), ("jupiter",), (6.3e8,), disc="oblate")
+    withc = BeamDraws(
+        sig, rk, ("Jupiter I",), ("jupiter",), (6.3e8,), disc="oblate", sphere_factor=fac
+    )
+    kw = {"sidelobe_fraction": 0.0, "presets": (), "n_mc": 1 << 12}
+    plane, sphere = (tb_budget([d], **kw)["targets"][0] for d in (base, withc))
+    sig_gm = float(np.exp(np.mean(np.log(sig))))
+    beam = GaussianBeam(sig_gm, 1.3, 0.0, x0, y0)
+    om_s, om_p = sphere_solid_angle_sr(beam.response, x0, y0, 0.06, 601)
+    assert sphere["solid_angle"] == "sphere" and plane["solid_angle"] == "plane"
+    ratio = sphere["t_b_k"]["central"] / plane["t_b_k"]["central"]
+    assert ratio == pytest.approx(om_s / om_p, rel=2e-6)
+    assert ratio == pytest.approx(1.00483, abs=5e-5)
+    assert sphere["t_b_k_plane_central"] == pytest.approx(plane["t_b_k"]["central"], rel=1e-12)
+    assert sphere["omega_main_sr"]["plane"][0] == pytest.approx(om_p, rel=1e-5)
+
+
+def _radiometer_draws(n_transits: int, radiometer: str, seed: int) -> BeamDraws:
+    rng = np.random.default_rng(seed)
+    n = 2000
+    sig = 14.0 * np.exp(1e-4 * rng.standard_normal(n))
+    rk = 35.8 * np.exp(1e-4 * rng.standard_normal((n, n_transits)))
+    return BeamDraws(
+        sig,
+        rk,
+        tuple(f"{radiometer} {k}" for k in range(n_transits)),
+        ("jupiter",) * n_transits,
+        (6.3e8,) * n_transits,
+        disc="oblate",
+        radiometers=(radiometer,) * n_transits,
+    )
+
+
+@pytest.mark.parametrize("n_transits", [1, 4])
+def test_calibration_common_to_a_radiometer_is_not_averaged_down(n_transits):
+    """Two radiometers, each with its own 1 % calibration error common to all its transits:
+    the channel T_b's calibration error is 1 %/sqrt(2) whatever the number of transits
+    (averaged over the two radiometers, never over transits); one channel-wide error: 1 %."""
+    draws = [_radiometer_draws(n_transits, name, i) for i, name in enumerate(("LFI-27M", "27S"))]
+    kw = {"sidelobe_fraction": 0.0, "same_tb": True, "presets": (), "n_mc": 1 << 16}
+    by_rad = tb_budget(draws, calibration_scope="radiometer", **kw)["targets"][-1]
+    channel = tb_budget(draws, **kw)["targets"][-1]
+    assert by_rad["combined"] and len(by_rad["events"]) == 2 * n_transits
+
+    def cal(t):
+        return next(r for r in t["rows"] if r["source"] == "calibration")
+
+    assert cal(by_rad)["sigma_pct"] == pytest.approx(1.0 / math.sqrt(2), rel=0.02)
+    assert cal(channel)["sigma_pct"] == pytest.approx(1.0, rel=0.02)
+    # the beam statistics do average down; the calibration dominates more with more transits
+    assert cal(by_rad)["share"] > 0.9
+
+
+def test_calibration_scope_is_checked():
+    with pytest.raises(BudgetError, match="calibration_scope"):
+        tb_budget([_radiometer_draws(1, "a", 0)], calibration_scope="transit")

@@ -40,10 +40,34 @@ def test_two_transits_per_planet_per_year(paper_geometry):
 
 @pytest.mark.parametrize("key", list(TABLE1_RK))
 def test_r_k_matches_table1(paper_tods, key):
-    rk = paper_tods[key].attrs["true_r_k_mk"]
+    # The paper normalises by the plane integral 2 pi sigma_+ sigma_-; the simulator by the
+    # beam's solid angle on the sphere, larger by <1/z> ~ 1/z* = 1.00483 at the design
+    # centre, so its r_k are lower by that factor (Jupiter I: 35.63 mK, 35.80 with the
+    # plane integral, vs the paper's 35.83). The 15 % tolerance is the one this test has
+    # always had (the mission start is fitted to Table 1, docs/scenarios.md), not loosened.
+    a = paper_tods[key].attrs
+    rk = a["true_r_k_mk"]
+    assert a["omega_main_sr"] / a["omega_main_plane_sr"] == pytest.approx(1.00483, abs=5e-5)
     assert abs(rk / TABLE1_RK[key] - 1) < 0.15
     # the peak signal of the transit is the r_k of its distance
     assert paper_tods[key].signal_mk.max() <= 1.05 * rk
+
+
+def test_signal_normalised_by_the_sphere_solid_angle(paper_tods):
+    """r_k = T_b A / <d>^2 (1 - f_sl) / Omega, Omega the beam's integral on the sphere,
+    here by direct quadrature of its response J / z (not the closed form)."""
+    from beaminfer.instrument.beams import GaussianBeam
+    from beaminfer.instrument.solid_angle import sphere_solid_angle_sr
+
+    a = paper_tods[("jupiter", 1)].attrs
+    beam = GaussianBeam(
+        a["true_sigma_arcmin"], a["true_r"], a["true_eps_deg"], a["true_x_star"], a["true_y_star"]
+    )
+    sphere, plane = sphere_solid_angle_sr(beam.response, beam.x_star, beam.y_star, 0.06, 601)
+    assert plane == pytest.approx(beam.omega_main_sr, rel=1e-9)
+    expect = 1e3 * a["t_b_k"] * a["disc_area_km2"] / a["mean_distance_km"] ** 2 / sphere
+    assert a["true_r_k_mk"] == pytest.approx(expect * (1 - a["sidelobe_fraction"]), rel=1e-8)
+    assert a["omega_main_sr"] == pytest.approx(sphere, rel=1e-8)
 
 
 def test_transit_forms_the_paper_beam_map(paper_tods):

@@ -9,6 +9,10 @@ Brightness temperatures: the paper's assumed 30 GHz values (Burigana et al.
 2000, Sect. 2.3) and the Planck-LFI 2015 measurements at 30 GHz (Planck 2015
 results. IV, A&A 594, A4, 2016: Jupiter 144.9 +- 0.2 K (stat.); Saturn disc
 140.0 +- 1.4 K).
+North-pole orientations: the IAU 2015 recommended models of the same report (Archinal
+et al. 2018, Table 2): right ascension alpha_0 and declination delta_0 of the north pole
+in the ICRF, linear in T (Julian centuries of TDB from J2000.0), with Jupiter's small
+periodic terms (angles J_a..J_e, linear in T) that the 2015 report introduced.
 """
 
 from __future__ import annotations
@@ -58,6 +62,41 @@ class Planet:
 PLANETS: dict[str, Planet] = {
     "jupiter": Planet("jupiter", 71492.0, 66854.0, 4.0, 10.0, 152.0, 144.9, 0.2),
     "saturn": Planet("saturn", 60268.0, 54364.0, 4.0, 10.0, 133.0, 140.0, 1.4),
+}
+
+
+@dataclass(frozen=True)
+class PoleModel:
+    """IAU north-pole orientation: alpha_0, delta_0 (deg) = a + b T + periodic terms.
+
+    ``periodic`` holds (A_alpha, A_delta, theta_0, theta_dot) per term: alpha_0 gains
+    A_alpha sin(theta), delta_0 gains A_delta cos(theta), theta = theta_0 + theta_dot T
+    (deg, deg per Julian century).
+    """
+
+    alpha0_deg: float
+    alpha_rate_deg_cy: float
+    delta0_deg: float
+    delta_rate_deg_cy: float
+    periodic: tuple = ()
+
+
+#: Archinal et al. (2018), Table 2 (IAU 2015).
+POLES: dict[str, PoleModel] = {
+    "jupiter": PoleModel(
+        268.056595,
+        -0.006499,
+        64.495303,
+        0.002413,
+        (
+            (0.000117, 0.000050, 99.360714, 4850.4046),
+            (0.000938, 0.000404, 175.895369, 1191.9605),
+            (0.001432, 0.000617, 300.323162, 262.5475),
+            (0.000030, -0.000013, 114.012305, 6070.2476),
+            (0.002150, 0.000926, 49.511251, 64.3000),
+        ),
+    ),
+    "saturn": PoleModel(40.589, -0.036, 83.537, -0.004),
 }
 
 

@@ -107,7 +107,10 @@ class Targets:
 
     planets: tuple[str, ...] = ("jupiter",)
     transits: tuple[int, ...] = (1,)
-    disc: str = "oblate"  # "oblate": pi R_eq R_pol; "paper": pi R_eq^2 (the paper's Eq. 2)
+    # "projected": pi R_eq R_pol'(B), the disc seen from the spacecraft; "oblate": pi R_eq
+    # R_pol; "paper": pi R_eq^2 (the paper's Eq. 2)
+    disc: str = "projected"
+    rings: bool = False  # Saturn's rings: the disc area they hide and their own emission
     t_b_k: dict = field(default_factory=dict)  # per planet; default the paper's values
 
     def brightness_k(self, name: str) -> float:
@@ -277,7 +280,11 @@ def validate(sc: Scenario) -> None:
         len(set(t.transits)) == len(t.transits) and len(set(t.planets)) == len(t.planets),
         "targets.planets and targets.transits must not repeat an entry",
     )
-    _check(t.disc in ("oblate", "paper"), "targets.disc must be 'oblate' or 'paper'")
+    _check(
+        t.disc in ("projected", "oblate", "paper"),
+        "targets.disc must be 'projected', 'oblate' or 'paper'",
+    )
+    _check(isinstance(t.rings, bool), "targets.rings must be true or false")
     _check(n.white_sigma_mk >= 0, "noise.white_sigma_mk must be >= 0")
     _check(n.net_uk_sqrt_s >= 0, "noise.net_uk_sqrt_s must be >= 0")
     _check(n.radiometers >= 1, "noise.radiometers must be >= 1")

@@ -68,9 +68,7 @@ def gaussian_sphere_solid_angle_sr(sigma_plus_rad, sigma_minus_rad, eps_rad, x_s
         2 pi sigma_+ sigma_- <1/z>.
     """
     plane = 2.0 * np.pi * np.asarray(sigma_plus_rad) * np.asarray(sigma_minus_rad)
-    return plane * gaussian_sphere_factor(
-        sigma_plus_rad, sigma_minus_rad, eps_rad, x_star, y_star
-    )
+    return plane * gaussian_sphere_factor(sigma_plus_rad, sigma_minus_rad, eps_rad, x_star, y_star)
 
 
 def sphere_solid_angle_sr(response, x0: float, y0: float, half_width: float, n: int = 401):
@@ -103,3 +101,30 @@ def sphere_solid_angle_sr(response, x0: float, y0: float, half_width: float, n: 
     j = np.asarray(response(xx, yy), float)
     z = np.sqrt(1.0 - xx**2 - yy**2)
     return float(np.sum(w * j / z)), float(np.sum(w * j))
+
+
+def main_beam_solid_angle_sr(beam) -> tuple[float, float]:
+    """Solid angle of a simulator beam on the sphere and in the plane (sr).
+
+    Parameters
+    ----------
+    beam : GaussianBeam or GridBeam
+        A Gaussian beam (Eq. 1: the closed form :func:`gaussian_sphere_solid_angle_sr`)
+        or a tabulated grid beam (its own sum of power / z, ``GridBeam.omega_sky_sr``).
+
+    Returns
+    -------
+    tuple of float
+        (Omega on the sphere, Omega in the plane); the plane one is the paper's
+        2 pi sigma_+ sigma_- (the grid's sum of power for a grid beam).
+    """
+    if hasattr(beam, "omega_sky_sr"):
+        return float(beam.omega_sky_sr()), float(beam.omega_main_sr)
+    sphere = gaussian_sphere_solid_angle_sr(
+        beam.sigma_plus_rad,
+        beam.sigma_minus_rad,
+        np.radians(beam.eps_deg),
+        beam.x_star,
+        beam.y_star,
+    )
+    return float(sphere), float(beam.omega_main_sr)

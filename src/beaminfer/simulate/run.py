@@ -14,6 +14,7 @@ from beaminfer.errors import BeamInferError
 from beaminfer.formats.files import atomic_group, refuse_existing
 from beaminfer.formats.provenance import SCENARIO_ATTR
 from beaminfer.formats.tod import make_dataset, write_tod
+from beaminfer.geometry.planets import sub_observer_latitude_rad
 from beaminfer.instrument.beams import GaussianBeam
 from beaminfer.instrument.noise import (
     default_f_min_hz,
@@ -22,6 +23,7 @@ from beaminfer.instrument.noise import (
     white_sigma_from_net,
 )
 from beaminfer.instrument.planet_disc import disc_area_km2
+from beaminfer.instrument.solid_angle import main_beam_solid_angle_sr
 from beaminfer.simulate.mission import MissionGeometry, build_geometry
 from beaminfer.simulate.transits import (
     check_coverage,
@@ -104,8 +106,13 @@ def simulate_transit(
     if smp.jd.size == 0:
         raise BeamInferError(f"{transit_name(planet, number)}: no sample falls in the patch")
     check_coverage(smp, transit_name(planet, number))
-    area = disc_area_km2(planet, sc.targets.disc)
-    omega4 = omega_4pi_sr(beam.omega_main_sr, sc.beam.sidelobe_fraction)
+    jd_mid = float(0.5 * (smp.jd.min() + smp.jd.max()))
+    b_sub = float(
+        sub_observer_latitude_rad(planet, jd_mid, geom.planet_direction(planet, jd_mid)[0])
+    )
+    area = disc_area_km2(planet, sc.targets.disc, b_sub)
+    omega_sphere, omega_plane = main_beam_solid_angle_sr(beam)
+    omega4 = omega_4pi_sr(omega_sphere, sc.beam.sidelobe_fraction)
     t_b = sc.targets.brightness_k(planet)
     signal = planet_signal_mk(t_b, area, smp.distance_km, smp.response, omega4)
     rate = sc.scanning.sample_rate_hz
@@ -148,9 +155,13 @@ def simulate_transit(
         "y_star_nominal": sc.beam.y_star,
         "disc": sc.targets.disc,
         "disc_area_km2": area,
+        "sub_latitude_deg": math.degrees(b_sub),
+        "sub_latitude_jd_tdb": jd_mid,
         "t_b_k": t_b,
         "sidelobe_fraction": sc.beam.sidelobe_fraction,
-        "omega_main_sr": beam.omega_main_sr,
+        "omega_main_sr": omega_sphere,
+        "omega_main_plane_sr": omega_plane,
+        "solid_angle": "sphere",
         "omega_4pi_sr": omega4,
         "mean_distance_km": mean_d,
         "true_r_k_mk": 1e3 * t_b * area / mean_d**2 / omega4,

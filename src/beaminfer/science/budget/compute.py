@@ -12,7 +12,7 @@ import numpy as np
 from beaminfer import __version__
 from beaminfer.constants import PLANETS, RAD_PER_ARCMIN, planet
 from beaminfer.errors import BeamInferError
-from beaminfer.instrument.planet_disc import disc_area_km2
+from beaminfer.instrument.planet_disc import spheroid_area_km2
 from beaminfer.science.budget.draws import DISCS, BeamDraws, draws_from_posterior
 
 
@@ -63,9 +63,13 @@ DEFAULTS = {
     "same_tb": False,
     "exclude": (),
     "presets": PRESETS,
+    "calibration_scope": "channel",
     "n_mc": 1 << 18,
     "seed": 0,
 }
+#: ``calibration_scope``: one calibration error for every transit ("channel"), or one per
+#: radiometer (the transits' ``radiometers``), independent between radiometers.
+CALIBRATION_SCOPES = ("channel", "radiometer")
 
 
 # -- the budget ----------------------------------------------------------------------------------
@@ -86,6 +90,10 @@ def _check_options(o: dict) -> None:
     number("radius_error_scale", 0.0)
     if o["distance_error_km"] is not None:
         number("distance_error_km", 0.0)
+    if o["calibration_scope"] not in CALIBRATION_SCOPES:
+        raise BudgetError(
+            f"calibration_scope must be one of {CALIBRATION_SCOPES}, got {o['calibration_scope']!r}"
+        )
     if o["disc"] not in (None, *DISCS):
         raise BudgetError(f"disc must be one of {DISCS}, got {o['disc']!r}")
     bad = [s for s in o["exclude"] if s not in SOURCES]
@@ -138,6 +146,8 @@ class _Transit:
     distance_km: float
     disc: str | None
     truth_t_b_k: float
+    sub_latitude_deg: float | None = None
+    radiometer: str = ""
 
 
 @dataclass
@@ -148,10 +158,11 @@ class _Setup:
     n: int
     draws: list
     ln_rk: list  # per file (n_draws, n_transits): ln(r_k / K)
-    ln_om: list  # per file (n_draws,): ln(Omega_main / sr)
+    ln_om: list  # per file (n_draws,): ln(Omega_main / sr), on the sphere where known
+    ln_om_plane: list  # per file (n_draws,): ln(2 pi sigma^2), the paper's plane integral
     index: list  # per file (n,): which posterior draw each Monte Carlo draw uses
     u: dict  # uniforms of the independent sources
-    cal: np.ndarray  # ln(c / c0)
+    cal: dict  # radiometer ("" for the channel) -> ln(c / c0) draws
     sidelobe: np.ndarray  # -ln((1 - f_sl) / (1 - f0))
     ephemeris: str
 
@@ -168,18 +179,22 @@ class _Setup:
 def _setup(draws: list, opts: dict) -> _Setup:
     n = 1 << math.ceil(math.log2(opts["n_mc"]))
     seed = opts["seed"]
-    ln_rk, ln_om, index = [], [], []
+    ln_rk, ln_om, ln_om_plane, index = [], [], [], []
     for f, d in enumerate(draws):
         ln_rk.append(np.log(d.r_k_mk * 1e-3))
-        ln_om.append(np.log(2.0 * math.pi * (d.sigma_arcmin * RAD_PER_ARCMIN) ** 2))
+        ln_om_plane.append(np.log(2.0 * math.pi * (d.sigma_arcmin * RAD_PER_ARCMIN) ** 2))
+        fac = d.sphere_factor
+        ln_om.append(ln_om_plane[-1] + (0.0 if fac is None else np.log(fac)))
         rng = np.random.default_rng([seed, 100 + f])
         index.append(rng.permutation(np.resize(np.arange(d.n_draws), n)))
     u = _common_uniforms(n, seed)
     off = set(opts["exclude"])
     s_cal = opts["calibration"]
-    cal = np.zeros(n)
+    cal = {"": np.zeros(n)}
     if "calibration" not in off and s_cal > 0:
-        cal = np.log1p(s_cal * _normal_from_uniform(u["calibration"], -1.0 / s_cal))
+        cal[""] = np.log1p(s_cal * _normal_from_uniform(u["calibration"], -1.0 / s_cal))
+    if opts["calibration_scope"] == "radiometer":
+        cal = _radiometer_calibrations(draws, n, seed, 0.0 if "calibration" in off else s_cal)
     f0 = opts["sidelobe_fraction"]
     s_f = opts["sidelobe_rel_error"] * f0
     sl = np.zeros(n)
@@ -194,6 +209,7 @@ def _setup(draws: list, opts: dict) -> _Setup:
         draws,
         ln_rk,
         ln_om,
+        ln_om_plane,
         index,
         u,
         cal,
@@ -202,8 +218,38 @@ def _setup(draws: list, opts: dict) -> _Setup:
     )
 
 
+def _radiometers(d) -> tuple:
+    """The radiometer of each transit of a BeamDraws ("" when unrecorded)."""
+    return tuple(r or "" for r in (d.radiometers or ("",) * d.n_transits))
+
+
+def _radiometer_calibrations(draws: list, n: int, seed: int, s_cal: float) -> dict:
+    """ln(c / c0) per radiometer: independent between radiometers, one for all its transits.
+
+    Uses its own scrambled-Sobol stream (seed [seed, 2]), one column per radiometer.
+    """
+    from scipy.stats import qmc
+
+    names = sorted({r for d in draws for r in _radiometers(d)})
+    if s_cal <= 0:
+        return {r: np.zeros(n) for r in names}
+    u = qmc.Sobol(len(names), scramble=True, seed=np.random.default_rng([seed, 2])).random_base2(
+        int(math.log2(n))
+    )
+    return {
+        r: np.log1p(s_cal * _normal_from_uniform(u[:, i], -1.0 / s_cal))
+        for i, r in enumerate(names)
+    }
+
+
 def _notes(draws: list, opts: dict) -> list[str]:
     notes = []
+    plane = [d.label or "beam draws" for d in draws if d.sphere_factor is None]
+    if plane:
+        notes.append(
+            f"{', '.join(plane)}: no beam centre in the draws: Omega_main is the plane "
+            "integral 2 pi sigma^2, about 0.5 % below the sphere's at 5.6 deg off axis"
+        )
     f0, disc = opts["sidelobe_fraction"], opts["disc"]
     for d in draws:
         fsl_sim = d.meta.get("sim_sidelobe_fraction")
@@ -226,8 +272,8 @@ def _notes(draws: list, opts: dict) -> list[str]:
     return notes
 
 
-def _beam_covariance(s: _Setup, trs: list) -> tuple[np.ndarray, np.ndarray]:
-    """Central ln(r_k Omega_main <d>^2) per transit and their posterior covariance.
+def _beam_covariance(s: _Setup, trs: list, areas) -> tuple[np.ndarray, np.ndarray]:
+    """Central ln(r_k Omega_main <d>^2 / A) per transit and their posterior covariance.
 
     Transits of different posteriors are independent (zero covariance).
     """
@@ -236,7 +282,8 @@ def _beam_covariance(s: _Setup, trs: list) -> tuple[np.ndarray, np.ndarray]:
             s.ln_rk[t.file][:, t.column].mean()
             + s.ln_om[t.file].mean()
             + 2 * math.log(t.distance_km)
-            for t in trs
+            - math.log(a)
+            for t, a in zip(trs, areas, strict=True)
         ]
     )
     cov = np.zeros((len(trs), len(trs)))
@@ -261,7 +308,16 @@ def _target_budget(s: _Setup, trs: list, notes: list) -> dict:
             "choose one (disc, --disc)"
         )
     disc = o["disc"] or (known.pop() if known else "oblate")
-    x_c, cov = _beam_covariance(s, trs)
+    if disc == "projected" and any(t.sub_latitude_deg is None for t in trs):
+        notes.append(
+            f"{pl}: the sub-spacecraft latitude of some transit is unknown: the oblate disc "
+            "pi R_eq R_pol is used (B = 0) instead of the projected one"
+        )
+        disc = "oblate"
+    b_rad = [None if t.sub_latitude_deg is None else math.radians(t.sub_latitude_deg) for t in trs]
+    r_eq, r_pol = p_data.radius_eq_km, p_data.radius_pol_km
+    areas = [float(spheroid_area_km2(disc, r_eq, r_pol, b)) for b in b_rad]
+    x_c, cov = _beam_covariance(s, trs, areas)
     w = np.ones(1)
     if len(trs) > 1:
         w = np.linalg.solve(cov, np.ones(len(trs)))
@@ -279,24 +335,31 @@ def _target_budget(s: _Setup, trs: list, notes: list) -> dict:
     e_pol = scale * p_data.radius_pol_err_km / p_data.radius_pol_km
     eq, pol, dist = np.zeros(n), np.zeros(n), np.zeros(n)
     if "radii" not in off:
-        z_eq = _normal_from_uniform(s.u[f"radius_eq_{pl}"])
-        eq = -(1.0 if disc == "oblate" else 2.0) * np.log1p(e_eq * z_eq)
-        if disc == "oblate":
-            pol = -np.log1p(e_pol * _normal_from_uniform(s.u[f"radius_pol_{pl}"]))
+        # each radius varied alone: -ln(A'/A) per transit, weighted as the transits are
+        r_eq_d = r_eq * (1.0 + e_eq * _normal_from_uniform(s.u[f"radius_eq_{pl}"]))
+        r_pol_d = r_pol * (1.0 + e_pol * _normal_from_uniform(s.u[f"radius_pol_{pl}"]))
+        for wt, b, a in zip(w, b_rad, areas, strict=True):
+            eq -= wt * np.log(spheroid_area_km2(disc, r_eq_d, r_pol, b) / a)
+            if disc != "paper":
+                pol -= wt * np.log(spheroid_area_km2(disc, r_eq, r_pol_d, b) / a)
     if "distance" not in off:
         z_d = _normal_from_uniform(s.u[f"distance_{pl}"])  # common to the planet's transits
         for wt, t in zip(w, trs, strict=True):
             dist += wt * 2.0 * np.log1p(s.dist_err_km(pl) / t.distance_km * z_d)
     beam, radii = a_term + b_term, eq + pol
+    cal = np.zeros(n)
+    for wt, t in zip(w, trs, strict=True):  # a radiometer's error is common to its transits
+        cal += wt * s.cal.get(t.radiometer if o["calibration_scope"] == "radiometer" else "")
 
-    area = disc_area_km2(pl, disc)
-    ln_tc = (
-        math.log(o["calibration_factor"])
-        + float(w @ x_c)
-        - math.log1p(-o["sidelobe_fraction"])
-        - math.log(area)
+    ln_tc = math.log(o["calibration_factor"]) + float(w @ x_c) - math.log1p(-o["sidelobe_fraction"])
+    # the paper's plane integral, for comparison: T_b scales with Omega_main
+    ln_plane = float(
+        sum(
+            wt * (s.ln_om_plane[t.file].mean() - s.ln_om[t.file].mean())
+            for wt, t in zip(w, trs, strict=True)
+        )
     )
-    ln_t = ln_tc + beam + s.cal + s.sidelobe + radii + dist
+    ln_t = ln_tc + beam + cal + s.sidelobe + radii + dist
     t_b, t_c = np.exp(ln_t), math.exp(ln_tc)
     var_total, var_k_total = float(np.var(ln_t)), float(np.var(t_b))
 
@@ -339,7 +402,12 @@ def _target_budget(s: _Setup, trs: list, notes: list) -> dict:
         )
     )
     rows += [
-        row("calibration", s.cal, inp=f"{100 * o['calibration']:g} %"),
+        row(
+            "calibration",
+            cal,
+            inp=f"{100 * o['calibration']:g} %"
+            + (" per radiometer" if o["calibration_scope"] == "radiometer" else ""),
+        ),
         row("sidelobe", s.sidelobe, inp=f"f_sl = {f0:g} +- {100 * o['sidelobe_rel_error']:g} %"),
         row("radii", radii, inp="IAU 2015" + (f" x {scale:g}" if scale != 1 else "")),
         row(
@@ -349,7 +417,7 @@ def _target_budget(s: _Setup, trs: list, notes: list) -> dict:
             f"{p_data.radius_eq_km:g} +- {e_eq * p_data.radius_eq_km:g} km",
         ),
     ]
-    if disc == "oblate":
+    if disc != "paper":
         rows.append(
             row(
                 "radius_pol",
@@ -381,7 +449,16 @@ def _target_budget(s: _Setup, trs: list, notes: list) -> dict:
         "events": [t.event for t in trs],
         "posteriors": list(dict.fromkeys(s.draws[t.file].label for t in trs)),
         "disc": disc,
-        "disc_area_km2": area,
+        "disc_area_km2": areas[0] if len(areas) == 1 else areas,
+        "sub_latitude_deg": [t.sub_latitude_deg for t in trs],
+        "solid_angle": "sphere"
+        if all(s.draws[t.file].sphere_factor is not None for t in trs)
+        else "plane",
+        "omega_main_sr": {
+            "sphere": [math.exp(s.ln_om[t.file].mean()) for t in trs],
+            "plane": [math.exp(s.ln_om_plane[t.file].mean()) for t in trs],
+        },
+        "t_b_k_plane_central": t_c * math.exp(ln_plane),
         "mean_distance_km": [t.distance_km for t in trs],
         "weights": w.tolist(),
         "t_b_k": {
@@ -453,6 +530,7 @@ def tb_budget(
     presets: Sequence[str] = DEFAULTS["presets"],
     n_mc: int = DEFAULTS["n_mc"],
     seed: int = DEFAULTS["seed"],
+    calibration_scope: str = DEFAULTS["calibration_scope"],
 ) -> dict:
     """T_b posterior and error budget of every transit (and of each planet, ``same_tb``).
 
@@ -492,6 +570,10 @@ def tb_budget(
     seed : int
         Seed of the Monte Carlo; each source has its own stream, so excluding
         one leaves the draws of the others unchanged.
+    calibration_scope : {"channel", "radiometer"}
+        ``"channel"``: one calibration error common to every transit; ``"radiometer"``:
+        one per radiometer (``BeamDraws.radiometers``), common to all its transits,
+        independent between radiometers. Neither is averaged down over transits.
 
     Returns
     -------
@@ -514,6 +596,7 @@ def tb_budget(
         "presets": list(presets),
         "n_mc": n_mc,
         "seed": seed,
+        "calibration_scope": calibration_scope,
     }
     _check_options(opts)
     if not draws:
@@ -524,10 +607,19 @@ def tb_budget(
     transits = []
     for f, d in enumerate(draws):
         truth = d.meta.get("truth_t_b_k") or (math.nan,) * d.n_transits
+        b_sub = d.sub_latitude_deg or (None,) * d.n_transits
         for k in range(d.n_transits):
             transits.append(
                 _Transit(
-                    f, k, d.events[k], d.planets[k], d.mean_distance_km[k], d.disc, float(truth[k])
+                    f,
+                    k,
+                    d.events[k],
+                    d.planets[k],
+                    d.mean_distance_km[k],
+                    d.disc,
+                    float(truth[k]),
+                    b_sub[k],
+                    _radiometers(d)[k],
                 )
             )
     notes = ([fsl_note] if fsl_note else []) + _notes(draws, opts)
@@ -543,8 +635,10 @@ def tb_budget(
     targets = [_target_budget(setup, trs, notes) for trs in groups]
     return {
         "beaminfer_version": __version__,
-        "formula": "T_b = c r_k <d>^2 Omega_main / ((1 - f_sl) A), Omega_main = 2 pi sigma^2, "
-        "A = pi R_eq R_pol (oblate) or pi R_eq^2 (paper)",
+        "formula": "T_b = c r_k <d>^2 Omega_main / ((1 - f_sl) A), Omega_main = 2 pi "
+        "sigma_+ sigma_- <1/z> (the sphere integral; the plane one, 2 pi sigma^2, recorded "
+        "beside it), A = pi R_eq R_pol'(B) (projected), pi R_eq R_pol (oblate) or pi R_eq^2 "
+        "(paper)",
         "share_definition": "share_s = var(delta_s) / var(ln T_b), delta_s the ln-T_b term of "
         "source s with the others at their central values; residual = 1 - sum of shares",
         "inputs": {**opts, "n_mc_used": setup.n},

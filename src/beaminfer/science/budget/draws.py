@@ -8,14 +8,36 @@ from pathlib import Path
 
 import numpy as np
 
-from beaminfer.constants import PLANETS
+from beaminfer.constants import PLANETS, RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.posterior import PosteriorError, attr_list, input_files, read_posterior
 from beaminfer.formats.tod import read_tod
 from beaminfer.infer.products import embedded_scenario
-from beaminfer.instrument.planet_disc import disc_area_km2
+from beaminfer.instrument.planet_disc import DISCS, disc_area_km2
+from beaminfer.instrument.solid_angle import gaussian_sphere_factor
 
-DISCS = ("oblate", "paper")
+__all__ = ["DISCS", "BeamDraws", "draws_from_posterior", "laplace_draws", "sphere_factor"]
+
+
+def sphere_factor(sigma_arcmin, x_star, y_star, r=1.0, eps_deg=0.0) -> np.ndarray:
+    """Omega_sphere / Omega_plane of Eq. 1 per posterior draw (arrays broadcast).
+
+    Parameters
+    ----------
+    sigma_arcmin, x_star, y_star, r, eps_deg : array_like
+        Draws of the reported beam parameters (r = 1, eps = 0: the circular beam).
+
+    Returns
+    -------
+    numpy.ndarray
+        :func:`beaminfer.instrument.solid_angle.gaussian_sphere_factor` of each draw.
+    """
+    sig = np.asarray(sigma_arcmin, float) * RAD_PER_ARCMIN
+    root_r = np.sqrt(np.asarray(r, float))
+    return np.broadcast_to(
+        gaussian_sphere_factor(sig * root_r, sig / root_r, np.radians(eps_deg), x_star, y_star),
+        sig.shape,
+    ).copy()
 
 
 @dataclass(frozen=True)
@@ -29,13 +51,22 @@ class BeamDraws:
     r_k_mk : (n, n_transits) array
         Draws of r_k, jointly with ``sigma_arcmin`` (one column per transit).
     events, planets, mean_distance_km : sequences, one entry per transit
-    disc : {"oblate", "paper"} or None
+    disc : {"projected", "oblate", "paper"} or None
         The disc convention the data (simulation) used, None when unknown.
     label : str
         The file the draws come from, or a name.
     meta : dict
         ``truth_t_b_k`` (per transit, NaN unknown), ``sim_sidelobe_fraction``,
         ``ephemeris``, ``model``: what a simulation recorded, when known.
+    sphere_factor : (n,) array or None
+        Omega_sphere / Omega_plane of each draw (:func:`sphere_factor`, from its beam
+        centre and shape); None: unknown, the budget uses the plane integral and says so.
+    sub_latitude_deg : sequence or None
+        Sub-spacecraft latitude B of each transit (deg; None entries unknown), for
+        the projected disc.
+    radiometers : sequence or None
+        The radiometer of each transit (None: one radiometer for all), for the
+        calibration error common to a radiometer (``calibration_scope``).
     """
 
     sigma_arcmin: np.ndarray
@@ -46,6 +77,9 @@ class BeamDraws:
     disc: str | None = None
     label: str = ""
     meta: dict = field(default_factory=dict)
+    sphere_factor: np.ndarray | None = None
+    sub_latitude_deg: tuple | None = None
+    radiometers: tuple | None = None
 
     def __post_init__(self):
         sig = np.asarray(self.sigma_arcmin, dtype=float).ravel()
@@ -76,6 +110,23 @@ class BeamDraws:
                 raise PosteriorError(f"{where}: unknown planet {p!r} (known: {sorted(PLANETS)})")
         if self.disc not in (None, *DISCS):
             raise PosteriorError(f"{where}: disc must be one of {DISCS}, got {self.disc!r}")
+        if self.sphere_factor is not None:
+            fac = np.asarray(self.sphere_factor, dtype=float).ravel()
+            if fac.shape != sig.shape or not np.all(np.isfinite(fac) & (fac >= 1.0)):
+                raise PosteriorError(
+                    f"{where}: sphere_factor must be one finite value >= 1 per draw"
+                )
+            object.__setattr__(self, "sphere_factor", fac)
+        for name in ("sub_latitude_deg", "radiometers"):
+            v = getattr(self, name)
+            if v is not None and len(v) != n_t:
+                raise PosteriorError(f"{where}: {len(v)} {name} for {n_t} transit(s)")
+        if self.sub_latitude_deg is not None:
+            object.__setattr__(
+                self,
+                "sub_latitude_deg",
+                tuple(None if b is None else float(b) for b in self.sub_latitude_deg),
+            )
         object.__setattr__(self, "sigma_arcmin", sig)
         object.__setattr__(self, "r_k_mk", rk)
         object.__setattr__(self, "events", tuple(str(e) for e in self.events))
@@ -94,11 +145,21 @@ class BeamDraws:
 
 
 # -- reading -------------------------------------------------------------------------------------
-def _disc_from_area(planet_name: str, area_km2: float) -> str | None:
+def _disc_from_area(planet_name: str, area_km2: float, b_deg=None) -> str | None:
     for disc in DISCS:
-        if math.isfinite(area_km2) and abs(area_km2 / disc_area_km2(planet_name, disc) - 1) < 1e-9:
+        if disc == "projected" and b_deg is None:
+            continue
+        b = None if b_deg is None else math.radians(b_deg)
+        if (
+            math.isfinite(area_km2)
+            and abs(area_km2 / disc_area_km2(planet_name, disc, b) - 1) < 1e-9
+        ):
             return disc
     return None
+
+
+def _sub_latitude(attrs: dict):
+    return float(attrs["sub_latitude_deg"]) if "sub_latitude_deg" in attrs else None
 
 
 def meta_from_tod_attrs(attrs: dict) -> dict:
@@ -122,6 +183,8 @@ def meta_from_tod_attrs(attrs: dict) -> dict:
         ),
         "disc": str(attrs["disc"]) if str(attrs.get("disc", "")) in DISCS else None,
         "ephemeris": sc_info.get("ephemeris"),
+        "sub_latitude_deg": _sub_latitude(attrs),
+        "radiometer": str(attrs["radiometer"]) if "radiometer" in attrs else None,
     }
 
 
@@ -197,7 +260,7 @@ def draws_from_posterior(path) -> BeamDraws:
 
     tods = [_tod_attrs(f) for f in input_files(a, p.parent)]
     tods = tods if len(tods) == len(planets) else [None] * len(planets)
-    truth, sim_fsl, discs = [], [], []
+    truth, sim_fsl, discs, b_sub, radiometers = [], [], [], [], []
     for i, pl in enumerate(planets):
         t = tods[i] or {}
         if pl.lower() not in PLANETS:
@@ -205,8 +268,10 @@ def draws_from_posterior(path) -> BeamDraws:
         truth.append(float(t["t_b_k"]) if "t_b_k" in t else sc_info.get("t_b_k", {}).get(pl))
         sim_fsl.append(t.get("sidelobe_fraction", sc_info.get("sidelobe_fraction")))
         area = areas[i] if i < len(areas) else math.nan
+        b_sub.append(_sub_latitude(t))
+        radiometers.append(str(t["radiometer"]) if "radiometer" in t else None)
         discs.append(
-            _disc_from_area(pl.lower(), area)
+            _disc_from_area(pl.lower(), area, b_sub[-1])
             or (str(t["disc"]) if str(t.get("disc", "")) in DISCS else None)
             or sc_info.get("disc")
         )
@@ -223,6 +288,11 @@ def draws_from_posterior(path) -> BeamDraws:
         "seed": int(a["seed"]) if "seed" in a else None,
         "posterior_version": str(a.get("beaminfer_version", "")),
     }
+    factor = None
+    if "x_star" in post and "y_star" in post:
+        shape = {k: post[k].values.reshape(n) for k in ("x_star", "y_star") if k in post}
+        shape.update({k: post[k].values.reshape(n) for k in ("r", "eps_deg") if k in post})
+        factor = sphere_factor(sig.values.reshape(n), **shape)
     return BeamDraws(
         sigma_arcmin=sig.values.reshape(n),
         r_k_mk=rk.values.reshape(n, -1),
@@ -232,6 +302,9 @@ def draws_from_posterior(path) -> BeamDraws:
         disc=known.pop() if known else None,
         label=str(p),
         meta=meta,
+        sphere_factor=factor,
+        sub_latitude_deg=tuple(b_sub),
+        radiometers=tuple(radiometers) if any(radiometers) else None,
     )
 
 
@@ -252,7 +325,14 @@ def laplace_draws(model, map_result: dict, n_draws: int = 4000, seed: int = 0) -
         size = int(np.prod(shape)) if shape else 1
         idx[name] = slice(k, k + size)
         k += size
+    from beaminfer.infer.params import reported
+
     metas = [meta_from_tod_attrs(t.attrs) for t in model.transits]
+    nat = {name: theta[:, idx[name]].ravel() for name in model.beam_names}
+    first = model.transits[0].attrs
+    rep = reported(nat, float(first["x_star_nominal"]), float(first["y_star_nominal"]), np)
+    rep.pop("sigma_arcmin")
+    radiometers = [m["radiometer"] for m in metas]
     discs = {m["disc"] for m in metas if m["disc"]}
     fsl = {m["sim_sidelobe_fraction"] for m in metas if m["sim_sidelobe_fraction"] is not None}
     return BeamDraws(
@@ -272,4 +352,7 @@ def laplace_draws(model, map_result: dict, n_draws: int = 4000, seed: int = 0) -
             "approximation": "Laplace (MAP + Gauss-Newton covariance)",
             "seed": seed,
         },
+        sphere_factor=sphere_factor(np.exp(theta[:, idx["log_sigma"]]).ravel(), **rep),
+        sub_latitude_deg=tuple(m["sub_latitude_deg"] for m in metas),
+        radiometers=tuple(radiometers) if any(radiometers) else None,
     )
