@@ -29,6 +29,7 @@ COMMANDS = (
     "straylight",
     "cmb",
     "window",
+    "import_tod",
     "noise",
 )
 

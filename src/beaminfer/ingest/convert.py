@@ -1,0 +1,232 @@
+"""External TOD -> beaminfer transit TODs: find the transits, keep the patch, write.
+
+A sample is kept when the planet lies in front of the detector (z > 0) and within the
+square patch of half-width h around the nominal beam centre (x*, y*) in the detector
+frame, as the simulator keeps its samples. Kept samples further apart in time than
+``gap_days`` belong to different transits.
+
+Pointing model: with repointing rings (``ring`` and ``spin_axis`` in the input) the
+Jacobians are the simulator's, d(x, y)/d(spin-axis offset along e1, e2) per ring. For
+continuous scanning the samples are grouped in chunks of ``chunk_s`` seconds since the
+file's epoch, written as ``ring``; each chunk's offset (d1, d2) is a small rotation of the
+detector frame that moves its line of sight by d1 along x_T and d2 along y_T
+(omega = d1 y_T - d2 x_T), so dx/dd1 = dy/dd2 = -z and the cross terms vanish.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from beaminfer import __version__
+from beaminfer.constants import SECONDS_PER_DAY
+from beaminfer.errors import BeamInferError
+from beaminfer.formats.files import atomic_group, refuse_existing
+from beaminfer.formats.tod import FORMAT_NAME, FORMAT_VERSION, write_tod
+from beaminfer.geometry.frames import pointing_jacobian
+from beaminfer.geometry.scanning import ring_basis
+from beaminfer.ingest import quaternions as quat
+from beaminfer.ingest.external import ExternalTOD
+from beaminfer.ingest.geometry import planet_in_frame
+from beaminfer.instrument.planet_disc import disc_area_km2
+
+#: Kept samples further apart than this belong to different transits (days).
+TRANSIT_GAP_DAYS = 5.0
+#: Default patch half-width (deg), the paper's.
+PATCH_HALF_WIDTH_DEG = 4.15
+#: Default chunk length of the continuous-scanning pointing model (s).
+CHUNK_S = 3600.0
+_ROMAN = {1: "I", 2: "II", 3: "III", 4: "IV", 5: "V", 6: "VI"}
+
+
+def _segments(jd: np.ndarray, gap_days: float) -> list[np.ndarray]:
+    if jd.size == 0:
+        return []
+    breaks = np.flatnonzero(np.diff(jd) > gap_days) + 1
+    return np.split(np.arange(jd.size), breaks)
+
+
+def _smear(values: np.ndarray, t_s: np.ndarray, dt_s: float) -> np.ndarray:
+    """Change of ``values`` over one sample: the central difference of neighbours closer
+    than 1.5 sample steps (one-sided at the ends of a run, 0 for a lone sample)."""
+    out = np.zeros_like(values)
+    if values.size < 2:
+        return out
+    near = np.diff(t_s) < 1.5 * dt_s
+    d = np.where(near, np.diff(values) / np.maximum(np.diff(t_s), 1e-30) * dt_s, np.nan)
+    left = np.concatenate([[np.nan], d])
+    right = np.concatenate([d, [np.nan]])
+    both = np.nanmean(np.stack([left, right]), axis=0) if values.size else out
+    return np.nan_to_num(both)
+
+
+def transit_datasets(
+    ext: ExternalTOD,
+    planet: str,
+    *,
+    half_width_deg: float = PATCH_HALF_WIDTH_DEG,
+    chunk_s: float = CHUNK_S,
+    gap_days: float = TRANSIT_GAP_DAYS,
+    ephemeris: str = "builtin",
+) -> list:
+    """The beaminfer TOD Datasets of every transit of ``planet`` in an external TOD.
+
+    Parameters
+    ----------
+    ext : ExternalTOD
+        The input (:func:`beaminfer.ingest.generic.read_generic`,
+        :func:`beaminfer.ingest.litebird.read_litebird`).
+    planet : str
+        The planet.
+    half_width_deg : float
+        Patch half-width h around the beam centre.
+    chunk_s : float
+        Chunk length of the pointing model without rings.
+    gap_days : float
+        Gap that separates transits.
+    ephemeris : str
+        "builtin" or a JPL kernel.
+
+    Returns
+    -------
+    list of xarray.Dataset
+        One TOD per transit, in time order.
+
+    Raises
+    ------
+    BeamInferError
+        No sample of the time span sees the planet in the patch.
+    """
+    if not half_width_deg > 0 or not chunk_s > 0:
+        raise BeamInferError("--patch-half-width-deg and --chunk-s must be > 0")
+    h = math.radians(half_width_deg)
+    x_star, y_star = ext.beam_centre
+    g, dist, (x, y, z) = planet_in_frame(ext, planet, ephemeris)
+    keep = (np.abs(x - x_star) <= h) & (np.abs(y - y_star) <= h) & (z > 0)
+    idx = np.flatnonzero(keep)
+    if idx.size == 0:
+        span = (ext.jd_tdb[-1] - ext.jd_tdb[0]) if ext.n else 0.0
+        raise BeamInferError(
+            f"{ext.source}: no transit of {planet}: it never comes within the "
+            f"{half_width_deg:g} deg patch of detector {ext.detector!r} in the file's "
+            f"{span:.3g} days"
+        )
+    out = []
+    for number, seg in enumerate(_segments(ext.jd_tdb[idx], gap_days), start=1):
+        out.append(_dataset(ext, planet, number, idx[seg], g, dist, h, chunk_s, x, y))
+    return out
+
+
+def _dataset(ext, planet, number, sel, g, dist, h, chunk_s, x, y):
+    import xarray as xr
+
+    ax, ay, _ = quat.axes(ext.quat[sel])
+    gs = g[sel]
+    t_s = (ext.jd_tdb[sel] - ext.jd_epoch_tdb) * SECONDS_PER_DAY
+    if ext.ring is not None and ext.spin_axis is not None:
+        ring = ext.ring[sel].astype(np.int64)
+        e1, e2 = ring_basis(ext.spin_axis[sel])
+        model = "rings"
+    else:
+        ring = np.floor(t_s / chunk_s).astype(np.int64)
+        e1, e2 = ax, ay
+        model = "chunks"
+    jac = pointing_jacobian(gs, ax, ay, e1, e2)
+    dt_s = 1.0 / ext.sample_rate_hz if ext.sample_rate_hz > 0 else float(np.median(np.diff(t_s)))
+    d = dist[sel]
+    mean_d = float(np.mean(d))
+    event = f"{planet.capitalize()} {_ROMAN.get(number, str(number))}"
+    from astropy.time import Time
+
+    data = {
+        "time_s": ("sample", t_s, {"units": "s", "long_name": "time since the file's epoch (TDB)"}),
+        "ring": ("sample", ring, {"long_name": f"pointing {model} index"}),
+        "circle": ("sample", np.zeros(sel.size, np.int32)),
+        "x_t": ("sample", x[sel], {"long_name": "planet direction cosine on x_T"}),
+        "y_t": ("sample", y[sel], {"long_name": "planet direction cosine on y_T"}),
+        "distance_km": ("sample", d, {"units": "km"}),
+        "total_mk": ("sample", ext.signal_mk[sel], {"units": "mK", "long_name": "signal (K_RJ)"}),
+        "flags": ("sample", ext.flags[sel].astype(np.uint8)),
+        "jac_x_d1": ("sample", jac[0], {"units": "1/rad"}),
+        "jac_x_d2": ("sample", jac[1], {"units": "1/rad"}),
+        "jac_y_d1": ("sample", jac[2], {"units": "1/rad"}),
+        "jac_y_d2": ("sample", jac[3], {"units": "1/rad"}),
+        "smear_x": ("sample", _smear(x[sel], t_s, dt_s)),
+        "smear_y": ("sample", _smear(y[sel], t_s, dt_s)),
+    }
+    ds = xr.Dataset(data)
+    ds.attrs = {
+        "format": FORMAT_NAME,
+        "format_version": FORMAT_VERSION,
+        "beaminfer_version": __version__,
+        "title": f"beaminfer imported transit: {event}, detector {ext.detector}",
+        "planet": planet,
+        "transit_number": int(number),
+        "event": event,
+        "jd_start_tdb": ext.jd_epoch_tdb,
+        "mission_start_tdb": Time(ext.jd_epoch_tdb, format="jd", scale="tdb").isot,
+        "sampling": "imported",
+        "sample_rate_hz": float(ext.sample_rate_hz),
+        "patch_half_width_deg": math.degrees(h),
+        "noise_sigma_mk": float(ext.noise_sigma_mk),
+        "x_star_nominal": float(ext.beam_centre[0]),
+        "y_star_nominal": float(ext.beam_centre[1]),
+        "mean_distance_km": mean_d,
+        "disc": "oblate",
+        "disc_area_km2": disc_area_km2(planet, "oblate"),
+        "n_rings": int(np.unique(ring).size),
+        "import_pointing_model": model,
+        "import_chunk_s": float(chunk_s) if model == "chunks" else 0.0,
+        "import_light_time": int(ext.light_time),
+        "import_aberration": int(ext.aberration),
+        **ext.provenance,
+    }
+    return ds
+
+
+def import_tod(
+    ext: ExternalTOD,
+    planet: str,
+    out_dir,
+    *,
+    force: bool = False,
+    check=None,
+    **options,
+) -> list[Path]:
+    """Write one beaminfer TOD per transit of an external TOD into ``out_dir``.
+
+    All or nothing, as ``beaminfer simulate``: the files are written to temporaries and
+    renamed together, ``<planet>_<n>_<detector>.nc``.
+
+    Parameters
+    ----------
+    ext : ExternalTOD
+        The input.
+    planet : str
+        The planet.
+    out_dir : path-like
+        The output folder (made when missing).
+    force : bool
+        Overwrite existing files.
+    check : callable, optional
+        Called before the files are put in place (an interrupt latch's ``check``).
+    **options
+        ``half_width_deg``, ``chunk_s``, ``gap_days``, ``ephemeris`` of
+        :func:`transit_datasets`.
+
+    Returns
+    -------
+    list of Path
+    """
+    datasets = transit_datasets(ext, planet, **options)
+    out_dir = Path(out_dir)
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in ext.detector)
+    paths = [out_dir / f"{planet}_{i}_{safe}.nc" for i in range(1, len(datasets) + 1)]
+    refuse_existing(paths, force)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with atomic_group(paths, force=force, check=check) as tmps:
+        for ds, tmp in zip(datasets, tmps, strict=True):
+            write_tod(ds, tmp, force=True)
+    return paths

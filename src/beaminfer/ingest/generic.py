@@ -1,0 +1,188 @@
+"""The generic exchange format for external TOD (netCDF, docs/ingest.md): read and write.
+
+One detector per file, on a ``sample`` dimension. Global attributes: ``format``
+("beaminfer-external-tod"), ``detector``, ``time_scale`` and ``time_epoch``,
+``pointing_frame`` ("ecliptic" or "icrs"), ``signal_unit`` (and ``frequency_ghz`` for the
+CMB units), ``noise_sigma`` (white rms per sample, in the signal's unit), optionally
+``beam_centre_x`` / ``beam_centre_y``, ``planet_light_time`` / ``planet_aberration`` and
+``sample_rate_hz``. Variables: ``time`` (s since the epoch), the pointing as
+``quaternion`` (sample, 4; scalar last, detector to sky) or ``theta`` / ``phi`` / ``psi``
+(rad), ``signal``, optionally ``flags``, ``spacecraft_position_km`` (sample, 3;
+barycentric), ``ring`` and ``spin_axis`` (sample, 3).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from beaminfer.errors import BeamInferError
+from beaminfer.formats.files import atomic_path, sha256_file
+from beaminfer.ingest import quaternions as quat
+from beaminfer.ingest.external import ExternalTOD
+from beaminfer.ingest.frames import check_frame, to_ecliptic_quat, to_ecliptic_vectors
+from beaminfer.ingest.timescale import to_jd_tdb
+from beaminfer.ingest.units import to_mk_rj_factor
+
+FORMAT_NAME = "beaminfer-external-tod"
+FORMAT_VERSION = 1
+#: Attributes every file must state.
+REQUIRED_ATTRS = ("detector", "time_scale", "time_epoch", "signal_unit", "noise_sigma")
+
+
+def _flag(attrs, key: str, default: bool) -> bool:
+    value = attrs.get(key, default)
+    if isinstance(value, (str, bytes)):
+        return str(value).lower() in ("1", "true", "yes")
+    return bool(value)
+
+
+def _pointing(ds, where: str) -> np.ndarray:
+    if "quaternion" in ds:
+        q = np.asarray(ds["quaternion"].values, dtype=float)
+        if q.ndim != 2 or q.shape[1] != 4:
+            raise BeamInferError(f"{where}: variable 'quaternion' must be (sample, 4)")
+        norm = np.linalg.norm(q, axis=-1)
+        if not np.all(np.isfinite(norm)) or np.any(np.abs(norm - 1.0) > 1e-6):
+            raise BeamInferError(f"{where}: variable 'quaternion' holds non-unit or NaN values")
+        return q / norm[:, None]
+    if all(k in ds for k in ("theta", "phi", "psi")):
+        ang = [np.asarray(ds[k].values, dtype=float) for k in ("theta", "phi", "psi")]
+        if not all(np.all(np.isfinite(a)) for a in ang):
+            raise BeamInferError(f"{where}: the pointing angles theta/phi/psi hold NaN values")
+        return quat.from_angles(*ang)
+    raise BeamInferError(
+        f"{where}: no pointing: the file needs 'quaternion' (sample, 4) or 'theta', 'phi', 'psi'"
+    )
+
+
+def read_generic(path, detector: str | None = None) -> ExternalTOD:
+    """Read a generic external TOD file (see the module docstring and docs/ingest.md).
+
+    Parameters
+    ----------
+    path : path-like
+        The netCDF file.
+    detector : str, optional
+        The detector asked for; must match the file's ``detector`` attribute.
+
+    Returns
+    -------
+    ExternalTOD
+
+    Raises
+    ------
+    BeamInferError
+        One line naming the first problem: unreadable file, missing attribute, frame or
+        pointing, unknown unit or time scale, wrong detector, NaN times.
+    """
+    import xarray as xr
+
+    p = Path(path)
+    where = str(p)
+    if not p.is_file():
+        raise BeamInferError(f"input file not found: {p}")
+    try:
+        ds = xr.load_dataset(p, engine="h5netcdf")
+    except Exception as exc:  # h5py/netCDF raise many types for a bad file
+        raise BeamInferError(f"{p}: not a readable netCDF file ({type(exc).__name__})") from exc
+    a = ds.attrs
+    if a.get("format") != FORMAT_NAME:
+        raise BeamInferError(f"{p}: not a {FORMAT_NAME} file (attribute 'format')")
+    check_frame(a.get("pointing_frame"), where)
+    for key in REQUIRED_ATTRS:
+        if key not in a:
+            raise BeamInferError(f"{p}: missing attribute {key!r}")
+    name = str(a["detector"])
+    if detector is not None and detector != name:
+        raise BeamInferError(f"{p}: detector {detector!r} not in the file (it holds {name!r})")
+    for v in ("time", "signal"):
+        if v not in ds:
+            raise BeamInferError(f"{p}: missing variable {v!r}")
+    t = np.asarray(ds["time"].values, dtype=float)
+    if t.size == 0 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise BeamInferError(f"{p}: variable 'time' must be finite and increasing")
+    q = _pointing(ds, where)
+    frame = str(a["pointing_frame"]).lower()
+    unit = str(a["signal_unit"])
+    freq = float(a["frequency_ghz"]) if "frequency_ghz" in a else None
+    factor = to_mk_rj_factor(unit, freq, where)
+    jd, jd0 = to_jd_tdb(a["time_epoch"], a["time_scale"], t, where)
+    signal = np.asarray(ds["signal"].values, dtype=float) * factor
+    flags = np.asarray(ds["flags"].values) if "flags" in ds else np.zeros(t.size, np.uint8)
+    flags = np.where(np.isfinite(signal), flags, 1).astype(np.uint8)
+    sigma = float(a["noise_sigma"]) * factor
+    if not sigma > 0:
+        raise BeamInferError(f"{p}: attribute 'noise_sigma' must be > 0")
+    pos = spin = ring = None
+    if "spacecraft_position_km" in ds:
+        pos = to_ecliptic_vectors(np.asarray(ds["spacecraft_position_km"].values, float), frame)
+    if "ring" in ds and "spin_axis" in ds:
+        ring = np.asarray(ds["ring"].values, dtype=np.int64)
+        spin = to_ecliptic_vectors(np.asarray(ds["spin_axis"].values, float), frame)
+    rate = float(a.get("sample_rate_hz", 0.0)) or (
+        1.0 / float(np.median(np.diff(t))) if t.size > 1 else 1.0
+    )
+    return ExternalTOD(
+        source=where,
+        detector=name,
+        jd_tdb=jd,
+        jd_epoch_tdb=jd0,
+        quat=to_ecliptic_quat(q, frame),
+        signal_mk=np.where(np.isfinite(signal), signal, 0.0),
+        flags=flags,
+        noise_sigma_mk=sigma,
+        beam_centre=(float(a.get("beam_centre_x", 0.0)), float(a.get("beam_centre_y", 0.0))),
+        sc_pos_km=pos,
+        ring=ring,
+        spin_axis=spin,
+        light_time=_flag(a, "planet_light_time", True),
+        aberration=_flag(a, "planet_aberration", True),
+        sample_rate_hz=rate,
+        provenance={
+            "import_format": "generic",
+            "import_source": p.name,
+            "import_source_sha256": sha256_file(p),
+            "import_detector": name,
+            "import_pointing_frame": frame,
+            "import_pointing": "quaternion" if "quaternion" in ds else "theta_phi_psi",
+            "import_time_scale": str(a["time_scale"]).upper(),
+            "import_time_epoch": str(a["time_epoch"]),
+            "import_signal_unit": unit,
+            "import_unit_factor_to_mk_rj": factor,
+            "import_frequency_ghz": freq if freq is not None else "",
+            "import_spacecraft": "file" if pos is not None else "beaminfer L2 model",
+        },
+    )
+
+
+def write_generic(path, data: dict, attrs: dict, *, force: bool = False) -> Path:
+    """Write a generic external TOD file atomically.
+
+    Parameters
+    ----------
+    path : path-like
+        The netCDF file to write.
+    data : dict
+        Variables: ``time`` (s), ``quaternion`` (n, 4) or ``theta``/``phi``/``psi``,
+        ``signal``, and the optional ones of the module docstring.
+    attrs : dict
+        Global attributes (``format`` and ``format_version`` are added).
+    force : bool
+        Overwrite an existing file.
+    """
+    import xarray as xr
+
+    second = {4: "quat", 3: "xyz"}
+    variables = {}
+    for key, value in data.items():
+        arr = np.asarray(value)
+        dims = ("sample",) if arr.ndim == 1 else ("sample", second[arr.shape[1]])
+        variables[key] = (dims, arr)
+    ds = xr.Dataset(variables)
+    ds.attrs = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, **attrs}
+    ds.attrs = {k: (int(v) if isinstance(v, bool) else v) for k, v in ds.attrs.items()}
+    with atomic_path(path, force=force) as tmp:
+        ds.to_netcdf(tmp, engine="h5netcdf")
+    return Path(path)
