@@ -5,6 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from beaminfer.infer.params import BEAM_NAMES
+
+#: The beam models ``--model`` offers (hermite<n>: the Gaussian times a Gauss-Hermite series).
+MODELS = tuple(BEAM_NAMES)
+
 
 def add_common(p) -> None:
     """Add the arguments ``fit`` and ``sample`` share: TODs, model, priors, output."""
@@ -14,7 +19,10 @@ def add_common(p) -> None:
         help="TOD netCDF file(s); several = a joint fit sharing the beam, each with its own r_k",
     )
     p.add_argument(
-        "--model", choices=("elliptical", "circular"), default="elliptical", help="beam model"
+        "--model",
+        choices=MODELS,
+        default="elliptical",
+        help="beam model (hermite<n>: Gauss-Hermite series of order n)",
     )
     p.add_argument(
         "--pointing",

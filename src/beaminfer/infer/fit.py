@@ -241,11 +241,12 @@ def truth_from_attrs(model: BeamModel) -> dict | None:
     -------
     dict or None
         The reported parameters with a finite ``true_*`` attribute (``r`` and
-        ``eps_deg`` for the elliptical model only; ``r_k_mk`` only when every
+        ``eps_deg`` for the elliptical and hermite models only; ``r_k_mk`` only when every
         transit has one); a missing one is left out. None when none is known.
     """
     a = model.transits[0].attrs
-    names = [n for n in TRUTH_ATTRS if model.kind == "elliptical" or n not in ("r", "eps_deg")]
+    elliptic = "g1" in model.beam_names
+    names = [n for n in TRUTH_ATTRS if elliptic or n not in ("r", "eps_deg")]
     out = {}
     for name in names:
         value = _attr_float(a, TRUTH_ATTRS[name])
@@ -262,15 +263,18 @@ def truth_from_attrs(model: BeamModel) -> dict | None:
 def truth_vector(model: BeamModel) -> np.ndarray | None:
     """The true parameters as a flat natural vector (pointing offsets included).
 
-    None when the TODs do not carry every true parameter of the model.
+    None when the TODs do not carry every true parameter of the model. The
+    Gauss-Hermite coefficients of a ``hermite<n>`` model are 0 (a Gaussian-beam
+    simulation is the only one with true beam parameters).
     """
     t = truth_from_attrs(model)
     needed = ("sigma_arcmin", "x_star", "y_star", "r_k_mk")
-    needed += ("r", "eps_deg") if model.kind == "elliptical" else ()
+    needed += ("r", "eps_deg") if "g1" in model.beam_names else ()
     if t is None or any(name not in t for name in needed):
         return None
     p = natural(t, model.x_star_nominal, model.y_star_nominal)
     p["log_r_k"] = np.log(t["r_k_mk"])
+    p.update({name: 0.0 for name in model.beam_names if name not in p})
     if model.pointing:
         for i, tr in enumerate(model.transits):
             p[f"offset_{i}"] = np.zeros((tr.n_rings, 2))

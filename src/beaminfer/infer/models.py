@@ -6,7 +6,9 @@ All priors are Gaussian in the natural coordinates of :mod:`.params`:
 - ``dx_arcmin, dy_arcmin ~ N(mu, centroid_sd_arcmin)``, mu from the design
   centroid (``priors.centroid_x_star``/``y_star``; NaN = the TOD's nominal);
 - ``log_sigma ~ N(ln sigma_median_arcmin, sigma_log_sd)``;
-- ``g1, g2 ~ N(0, ln_r_sd)`` (elliptical model);
+- ``g1, g2 ~ N(0, ln_r_sd)`` (elliptical and hermite models);
+- ``a<i><j> ~ N(0, tau_{i+j})`` (``hermite<n>`` models: the Gauss-Hermite coefficients
+  of :mod:`.shapelets`, tau shrinking with the order);
 - ``log_r_k[t] ~ N(ln r_k_design[t], r_k_log_sd)``, r_k_design from the planet's
   reference T_b, the TOD's disc area and mean distance, and 2 pi sigma_median^2;
 - pointing model: ``offset[t] (n_rings, 2) ~ N(0, pointing_scale_arcmin)`` per
@@ -30,7 +32,8 @@ from beaminfer.config.scenario import Priors
 from beaminfer.constants import PLANETS, RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.tod import TransitData
-from beaminfer.infer.params import BEAM_NAMES, reported
+from beaminfer.infer import shapelets
+from beaminfer.infer.params import BEAM_NAMES, GAUSSIAN_NAMES, reported
 from beaminfer.infer.physics import transit_model
 
 MODELS = tuple(BEAM_NAMES)
@@ -55,7 +58,7 @@ class BeamModel:
     Parameters
     ----------
     kind : str
-        ``"elliptical"`` or ``"circular"`` (see :data:`MODELS`).
+        ``"elliptical"``, ``"circular"`` or ``"hermite<n>"`` (see :data:`MODELS`).
     transits : list of TransitData
         The transits fitted jointly (one beam, one planet).
     priors : Priors
@@ -159,7 +162,8 @@ class BeamModel:
         whitening = tuple(jnp.asarray(a) for a in (centre, chol, loc_z, prior_tril_z))
         # the pruning runs in numpy: eager jax ops would each cost a dispatch and a compile
         p = self.unpack(centre)
-        bound = {k: p[k] for k in self.beam_names}
+        # the Gaussian part alone: the Hermite series does not reach below 1e-12 of the peak
+        bound = {k: p[k] for k in self.beam_names if k in GAUSSIAN_NAMES}
         bound["log_sigma"] = p["log_sigma"] + np.log(widen)
         likelihood_arrays = []
         for t, arr in zip(self.transits, self.arrays, strict=True):
@@ -216,6 +220,11 @@ class BeamModel:
         return BEAM_NAMES[self.kind]
 
     @property
+    def order(self) -> int:
+        """The Gauss-Hermite order n of a ``hermite<n>`` model; 0 for a Gaussian one."""
+        return shapelets.order_of(self.kind)
+
+    @property
     def smear_nodes(self):
         """Fractions of a sample averaged over with smearing (None without)."""
         if not self.smearing:
@@ -241,6 +250,9 @@ class BeamModel:
             "g1": p.ln_r_sd,
             "g2": p.ln_r_sd,
         }
+        for name in shapelets.coefficient_names(self.order):
+            mean[name] = 0.0
+            sd[name] = shapelets.prior_sd(name)
         omega = 2.0 * math.pi * (p.sigma_median_arcmin * RAD_PER_ARCMIN) ** 2
         rk = []
         for t in self.transits:

@@ -4,9 +4,10 @@ Natural coordinates, all O(1) and unconstrained:
 ``dx_arcmin``, ``dy_arcmin`` (centroid offsets from the nominal x*, y*),
 ``log_sigma`` (ln of sigma in arcmin), ``g1``, ``g2`` (ln r times cos 2 eps,
 sin 2 eps: no wall at r = 1 and epsilon's 180 deg period built in), and
-``log_r_k`` (ln of r_k in mK, one per transit). Reported (paper convention):
-sigma_arcmin, r = exp(sqrt(g1^2 + g2^2)) >= 1, eps_deg = 1/2 atan2(g2, g1) in
-(-90, 90], x_star, y_star, r_k_mk.
+``log_r_k`` (ln of r_k in mK, one per transit); the ``hermite<n>`` models add the
+Gauss-Hermite coefficients ``a<i><j>`` (:mod:`beaminfer.infer.shapelets`).
+Reported (paper convention): sigma_arcmin, r = exp(sqrt(g1^2 + g2^2)) >= 1,
+eps_deg = 1/2 atan2(g2, g1) in (-90, 90], x_star, y_star, r_k_mk.
 
 :func:`reported` and :func:`natural` are the one conversion each way; every
 module that converts (the models, the MAP fit, the validation ensembles) calls them.
@@ -21,10 +22,19 @@ from __future__ import annotations
 import math
 
 from beaminfer.constants import RAD_PER_ARCMIN
+from beaminfer.infer import shapelets
 
+#: The Gaussian part's natural parameters of the elliptical beam.
+GAUSSIAN_NAMES = ("dx_arcmin", "dy_arcmin", "log_sigma", "g1", "g2")
+#: model kind -> its natural beam parameters (``hermite<n>``: the elliptical Gaussian's
+#: and the Gauss-Hermite coefficients ``a<i><j>``, 3 <= i + j <= n).
 BEAM_NAMES = {
-    "elliptical": ("dx_arcmin", "dy_arcmin", "log_sigma", "g1", "g2"),
+    "elliptical": GAUSSIAN_NAMES,
     "circular": ("dx_arcmin", "dy_arcmin", "log_sigma"),
+    **{
+        kind: GAUSSIAN_NAMES + shapelets.coefficient_names(shapelets.order_of(kind))
+        for kind in shapelets.KINDS
+    },
 }
 REPORTED = ("sigma_arcmin", "r", "eps_deg", "x_star", "y_star", "r_k_mk")
 

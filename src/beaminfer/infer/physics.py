@@ -7,9 +7,12 @@ an entire function of (g1, g2): no pole or wall at r = 1.
 
 from __future__ import annotations
 
+import re
+
 import jax.numpy as jnp
 
 from beaminfer.constants import RAD_PER_ARCMIN
+from beaminfer.infer import shapelets
 
 
 def _cosh_sinhc(eta2, xp=jnp):
@@ -29,6 +32,21 @@ def beam_response(u1, u2, sigma_rad, g1, g2, xp=jnp):
     return xp.exp(-0.5 * q / sigma_rad**2)
 
 
+def hermite_order(nat) -> int:
+    """The Gauss-Hermite order of a parameter dict: the largest i + j of its ``a<i><j>``."""
+    orders = [sum(shapelets.mode_of(k)) for k in nat if re.fullmatch(r"a\d\d", k)]
+    return max(orders, default=0)
+
+
+def hermite_response(u1, u2, sigma_rad, g1, g2, coeffs, order, xp=jnp):
+    """J(u) of the ``hermite<order>`` beam: the Gaussian times its Gauss-Hermite series.
+
+    See :mod:`beaminfer.infer.shapelets`; ``coeffs`` maps ``a<i><j>`` to coefficients.
+    """
+    w1, w2 = shapelets.whitened(u1, u2, sigma_rad, g1, g2, _cosh_sinhc, xp)
+    return xp.exp(-0.5 * (w1**2 + w2**2)) * shapelets.series(w1, w2, coeffs, order)
+
+
 def transit_model(
     nat, data, x_star_nominal, y_star_nominal, log_r_k, offsets_rad=None, smear_nodes=None, xp=jnp
 ):
@@ -38,6 +56,8 @@ def transit_model(
     ``offsets_rad`` (n_rings, 2) spin-axis offsets of the pointing model;
     ``smear_nodes`` fractions of a sample over which to average (rotation smearing);
     ``xp`` the array module (jax.numpy for the models, numpy for quick evaluations).
+    ``nat`` with coefficients ``a<i><j>`` (the ``hermite<n>`` models) multiplies the
+    Gaussian by its Gauss-Hermite series (:mod:`beaminfer.infer.shapelets`).
     """
     x = data["x_t"]
     y = data["y_t"]
@@ -52,12 +72,20 @@ def transit_model(
     sigma = xp.exp(nat["log_sigma"]) * RAD_PER_ARCMIN
     g1 = nat.get("g1", 0.0)
     g2 = nat.get("g2", 0.0)
+    order = hermite_order(nat)
+    if order:
+
+        def response(a1, a2, sigma, g1, g2, xp):
+            return hermite_response(a1, a2, sigma, g1, g2, nat, order, xp)
+
+    else:
+        response = beam_response
     if smear_nodes is None:
-        j = beam_response(u1, u2, sigma, g1, g2, xp)
+        j = response(u1, u2, sigma, g1, g2, xp)
     else:
         j = 0.0
         for f in smear_nodes:
-            j = j + beam_response(
+            j = j + response(
                 u1 + f * data["smear"][0], u2 + f * data["smear"][1], sigma, g1, g2, xp
             )
         j = j / len(smear_nodes)

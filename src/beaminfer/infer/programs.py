@@ -37,7 +37,14 @@ from beaminfer.infer.models import BeamModel
 #: statistics returned per iteration, in order (ArviZ names)
 STAT_NAMES = ("diverging", "n_steps", "energy", "lp", "acceptance_rate", "step_size")
 #: the modules whose source defines the traced density and kernel use
-_SOURCES = ("models.py", "physics.py", "params.py", "programs.py", "../constants.py")
+_SOURCES = (
+    "models.py",
+    "physics.py",
+    "params.py",
+    "shapelets.py",
+    "programs.py",
+    "../constants.py",
+)
 
 
 @dataclass(frozen=True)

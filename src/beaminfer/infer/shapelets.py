@@ -1,0 +1,195 @@
+"""Gauss-Hermite (shapelet) corrections to the elliptical Gaussian beam.
+
+The ``hermite<n>`` beam models (n = 3 ... :data:`MAX_ORDER`) multiply the elliptical
+Gaussian of Eq. 1 by a Gauss-Hermite series in the Gaussian's own whitened
+coordinates ``w = sigma^-1 expm(-G/2) u`` (``|w|^2 = q / sigma^2``, the Gaussian's
+exponent: centred on the centroid and scaled by sigma_+ and sigma_-)::
+
+    J(u) = exp(-|w|^2 / 2) * (1 + sum_{3 <= i + j <= n} a_ij h_i(w1) h_j(w2)),
+    h_k(x) = H_k(x) / sqrt(2^k k!),
+
+H_k the physicists' Hermite polynomials. With this normalisation the functions
+``h_i h_j exp(-|w|^2/2)`` are orthonormal (up to the common factor pi) in the plane,
+so ``a_ij`` is the mode's rms amplitude relative to the Gaussian, and the span of
+each order i + j = k is carried into itself by a rotation with an orthogonal
+matrix: the series in the principal axes and in ``w`` (the principal axes rotated
+back by eps) are the same family with the same isotropic prior, and ``w`` stays
+smooth at r = 1, where the principal axes are undefined.
+
+Orders 0, 1 and 2 are left out of the sum: they are the Gaussian's own amplitude
+(r_k), centroid (dx, dy) and width and shape (sigma, g1, g2), so those parameters keep
+their meaning (the Gaussian part is the best-fitting Gaussian; the modes of order >= 3
+are orthogonal to its derivatives) and the model of order n nests the elliptical
+Gaussian (all a_ij = 0).
+
+Prior: ``a_ij ~ N(0, tau_k)``, ``tau_k = TAU_3 * TAU_RATIO^(k - 3)`` for k = i + j:
+a regularising prior that shrinks the higher modes.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+#: Prior standard deviation of the order-3 coefficients.
+TAU_3 = 0.1
+#: Ratio of the prior standard deviations of successive orders.
+TAU_RATIO = 0.5
+#: Highest order offered.
+MAX_ORDER = 8
+#: Lowest order in the sum (0, 1, 2 are the Gaussian's own parameters).
+MIN_ORDER = 3
+#: The model kinds: ``hermite3`` ... ``hermite8``.
+KINDS = tuple(f"hermite{n}" for n in range(MIN_ORDER, MAX_ORDER + 1))
+
+
+def order_of(kind: str) -> int:
+    """The Gauss-Hermite order n of a model kind (0 for a plain Gaussian model).
+
+    Parameters
+    ----------
+    kind : str
+        A model name (``"elliptical"``, ``"circular"``, ``"hermite4"`` ...).
+
+    Returns
+    -------
+    int
+        n of ``hermite<n>``, else 0.
+    """
+    m = re.fullmatch(r"hermite(\d+)", kind)
+    return int(m.group(1)) if m else 0
+
+
+def modes(order: int) -> list[tuple[int, int]]:
+    """The (i, j) of the series' modes, by order k = i + j, then i descending.
+
+    Parameters
+    ----------
+    order : int
+        The highest order n.
+
+    Returns
+    -------
+    list of (int, int)
+        Every (i, j) with 3 <= i + j <= n.
+    """
+    return [(k - j, j) for k in range(MIN_ORDER, order + 1) for j in range(k + 1)]
+
+
+def coefficient_names(order: int) -> tuple[str, ...]:
+    """Natural parameter names ``a<i><j>`` of the modes of :func:`modes`."""
+    return tuple(f"a{i}{j}" for i, j in modes(order))
+
+
+def mode_of(name: str) -> tuple[int, int]:
+    """(i, j) of a coefficient name ``a<i><j>``."""
+    return int(name[1]), int(name[2])
+
+
+def prior_sd(name: str) -> float:
+    """The prior standard deviation tau_k of a coefficient (k = i + j)."""
+    i, j = mode_of(name)
+    return TAU_3 * TAU_RATIO ** (i + j - MIN_ORDER)
+
+
+def hermite_values(x, order: int) -> list:
+    """Normalised Hermite polynomials h_0 ... h_order of x, h_k = H_k / sqrt(2^k k!).
+
+    Parameters
+    ----------
+    x : array_like
+        The argument (numpy or JAX array).
+    order : int
+        The highest degree.
+
+    Returns
+    -------
+    list
+        ``[h_0(x), ..., h_order(x)]``, by the three-term recurrence
+        ``h_{k+1} = (sqrt(2) x h_k - sqrt(k) h_{k-1}) / sqrt(k + 1)``.
+    """
+    out = [x * 0.0 + 1.0, math.sqrt(2.0) * x]
+    for k in range(1, order):
+        out.append((math.sqrt(2.0) * x * out[k] - math.sqrt(k) * out[k - 1]) / math.sqrt(k + 1))
+    return out[: order + 1]
+
+
+def series(w1, w2, coeffs: dict, order: int):
+    """The factor ``1 + sum a_ij h_i(w1) h_j(w2)`` at whitened offsets (w1, w2).
+
+    Parameters
+    ----------
+    w1, w2 : array_like
+        Whitened coordinates (:func:`whitened`).
+    coeffs : dict
+        ``a<i><j>`` -> coefficient (every name of :func:`coefficient_names`).
+    order : int
+        The highest order n.
+
+    Returns
+    -------
+    array
+        The multiplicative correction to the Gaussian.
+    """
+    h1 = hermite_values(w1, order)
+    h2 = hermite_values(w2, order)
+    total = 1.0
+    for i, j in modes(order):
+        total = total + coeffs[f"a{i}{j}"] * h1[i] * h2[j]
+    return total
+
+
+def whitened(u1, u2, sigma_rad, g1, g2, cosh_sinhc, xp):
+    """Whitened offsets ``w = sigma^-1 expm(-G/2) u`` (so that ``|w|^2 = q / sigma^2``).
+
+    Parameters
+    ----------
+    u1, u2 : array_like
+        Offsets from the beam centre (rad).
+    sigma_rad : float
+        The Gaussian's sigma (rad).
+    g1, g2 : float
+        The shape coordinates (:mod:`beaminfer.infer.params`).
+    cosh_sinhc : callable
+        ``eta^2 -> (cosh eta, sinh(eta)/eta)``, smooth at 0.
+    xp : module
+        The array module.
+
+    Returns
+    -------
+    tuple
+        (w1, w2). expm(-G/2) = cosh(eta/2) I - sinh(eta/2)/eta G.
+    """
+    c, sh = cosh_sinhc((g1**2 + g2**2) / 4.0, xp)
+    s = 0.5 * sh
+    w1 = (c * u1 - s * (g1 * u1 + g2 * u2)) / sigma_rad
+    w2 = (c * u2 - s * (g2 * u1 - g1 * u2)) / sigma_rad
+    return w1, w2
+
+
+def plane_integral_factor(coeffs: dict, order: int) -> float:
+    """The beam's plane integral relative to the Gaussian part's, 2 pi sigma_+ sigma_-.
+
+    The integral of ``h_k(x) exp(-x^2/2)`` over the line is
+    ``sqrt(2 pi) k! / ((k/2)! sqrt(2^k k!))`` for even k (0 for odd k), so only the
+    modes with i and j even change the solid angle.
+
+    Parameters
+    ----------
+    coeffs : dict
+        ``a<i><j>`` -> coefficient.
+    order : int
+        The highest order n.
+
+    Returns
+    -------
+    float
+        ``1 + sum a_ij m_i m_j`` with ``m_k`` the line integral above over sqrt(2 pi).
+    """
+
+    def m(k):
+        if k % 2:
+            return 0.0
+        return math.factorial(k) / math.factorial(k // 2) / math.sqrt(2.0**k * math.factorial(k))
+
+    return 1.0 + sum(float(coeffs[f"a{i}{j}"]) * m(i) * m(j) for i, j in modes(order))
