@@ -42,7 +42,13 @@ PRODUCTS = [
     "maps_0.png",
     "beam_contours.png",
     "ppc.png",
+    "window.fits",
+    "window.csv",
+    "window.png",
+    "window_eigenmodes.csv",
+    "window.json",
 ]
+WINDOW_FILES = [n for n in PRODUCTS if n.startswith("window")]
 
 
 def _env():
@@ -117,10 +123,19 @@ def test_every_product_exists_and_manifest_checksums(run_dir):
     assert on_disk == set(listed), on_disk ^ set(listed)
     for name, f in listed.items():
         assert f["sha256"] == hashlib.sha256((run_dir / name).read_bytes()).hexdigest(), name
-        assert f["step"] in ("simulate", "sample", "budget", "ppc", "report")
+        assert f["step"] in ("simulate", "sample", "budget", "window", "ppc", "report")
     assert listed["jupiter_1.nc"]["step"] == "simulate"
     assert listed[f"posterior_{STEM}.nc"]["step"] == "sample"
     assert listed["report.html"]["step"] == "report"
+    for name in WINDOW_FILES:  # the window products, with their checksums (checked above)
+        assert listed[name]["step"] == "window", name
+    win = man["steps"]["window"]
+    assert set(win["outputs"]) == set(WINDOW_FILES)
+    # lmax from the MAP beam (B_l^2 = 1e-4, rounded up to 100), f_sl as the budget used it
+    budget = json.loads((run_dir / "budget.json").read_text())
+    assert win["params"]["lmax"] == 800
+    assert win["params"]["sidelobe_fraction"] == budget["inputs"]["sidelobe_fraction"]
+    assert set(win["inputs"]) == {f"posterior_{STEM}.nc", f"fit_{STEM}.json", "budget.json"}
     assert man["sim_seed"] == 20001102 and man["sampler_seed"] == 3
     assert not list(run_dir.glob("*.part")) and not list(run_dir.glob(".*.part"))
 
@@ -129,10 +144,10 @@ def test_html_images_decode_and_are_not_blank(run_dir):
     from PIL import Image
 
     p = _parse(run_dir / "report.html")
-    for sec in ("provenance", "table", "diagnostics", "corner", "maps", "ppc", "budget"):
+    for sec in ("provenance", "table", "diagnostics", "corner", "maps", "ppc", "budget", "window"):
         assert sec in p.ids
     srcs = [i["src"] for i in p.imgs]
-    assert len(srcs) >= 8  # seven figures and the budget's
+    assert len(srcs) >= 9  # seven figures, the budget's and the window's
     for src in srcs:
         assert src.startswith("data:image/png;base64,"), src[:40]  # nothing fetched online
         img = Image.open(io.BytesIO(base64.b64decode(src.split(",", 1)[1]))).convert("L")
@@ -248,7 +263,7 @@ def test_rerun_resumes_every_step(run_dir):
     before = hashlib.sha256((run_dir / f"posterior_{STEM}.nc").read_bytes()).hexdigest()
     res = beaminfer("run", SCENARIO, "--out", run_dir, *TINY)
     assert res.returncode == 0, res.stderr[-2000:]
-    for step in ("simulate", "sample", "budget", "ppc", "report"):
+    for step in ("simulate", "sample", "budget", "window", "ppc", "report"):
         assert f"resuming: {step} is up to date" in res.stdout
     after = hashlib.sha256((run_dir / f"posterior_{STEM}.nc").read_bytes()).hexdigest()
     assert before == after
@@ -346,7 +361,7 @@ def test_report_refuses_a_damaged_or_unfinished_run(run_dir, tmp_path, capsys, d
         (d / "manifest.json").write_text(json.dumps(man))
         for name in PRODUCTS[2:]:
             (d / name).unlink()
-        needle = "the run did not finish (not done: sample, budget, ppc)"
+        needle = "the run did not finish (not done: sample, budget, window, ppc)"
     before = _snapshot(d)
     assert main(["report", str(d)]) == 2
     err = capsys.readouterr().err
@@ -412,3 +427,34 @@ def test_manifest_records_the_git_commit(run_dir):
         git = ["git", "-C", str(ROOT), "merge-base", "--is-ancestor", commit, "HEAD"]
         res = subprocess.run(git)
         assert res.returncode == 0, (name, commit)
+
+
+def test_report_headline_toc_and_window_section(run_dir):
+    """The report opens with the headline (T_b with its interval, the verdicts), a table of
+    contents linking every section, and the window section with its table from window.json."""
+    from beaminfer.report.html import SECTIONS
+
+    html = (run_dir / "report.html").read_text()
+    p = _parse(run_dir / "report.html")
+    budget = json.loads((run_dir / "budget.json").read_text())
+    window = json.loads((run_dir / "window.json").read_text())
+    tb = budget["targets"][0]["t_b_k"]
+    head = html[html.index('id="headline"') : html.index('id="toc"')]
+    assert f'data-value="{tb["median"]!r}"' in head and "68 %" in head and "95 %" in head
+    assert "headline-convergence" in head and "headline-ppc" in head
+    assert f"l = {window['l_bl2_floor']}" in head
+    assert html.index('id="headline"') < html.index('id="table"')  # at the top
+    for sid, _ in SECTIONS:
+        assert sid in p.ids and f'href="#{sid}"' in html, sid
+    table = html[html.index('id="window-table"') :]
+    table = table[: table.index("</table>")]
+    for ell in ("100", "300", "600", str(window["l_bl2_floor"])):
+        a = window["at_l"][ell]
+        assert f'data-l="{ell}"' in table
+        assert f'data-value="{a["bl2_median"]!r}"' in table
+        assert f'data-lo="{a["bl2_ci95"][0]!r}"' in table
+    for f in window["eigenmodes"]["variance_fraction"]:
+        assert f'data-value="{f!r}"' in html
+    for name in WINDOW_FILES:
+        assert f'href="{name}"' in html
+    assert "window-truth" in p.ids  # the paper scenario knows its input beam

@@ -9,7 +9,8 @@ def add_parser(sub) -> None:
         "report",
         help="rebuild report.html and its PNG figures from a run directory",
         description="Rebuild DIR/report.html and the PNG figures from the products of a "
-        "beaminfer run directory (fit, posterior, summary, Fisher, MAP model, PPC, budget) "
+        "beaminfer run directory (fit, posterior, summary, Fisher, MAP model, PPC, budget, "
+        "window) "
         "and update DIR/manifest.json.",
     )
     r.add_argument("dir", help="run directory written by beaminfer run")

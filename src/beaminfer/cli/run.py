@@ -13,11 +13,13 @@ def add_parser(sub) -> None:
         "run",
         help="simulate, fit, sample and budget a scenario; write an HTML report",
         description="The main job: simulate the scenario's transit, fit it (MAP), sample the "
-        "posterior (NUTS), derive T_b with its error budget, run a posterior predictive check "
-        "and write DIR/report.html (a single offline file with embedded figures) with the "
-        "figures also as PNG files, and DIR/manifest.json listing every file, the step that "
-        "made it and its SHA-256. Rerunning into the same DIR resumes: steps whose inputs and "
-        "outputs match the manifest are skipped. See docs/report.md.",
+        "posterior (NUTS), derive T_b with its error budget and the beam window function B_l "
+        "with its bands (lmax where the MAP beam's B_l^2 = 1e-4, rounded up to 100), run a "
+        "posterior predictive check and write DIR/report.html (a single offline file with "
+        "embedded figures) with the figures also as PNG files, and DIR/manifest.json listing "
+        "every file, the step that made it and its SHA-256. Rerunning into the same DIR "
+        "resumes: steps whose inputs and outputs match the manifest are skipped. See "
+        "docs/report.md.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument(

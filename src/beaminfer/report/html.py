@@ -6,7 +6,6 @@ table cell carries the exact value in ``data-value`` (the text is rounded).
 
 from __future__ import annotations
 
-import base64
 import html
 from pathlib import Path
 
@@ -22,56 +21,61 @@ from beaminfer.formats.products import (
     REPORT,
     SCENARIO_COPY,
     product_stem,
-    read_csv_rows,
     read_json,
     read_map_model,
     sample_paths,
 )
 from beaminfer.instrument.beams import GaussianBeam
 from beaminfer.report import plots
+from beaminfer.report.cells import fmt, kv_table, table, td
+from beaminfer.report.results import (
+    budget_section,
+    csv_table,
+    headline,
+    img,
+    read_optional,
+    window_section,
+)
 
 SCALE = {"x_star": 100.0, "y_star": 100.0}  # shown x 1e2, as in the paper's Table 2
 CSS = """
-body{font-family:system-ui,sans-serif;max-width:1150px;margin:1em auto;padding:0 1em;color:#222}
-h1{font-size:1.6em}h2{border-bottom:1px solid #ccc;margin-top:1.6em}
+body{font-family:system-ui,sans-serif;max-width:1150px;margin:1em auto;padding:0 1em;color:#222;
+line-height:1.4}
+h1{font-size:1.6em;margin-bottom:.2em}h2{border-bottom:1px solid #ccc;margin-top:1.6em}
+h3{font-size:1.05em;margin:1.1em 0 .3em}.lede{color:#555;margin-top:0}
+.headline{background:#f5f8fc;border:1px solid #c9d6e6;border-radius:4px;padding:.2em 1em .5em}
+.headline h2{border:0;margin:.4em 0 .2em;font-size:1.25em}
+.headline ul{margin:.2em 0;padding-left:1.2em}
+.headline li{margin:.25em 0}.tb{font-size:1.2em;font-weight:bold}
+nav#toc h2{font-size:1.1em;border:0;margin:1em 0 .2em}
+nav#toc ol{columns:3;margin:.2em 0;padding-left:1.4em}
+.scroll{max-width:100%;overflow-x:auto}
 table{border-collapse:collapse;margin:.6em 0;font-size:.9em}
-td,th{border:1px solid #ccc;padding:.25em .55em;text-align:right}
-th{background:#f2f2f2}td.name,th.name{text-align:left}
-img{max-width:100%;border:1px solid #eee;margin:.4em 0}
+td,th{border:1px solid #ccc;padding:.25em .55em;text-align:right;vertical-align:top}
+th{background:#f2f2f2}td.name,th.name,td.text{text-align:left}
+table.kv td.text{max-width:46em;overflow-wrap:anywhere}
+.child{padding-left:1.2em;color:#444}tr.excluded td{color:#999}
+img{max-width:100%;border:1px solid #eee;margin:.4em 0}img.narrow{max-width:min(100%,720px)}
 .bad{color:#b00020;font-weight:bold}.good{color:#1b7f3b}
 pre{background:#f7f7f7;padding:.6em;overflow-x:auto;font-size:.85em}
+details{margin:.5em 0}summary{cursor:pointer;color:#245}
 """
+#: The report's sections, in order: (HTML id, table-of-contents title).
+SECTIONS = (
+    ("headline", "Results at a glance"),
+    ("table", "Parameters (Table 2)"),
+    ("budget", "Brightness temperature and its budget"),
+    ("window", "Beam window function"),
+    ("maps", "Transit maps and beam contours"),
+    ("corner", "Corner plot"),
+    ("diagnostics", "Sampler diagnostics"),
+    ("ppc", "Posterior predictive check"),
+    ("provenance", "Scenario and provenance"),
+    ("files", "Files"),
+)
 
 
-def _fmt(v, digits: int = 6) -> str:
-    if v is None:
-        return "—"
-    if isinstance(v, bool):
-        return str(v)
-    if isinstance(v, int | np.integer):
-        return str(int(v))
-    if isinstance(v, float | np.floating):
-        return "nan" if not np.isfinite(v) else f"{float(v):.{digits}g}"
-    return html.escape(str(v))
-
-
-def _td(v, *, scale: float = 1.0, digits: int = 6, cls: str = "") -> str:
-    c = f' class="{cls}"' if cls else ""
-    if isinstance(v, int | float | np.floating | np.integer) and not isinstance(v, bool):
-        shown = float(v) * scale if scale != 1.0 else v
-        return f'<td{c} data-value="{float(v)!r}">{_fmt(shown, digits)}</td>'
-    return f"<td{c}>{_fmt(v, digits)}</td>"
-
-
-def _table(header, rows, table_id: str = "") -> str:
-    tid = f' id="{table_id}"' if table_id else ""
-    head = "".join(f'<th class="{"name" if i == 0 else ""}">{h}</th>' for i, h in enumerate(header))
-    return f"<table{tid}><thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
-
-
-def _img(png: bytes, alt: str) -> str:
-    b64 = base64.b64encode(png).decode("ascii")
-    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{b64}">'
+_fmt, _td, _table, _kv_table, _img = fmt, td, table, kv_table, img
 
 
 def _same_branch(centre, *angles):
@@ -157,11 +161,6 @@ def _param_table(rows) -> str:
     return _table(["parameter", *(h for _, h in PARAM_COLUMNS)], out, "parameters")
 
 
-def _kv_table(pairs, table_id: str = "") -> str:
-    rows = [f'<tr><td class="name">{html.escape(str(k))}</td>{_td(v)}</tr>' for k, v in pairs]
-    return _table(["key", "value"], rows, table_id)
-
-
 def _flatten(obj, prefix=""):
     """(dotted key, scalar) pairs of a JSON object; lists of dicts are left to _json_tables."""
     if isinstance(obj, dict):
@@ -204,35 +203,6 @@ def json_tables(obj, table_id: str) -> str:
     if pairs:
         parts.append(_kv_table(pairs, f"{table_id}-scalars"))
     return "".join(parts)
-
-
-def csv_table(path, table_id: str) -> str:
-    """A CSV product as an HTML table (numbers carry their exact value in ``data-value``).
-
-    Parameters
-    ----------
-    path : path-like
-        The CSV file.
-    table_id : str
-        The table's HTML id.
-
-    Returns
-    -------
-    str
-        The table, ``""`` for an empty file.
-    """
-    rows = read_csv_rows(path)
-    if not rows:
-        return ""
-
-    def cell(i, v):
-        try:
-            return _td(float(v)) if i else f'<td class="name">{html.escape(v)}</td>'
-        except ValueError:
-            return f"<td>{html.escape(v)}</td>"
-
-    body = ["<tr>" + "".join(cell(i, v) for i, v in enumerate(r)) + "</tr>" for r in rows[1:]]
-    return _table(rows[0], body, table_id)
 
 
 def _beam(sigma, r, eps, x, y):
@@ -382,16 +352,8 @@ def build_report(run_dir, *, manifest: dict | None = None) -> list[Path]:
         write_atomic(p, lambda tmp, png=png: tmp.write_bytes(png), force=True)
         written.append(p)
 
-    # -- budget (data-driven: whatever budget.json / budget.csv hold) --------------------
-    budget_html = ""
-    if (d / "budget.json").exists():
-        if (d / "budget.csv").exists():
-            budget_html += csv_table(d / "budget.csv", "budget-table")
-        budget_html += json_tables(read_json(d / "budget.json"), "budget")
-        if (d / "budget_shares.png").exists():
-            budget_html += _img((d / "budget_shares.png").read_bytes(), "budget shares")
-    else:  # a run directory whose budget step has not run
-        budget_html = '<p class="bad">budget not available: no budget.json in this run.</p>'
+    budget_html = budget_section(d)
+    window_html = window_section(d)
 
     diag = summary["diagnostics"]
     conv = converged(diag)
@@ -450,15 +412,24 @@ def build_report(run_dir, *, manifest: dict | None = None) -> list[Path]:
     warned = "".join(
         f'<p class="bad warning">warning: {html.escape(w)}</p>' for w in warning_lines(fit, diag)
     )
+    top = headline(
+        summary["parameters"],
+        diag,
+        conv,
+        ppc,
+        read_optional(d / "budget.json"),
+        read_optional(d / "window.json"),
+    )
+    toc = "".join(f'<li><a href="#{sid}">{title}</a></li>' for sid, title in SECTIONS)
     body = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1">
 <title>beaminfer run: {html.escape(str(manifest.get("scenario_name")))}</title>
 <style>{CSS}</style></head><body>
 <h1>beaminfer run: {html.escape(str(manifest.get("scenario_name")))}</h1>
-<p>{html.escape(str(manifest.get("scenario_description", "")))}</p>
-<h2 id="provenance">Scenario and provenance</h2>
-{_kv_table(prov, "provenance")}
-<details><summary>scenario TOML</summary><pre>{html.escape(scen_text)}</pre></details>
+<p class="lede">{html.escape(str(manifest.get("scenario_description", "")))}</p>
+{top}
+<nav id="toc"><h2>Contents</h2><ol>{toc}</ol></nav>
 <h2 id="table">Parameters: input vs MAP vs posterior vs Fisher bound</h2>
 <p>Layout of the paper's Table 2. MAP errors from the Gauss-Newton Hessian; posterior mean, sd,
 94% HDI, rank-normalised R-hat and ESS from ArviZ; the Fisher bound is the marginal
@@ -466,28 +437,33 @@ Cramer-Rao bound of the likelihood at the MAP. x*, y* are shown ×10².</p>
 {warned}
 {_param_table(rows)}
 {_kv_table(fitstats, "fit-stats")}
+<h2 id="budget">Brightness temperature and its budget</h2>
+{budget_html}
+<h2 id="window">Beam window function</h2>
+{window_html}
+<h2 id="maps">Transit maps in the x_T–y_T plane</h2>
+<p>Data, model at the MAP and residual/σ, around the posterior-mean beam centre.</p>
+{maps}
+{_img(figs["beam_contours"][0], "beam contours")}
+<h2 id="corner">Corner plot</h2>
+<p>Posterior of the reported parameters; red lines: the simulation's inputs.</p>
+{_img(figs["corner"][0], "corner plot")}
 <h2 id="diagnostics">Sampler diagnostics</h2>
 {verdict}
 {_kv_table(diags, "diagnostics")}
 {_img(figs["trace"][0], "trace plots")}
 {_img(figs["rank"][0], "rank plots")}
 {_img(figs["energy"][0], "energy plot")}
-<h2 id="corner">Corner plot</h2>
-<p>Posterior of the reported parameters; red lines: the simulation's inputs.</p>
-{_img(figs["corner"][0], "corner plot")}
-<h2 id="maps">Transit maps in the x_T–y_T plane</h2>
-<p>Data, model at the MAP and residual/σ, around the posterior-mean beam centre.</p>
-{maps}
-{_img(figs["beam_contours"][0], "beam contours")}
 <h2 id="ppc">Posterior predictive check</h2>
 <p>For {ppc["n_draws"]} posterior draws θ: χ² of data replicated at θ against χ² of the
 observed data at θ; p = P(χ²<sub>rep</sub> ≥ χ²<sub>obs</sub>).</p>
 {_kv_table(ppc_pairs, "ppc")}
 {_img(figs["ppc"][0], "posterior predictive check")}
-<h2 id="budget">Brightness temperature and its budget</h2>
-{budget_html}
+<h2 id="provenance">Scenario and provenance</h2>
+{_kv_table(prov, "provenance")}
+<details><summary>scenario TOML</summary><pre>{html.escape(scen_text)}</pre></details>
 <h2 id="files">Files</h2>
-{_table(["file", "step", "sha256"], _file_rows(manifest), "files")}
+{_table(["file", "step", "bytes", "sha256"], _file_rows(manifest), "files")}
 </body></html>
 """
     report = d / REPORT
@@ -497,10 +473,11 @@ observed data at θ; p = P(χ²<sub>rep</sub> ≥ χ²<sub>obs</sub>).</p>
 
 def _file_rows(manifest: dict) -> list[str]:
     return [
-        f'<tr><td class="name">{html.escape(f["path"])}</td><td>{html.escape(f["step"])}</td>'
-        f"<td><code>{f['sha256'][:16]}…</code></td></tr>"
+        f'<tr><td class="name"><a href="{html.escape(f["path"])}">{html.escape(f["path"])}</a>'
+        f'</td><td class="text">{html.escape(f["step"])}</td>{_td(f.get("bytes"))}'
+        f'<td class="text"><code title="{f["sha256"]}">{f["sha256"][:16]}…</code></td></tr>'
         for f in manifest.get("files", [])
     ]
 
 
-__all__ = ["build_report", "parameter_rows", "json_tables"]
+__all__ = ["build_report", "parameter_rows", "json_tables", "csv_table"]

@@ -1,4 +1,4 @@
-"""``beaminfer run``: simulate -> fit + sample -> budget -> posterior predictive -> report.
+"""``beaminfer run``: simulate -> fit + sample -> budget -> window -> PPC -> report.
 
 Every product is written atomically into a :class:`~beaminfer.workflow.rundir.RunDir`;
 a rerun skips the steps whose record still matches (see that module).
@@ -14,15 +14,29 @@ from pathlib import Path
 
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.files import write_text_atomic
-from beaminfer.formats.products import MANIFEST, PPC, REPORT, SCENARIO_COPY, sample_paths
+from beaminfer.formats.products import (
+    MANIFEST,
+    PPC,
+    REPORT,
+    SCENARIO_COPY,
+    read_json,
+    sample_paths,
+)
 from beaminfer.formats.provenance import sha256_text, version_record
 from beaminfer.workflow.interrupt import Interrupt
 from beaminfer.workflow.rundir import RunDir, now
 from beaminfer.workflow.settings import RunSettings
-from beaminfer.workflow.steps import budget_step, ppc_step, report_step, simulate_step
+from beaminfer.workflow.steps import (
+    budget_step,
+    ppc_step,
+    report_step,
+    simulate_step,
+    window_params,
+    window_step,
+)
 
 #: The steps whose outputs the report reads.
-REPORT_INPUTS = ("simulate", "sample", "budget", "ppc")
+REPORT_INPUTS = ("simulate", "sample", "budget", "window", "ppc")
 SAMPLE_KEYS = ("model", "pointing", "smearing", "chains", "draws", "warmup", "seed")
 
 
@@ -73,7 +87,7 @@ def _run_steps(settings: RunSettings, sc, scenario_path: Path, rd: RunDir, progr
     from beaminfer.workflow.sample import sample_products
 
     t_start = time.perf_counter()
-    total = 5
+    total = 6
     sim_seed = sc.seed if settings.sim_seed is None else settings.sim_seed
     run_params = asdict(settings)
     rd.manifest.update(
@@ -145,8 +159,18 @@ def _run_steps(settings: RunSettings, sc, scenario_path: Path, rd: RunDir, progr
         outs = budget_step(sp["posterior"], rd.path, bud_opts)
         rd.record("budget", bud_params, bud_inputs, outs, time.perf_counter() - t0)
 
-    # 4. posterior predictive check
-    _step(4, total, "ppc", f"chi2 of replicated vs observed data, {PPC_DRAWS} draws")
+    # 4. beam window function, lmax from the MAP beam, f_sl as the budget used it
+    budget_json = next(p for p in rd.outputs("budget") if p.name == "budget.json")
+    win_params = window_params(read_json(sp["fit"]), read_json(budget_json), settings.seed)
+    _step(4, total, "window", f"beam window function B_l to lmax {win_params['lmax']}")
+    win_inputs = [sp["posterior"], sp["fit"], budget_json]
+    if not rd.up_to_date("window", win_params, win_inputs):
+        t0 = time.perf_counter()
+        outs = window_step(sp["posterior"], rd.path, win_params)
+        rd.record("window", win_params, win_inputs, outs, time.perf_counter() - t0)
+
+    # 5. posterior predictive check
+    _step(5, total, "ppc", f"chi2 of replicated vs observed data, {PPC_DRAWS} draws")
     ppc_params = {"n_draws": PPC_DRAWS, "seed": settings.seed}
     ppc_inputs = [sp["posterior"], *tods]
     if not rd.up_to_date("ppc", ppc_params, ppc_inputs):
@@ -154,8 +178,8 @@ def _run_steps(settings: RunSettings, sc, scenario_path: Path, rd: RunDir, progr
         out = ppc_step(settings, tods, sp["posterior"], scen_copy, rd.path / PPC)
         rd.record("ppc", ppc_params, ppc_inputs, [out], time.perf_counter() - t0)
 
-    # 5. report
-    _step(5, total, "report", "report.html and PNG figures")
+    # 6. report
+    _step(6, total, "report", "report.html and PNG figures")
     inputs = [p for s in REPORT_INPUTS for p in rd.outputs(s)]
     if not rd.up_to_date("report", {}, inputs):
         t0 = time.perf_counter()

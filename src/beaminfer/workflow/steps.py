@@ -6,6 +6,7 @@ and its resume decisions are :mod:`beaminfer.workflow.run`.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 
@@ -56,6 +57,108 @@ def budget_step(posterior_path, out_dir, options: dict) -> list[Path]:
 
     result = budget_from_posteriors([str(posterior_path)], **options)
     return [Path(p) for p in write_budget(result, out_dir, force=True)]
+
+
+#: ``beaminfer run`` takes lmax where a Gaussian of the MAP beam has B_l^2 = this level
+#: (ten times below the 1e-3 point the window command requires), rounded up.
+WINDOW_LMAX_LEVEL = 1e-4
+#: ... to a multiple of this.
+WINDOW_LMAX_STEP = 100
+#: Covariance eigenmodes the run's window keeps.
+WINDOW_MODES = 5
+
+
+def window_lmax(fit: dict) -> int:
+    """The window's lmax for a run: where the MAP beam's B_l^2 falls to 1e-4, rounded up.
+
+    The MAP sigma, r and centre (``r`` = 1 for a circular fit) give the beam's sky
+    dispersions (:func:`~beaminfer.science.window.compute.sky_sigmas`); the
+    multipole where that Gaussian's window reaches :data:`WINDOW_LMAX_LEVEL` is
+    rounded up to a multiple of :data:`WINDOW_LMAX_STEP`. For paper Jupiter I
+    (sigma = 14.0 arcmin, r = 1.3) that is 800 (B_l^2 = 1e-4 at l = 759).
+
+    Parameters
+    ----------
+    fit : dict
+        The fit product (``params`` with ``sigma_arcmin`` and ``x_star``, ``y_star``,
+        and ``r`` for an elliptical fit).
+
+    Returns
+    -------
+    int
+        lmax.
+    """
+    from beaminfer.science.window.compute import needed_lmax, sky_sigmas
+
+    p = fit["params"]
+
+    def value(name, default):
+        v = p.get(name, {}).get("value", default)
+        return float(v[0] if isinstance(v, list) else v)
+
+    sp, sm = sky_sigmas(
+        value("sigma_arcmin", None),
+        value("r", 1.0),
+        0.0,
+        value("x_star", 0.0),
+        value("y_star", 0.0),
+    )
+    need = needed_lmax(float(sp), float(sm), level=WINDOW_LMAX_LEVEL)
+    return int(math.ceil(need / WINDOW_LMAX_STEP) * WINDOW_LMAX_STEP)
+
+
+def window_params(fit: dict, budget: dict, seed: int) -> dict:
+    """The window step's settings: lmax from the fit, f_sl as the budget used it.
+
+    Parameters
+    ----------
+    fit : dict
+        The fit product (:func:`window_lmax`).
+    budget : dict
+        The budget product (its ``inputs.sidelobe_fraction`` and
+        ``inputs.sidelobe_rel_error``).
+    seed : int
+        Seed of the f_sl draws.
+
+    Returns
+    -------
+    dict
+        ``lmax``, ``sidelobe_fraction``, ``sidelobe_rel_error``, ``n_modes``, ``seed``
+        (keyword arguments of ``window_products``).
+    """
+    inputs = budget.get("inputs", {})
+    f_sl = inputs.get("sidelobe_fraction")
+    rel = inputs.get("sidelobe_rel_error")
+    return {
+        "lmax": window_lmax(fit),
+        "sidelobe_fraction": None if f_sl is None else float(f_sl),
+        "sidelobe_rel_error": None if f_sl is None or rel is None else float(rel),
+        "n_modes": WINDOW_MODES,
+        "seed": int(seed),
+    }
+
+
+def window_step(posterior_path, out_dir, params: dict) -> list[Path]:
+    """The beam window function of the posterior (:mod:`beaminfer.science.window`).
+
+    Parameters
+    ----------
+    posterior_path : path-like
+        The posterior file.
+    out_dir : path-like
+        The run directory.
+    params : dict
+        :func:`window_params`.
+
+    Returns
+    -------
+    list of Path
+        ``window.fits``, ``window.csv``, ``window.png``, ``window_eigenmodes.csv``,
+        ``window.json``.
+    """
+    from beaminfer.science.window.products import window_products
+
+    return [Path(p) for p in window_products([str(posterior_path)], out_dir, force=True, **params)]
 
 
 def ppc_step(settings, tods, posterior_path, scenario_path, out_path) -> Path:
