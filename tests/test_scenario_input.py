@@ -58,6 +58,12 @@ def test_bad_values_are_refused(section, line, needle):
     assert "\n" not in str(err.value)
 
 
+@pytest.mark.parametrize("table", ["validate", "realistic_beam", "nosie"])
+def test_tables_nobody_reads_are_refused(table):
+    with pytest.raises(ScenarioError, match=f"unknown key '{table}'"):
+        loads(BASE + f"\n[{table}]\nn = 3\n", "s.toml")
+
+
 def test_binary_file_is_a_one_line_error(tmp_path):
     p = tmp_path / "binary.toml"
     p.write_bytes(bytes(range(256)))

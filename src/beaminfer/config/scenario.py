@@ -20,7 +20,7 @@ from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR, L2_DISTANCE_KM, PL
 from beaminfer.errors import ScenarioError
 
 #: Tables owned by other commands; the core loader keeps them as raw dicts.
-EXTENSION_TABLES = ("straylight", "cmb", "validate", "realistic_beam", "budget")
+EXTENSION_TABLES = ("straylight", "cmb", "budget")
 
 
 @dataclass(frozen=True)
