@@ -21,7 +21,6 @@ from pathlib import Path
 import numpy as np
 
 from beaminfer import __version__
-from beaminfer.constants import SECONDS_PER_DAY
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.files import atomic_group, refuse_existing
 from beaminfer.formats.tod import FORMAT_NAME, FORMAT_VERSION, write_tod
@@ -124,7 +123,7 @@ def _dataset(ext, planet, number, sel, g, dist, h, chunk_s, x, y):
 
     ax, ay, _ = quat.axes(ext.quat[sel])
     gs = g[sel]
-    t_s = (ext.jd_tdb[sel] - ext.jd_epoch_tdb) * SECONDS_PER_DAY
+    t_s = ext.time_s[sel]
     if ext.ring is not None and ext.spin_axis is not None:
         ring = ext.ring[sel].astype(np.int64)
         e1, e2 = ring_basis(ext.spin_axis[sel])

@@ -21,6 +21,8 @@ class ExternalTOD:
         TDB Julian dates of the samples, increasing.
     jd_epoch_tdb : float
         TDB Julian date of the file's time origin (the output's mission start).
+    time_s : numpy.ndarray, shape (n,)
+        The file's own times: seconds since its epoch (the output's ``time_s``).
     quat : numpy.ndarray, shape (n, 4)
         Detector-to-ecliptic quaternions (scalar last): the columns of R(q) are the
         detector frame's x_T, y_T, z_T in the J2000 mean ecliptic.
@@ -51,6 +53,7 @@ class ExternalTOD:
     detector: str
     jd_tdb: np.ndarray
     jd_epoch_tdb: float
+    time_s: np.ndarray
     quat: np.ndarray
     signal_mk: np.ndarray
     flags: np.ndarray

@@ -129,6 +129,7 @@ def read_generic(path, detector: str | None = None) -> ExternalTOD:
         detector=name,
         jd_tdb=jd,
         jd_epoch_tdb=jd0,
+        time_s=t,
         quat=to_ecliptic_quat(q, frame),
         signal_mk=np.where(np.isfinite(signal), signal, 0.0),
         flags=flags,
