@@ -137,3 +137,69 @@ def test_budget_uses_the_recorded_projected_area(saturn_tods):
     out = tb_budget([bare], sidelobe_fraction=0.0, presets=(), n_mc=1 << 12)
     assert out["targets"][0]["disc"] == "oblate"
     assert any("sub-spacecraft latitude" in note for note in out["notes"])
+
+
+def test_ring_areas_against_monte_carlo():
+    """Hidden and emitting ring areas against uniform points on the sky plane."""
+    from beaminfer.instrument.planet_disc import projected_polar_radius_km, saturn_ring_areas_km2
+
+    b = math.radians(-20.0)
+    s = abs(math.sin(b))
+    rp = float(projected_polar_radius_km(SATURN_REQ_KM, SATURN_RPOL_KM, b))
+    rng = np.random.default_rng(0)
+    n, half = 2_000_000, 140_000.0
+    x, y = rng.uniform(-half, half, (2, n))
+    in_disc = (x / SATURN_REQ_KM) ** 2 + (y / rp) ** 2 <= 1.0
+    r_ring = np.hypot(x, y / s)
+    hidden = ring = 0.0
+    for r1, r2, tau in ((91980.0, 117580.0, 1.5), (122170.0, 136775.0, 0.5)):
+        eps = 1.0 - math.exp(-tau / s)
+        on = (r_ring >= r1) & (r_ring <= r2)
+        cell = (2 * half) ** 2 / n
+        hidden += eps * np.count_nonzero(on & in_disc & (y < 0)) * cell  # near half
+        ring += eps * np.count_nonzero(on & ~(in_disc & (y > 0))) * cell  # far half behind
+    h, r = saturn_ring_areas_km2(b)
+    assert h == pytest.approx(hidden, rel=0.01)
+    assert r == pytest.approx(ring, rel=0.01)
+    assert saturn_ring_areas_km2(0.0) == (0.0, 0.0)
+
+
+@pytest.fixture(scope="module")
+def saturn_rings_fit(tmp_path_factory):
+    from beaminfer.formats.tod import load_transits
+    from beaminfer.infer.fit import fit_map
+    from beaminfer.infer.models import BeamModel
+    from beaminfer.science.budget import laplace_draws
+
+    out = tmp_path_factory.mktemp("saturn_rings")
+    (path,) = simulate_one(
+        MODELS / "paper_saturn1_elliptical.toml",
+        out,
+        targets={"planets": ["saturn"], "transits": [1], "disc": "projected", "rings": True},
+    )
+    model = BeamModel("elliptical", load_transits([path]))
+    return xr.load_dataset(path).attrs, laplace_draws(model, fit_map(model), n_draws=4000)
+
+
+def test_rings_budget_recovers_the_disc_temperature(saturn_rings_fit):
+    from beaminfer.science.budget import tb_budget
+
+    attrs, draws = saturn_rings_fit
+    assert attrs["rings"] and attrs["ring_hidden_km2"] > 0
+    kw = {"presets": (), "n_mc": 1 << 14}
+    with_rings = tb_budget([draws], **kw)["targets"][0]  # rings: as the data
+    t_in = attrs["t_b_k"]
+    lo, hi = with_rings["t_b_k"]["ci68"]
+    assert lo <= t_in <= hi
+    ring_row = next(r for r in with_rings["rows"] if r["source"] == "rings")
+    assert ring_row["share"] > 0.1  # 5 K on the rings: a few % of T_disc
+    # ignoring the rings: T_eff = T_disc (A - H)/A + T_ring R/A, biased low here
+    without = tb_budget([draws], rings=False, **kw)["targets"][0]
+    a = attrs["disc_area_km2"]
+    expect = (1 - attrs["ring_hidden_km2"] / a) + attrs["ring_t_b_k"] * attrs["ring_area_km2"] / (
+        a * t_in
+    )
+    bias = without["t_b_k"]["central"] / with_rings["t_b_k"]["central"]
+    assert expect < 0.97  # the hidden disc outweighs the rings' own emission at B = -20 deg
+    assert bias == pytest.approx(expect, rel=1e-3)
+    assert without["t_b_k"]["ci68"][1] < t_in

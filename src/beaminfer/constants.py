@@ -100,6 +100,34 @@ POLES: dict[str, PoleModel] = {
 }
 
 
+@dataclass(frozen=True)
+class Ring:
+    """One of Saturn's main rings: inner and outer radius (km) and normal optical depth."""
+
+    name: str
+    inner_km: float
+    outer_km: float
+    tau: float
+
+
+#: Saturn's optically thick main rings, the B and A rings (radii: Cuzzi et al. 2009, in
+#: "Saturn from Cassini-Huygens", ch. 15, Table 15.1; normal optical depths: round values
+#: of the Cassini UVIS/VIMS occultation profiles, B ~ 1.5 (0.5 to > 5), A ~ 0.5). The C
+#: ring (tau ~ 0.1) and the Cassini division (tau ~ 0.1) are left out: they hide and emit
+#: a few % of what the A and B rings do (docs/planets.md).
+SATURN_RINGS = (
+    Ring("B", 91980.0, 117580.0, 1.5),
+    Ring("A", 122170.0, 136775.0, 0.5),
+)
+#: Microwave brightness temperature (K) of an opaque ring (thermal emission plus scattered
+#: planetary emission) at 30, 44, 70 GHz: (central, 1-sigma). The literature gives a range,
+#: not a value: a few K to ~15 K for the A and B rings at cm-mm wavelengths (VLA: Dunn et
+#: al. 2002, Icarus 160, 132; WMAP ring fits: Weiland et al. 2011, ApJS 192, 19; Cassini
+#: 2.2 cm radiometry: Zhang et al. 2017, Icarus 281, 297); the range 5-15 K is taken as
+#: 10 +- 5 K at each frequency (docs/planets.md).
+SATURN_RING_TB_K = {30.0: (10.0, 5.0), 44.0: (10.0, 5.0), 70.0: (10.0, 5.0)}
+
+
 def planet(name: str) -> Planet:
     """Look up a planet by (case-insensitive) name; a clear error if unknown."""
     from beaminfer.errors import ScenarioError

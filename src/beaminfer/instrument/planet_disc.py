@@ -95,3 +95,58 @@ def disc_area_km2(planet_name: str, disc: str, sub_latitude_rad: float | None = 
     """
     p = planet(planet_name)
     return float(spheroid_area_km2(disc, p.radius_eq_km, p.radius_pol_km, sub_latitude_rad))
+
+
+def saturn_ring_areas_km2(sub_latitude_rad: float, radius_eq_km=None, radius_pol_km=None, n=20001):
+    """The disc area Saturn's rings hide and their own effective emitting area (km^2).
+
+    The rings lie in the equatorial plane; seen from latitude B a ring of radius r
+    projects to an ellipse of semi-axes r and r |sin B|. Of each ring annulus (radii
+    r_1..r_2, normal optical depth tau, opacity eps = 1 - exp(-tau / |sin B|)) the near
+    half lies in front of the disc and the far half behind it; by symmetry both overlap
+    the disc's ellipse (R_eq, R_pol'(B)) by the same area O. Then
+
+        hidden = eps O         (disc area the near half covers),
+        ring   = eps (A_ann - O),  A_ann = pi (r_2^2 - r_1^2) |sin B|
+
+    (the annulus less its far half behind the planet). The planet is a point source to
+    the beam (the A ring's outer edge, 137 000 km, subtends 0.36' at 9 AU), so only these
+    areas enter the signal: T_b (A - hidden) + T_ring ring. Light scattered between the
+    rings and the shadow of the planet on the rings are neglected (docs/planets.md).
+
+    Parameters
+    ----------
+    sub_latitude_rad : float
+        The ring opening angle B (the sub-spacecraft latitude).
+    radius_eq_km, radius_pol_km : float, optional
+        Saturn's radii (default the IAU values).
+    n : int
+        Quadrature points across the disc (midpoint rule in y).
+
+    Returns
+    -------
+    tuple of float
+        (hidden, ring) in km^2; (0, 0) at B = 0 (rings edge on).
+    """
+    from beaminfer.constants import SATURN_RINGS
+
+    p = planet("saturn")
+    r_eq = p.radius_eq_km if radius_eq_km is None else float(radius_eq_km)
+    r_pol = p.radius_pol_km if radius_pol_km is None else float(radius_pol_km)
+    s = abs(math.sin(sub_latitude_rad))
+    if s < 1e-9:
+        return 0.0, 0.0
+    r_proj = float(projected_polar_radius_km(r_eq, r_pol, sub_latitude_rad))
+    y = (np.arange(n) + 0.5) * (r_proj / n)  # y >= 0: one half of the disc
+    half_disc = r_eq * np.sqrt(np.clip(1.0 - (y / r_proj) ** 2, 0.0, None))
+    hidden = ring = 0.0
+    for rg in SATURN_RINGS:
+        eps = 1.0 - math.exp(-rg.tau / s)
+        lo = np.sqrt(np.clip(rg.inner_km**2 - (y / s) ** 2, 0.0, None))
+        hi = np.sqrt(np.clip(rg.outer_km**2 - (y / s) ** 2, 0.0, None))
+        # |x| in [lo, hi] (the annulus) and |x| <= half_disc, both signs of x
+        overlap = 2.0 * np.sum(np.clip(np.minimum(hi, half_disc) - lo, 0.0, None)) * (r_proj / n)
+        annulus = math.pi * (rg.outer_km**2 - rg.inner_km**2) * s
+        hidden += eps * overlap
+        ring += eps * (annulus - overlap)
+    return float(hidden), float(ring)

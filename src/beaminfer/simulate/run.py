@@ -9,7 +9,7 @@ import numpy as np
 
 from beaminfer import __version__
 from beaminfer.config.scenario import Scenario
-from beaminfer.constants import PLANETS
+from beaminfer.constants import PLANETS, SATURN_RING_TB_K
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.files import atomic_group, refuse_existing
 from beaminfer.formats.provenance import SCENARIO_ATTR
@@ -22,7 +22,7 @@ from beaminfer.instrument.noise import (
     ring_averaged_one_over_f,
     white_sigma_from_net,
 )
-from beaminfer.instrument.planet_disc import disc_area_km2
+from beaminfer.instrument.planet_disc import disc_area_km2, saturn_ring_areas_km2
 from beaminfer.instrument.solid_angle import main_beam_solid_angle_sr
 from beaminfer.simulate.mission import MissionGeometry, build_geometry
 from beaminfer.simulate.transits import (
@@ -90,6 +90,35 @@ def draw_one_over_f(sc: Scenario, geom: MissionGeometry, smp, sigma_raw, n_avg, 
     return x, f_min
 
 
+def ring_attrs(sc: Scenario, planet: str, b_sub: float) -> dict:
+    """Saturn's rings as simulated (``targets.rings``): the TOD attributes.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario.
+    planet : str
+        The transit's planet (only Saturn has rings).
+    b_sub : float
+        The ring opening angle B (rad).
+
+    Returns
+    -------
+    dict
+        ``rings`` (bool) and, with rings, ``ring_hidden_km2``, ``ring_area_km2`` and
+        ``ring_t_b_k`` (the 30 GHz central value of ``constants.SATURN_RING_TB_K``).
+    """
+    if not (sc.targets.rings and planet == "saturn"):
+        return {"rings": False}
+    hidden, ring = saturn_ring_areas_km2(b_sub)
+    return {
+        "rings": True,
+        "ring_hidden_km2": hidden,
+        "ring_area_km2": ring,
+        "ring_t_b_k": SATURN_RING_TB_K[30.0][0],
+    }
+
+
 def transit_name(planet: str, number: int) -> str:
     """The transit's name as the paper writes it ("Jupiter I")."""
     return f"{planet.capitalize()} {ROMAN.get(number, str(number))}"
@@ -114,7 +143,14 @@ def simulate_transit(
     omega_sphere, omega_plane = main_beam_solid_angle_sr(beam)
     omega4 = omega_4pi_sr(omega_sphere, sc.beam.sidelobe_fraction)
     t_b = sc.targets.brightness_k(planet)
-    signal = planet_signal_mk(t_b, area, smp.distance_km, smp.response, omega4)
+    rings = ring_attrs(sc, planet, b_sub)
+    if rings["rings"]:  # T_b (A - hidden) + T_ring ring, planet_disc.saturn_ring_areas_km2
+        tb_area = t_b * (area - rings["ring_hidden_km2"])
+        tb_area += rings["ring_t_b_k"] * rings["ring_area_km2"]
+        signal = planet_signal_mk(1.0, tb_area, smp.distance_km, smp.response, omega4)
+        true_r_k = 1e3 * tb_area / np.mean(smp.distance_km) ** 2 / omega4
+    else:
+        signal = planet_signal_mk(t_b, area, smp.distance_km, smp.response, omega4)
     rate = sc.scanning.sample_rate_hz
     sigma = noise_sigma_mk(sc, rate, geom.law.circles_per_ring)
     noise = rng_noise.normal(0.0, sigma, smp.jd.size)
@@ -164,7 +200,8 @@ def simulate_transit(
         "solid_angle": "sphere",
         "omega_4pi_sr": omega4,
         "mean_distance_km": mean_d,
-        "true_r_k_mk": 1e3 * t_b * area / mean_d**2 / omega4,
+        "true_r_k_mk": true_r_k if rings["rings"] else 1e3 * t_b * area / mean_d**2 / omega4,
+        **rings,
         "n_rings": int(1 + np.count_nonzero(smp.ring[1:] != smp.ring[:-1])),  # time order
     }
     if sc.beam.kind == "gaussian":

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from beaminfer import __version__
-from beaminfer.constants import PLANETS, RAD_PER_ARCMIN, planet
+from beaminfer.constants import PLANETS, RAD_PER_ARCMIN, SATURN_RING_TB_K, planet
 from beaminfer.errors import BeamInferError
-from beaminfer.instrument.planet_disc import spheroid_area_km2
+from beaminfer.instrument.planet_disc import saturn_ring_areas_km2, spheroid_area_km2
 from beaminfer.science.budget.draws import DISCS, BeamDraws, draws_from_posterior
 
 
@@ -32,7 +32,7 @@ EPHEMERIS_DISTANCE_ERR_KM = {
 }
 
 #: Top-level sources of the budget, in table order (the names ``exclude`` takes).
-SOURCES = ("beam", "calibration", "sidelobe", "radii", "distance")
+SOURCES = ("beam", "calibration", "sidelobe", "radii", "distance", "rings")
 LABELS = {
     "beam": "beam statistics (posterior)",
     "r_k": "r_k alone",
@@ -44,6 +44,7 @@ LABELS = {
     "radius_eq": "R_eq",
     "radius_pol": "R_pol",
     "distance": "ephemeris distance",
+    "rings": "Saturn's rings",
     "residual": "Monte Carlo residual",
     "total": "total",
 }
@@ -64,6 +65,8 @@ DEFAULTS = {
     "exclude": (),
     "presets": PRESETS,
     "calibration_scope": "channel",
+    "rings": None,
+    "ring_frequency_ghz": 30.0,
     "n_mc": 1 << 18,
     "seed": 0,
 }
@@ -93,6 +96,11 @@ def _check_options(o: dict) -> None:
     if o["calibration_scope"] not in CALIBRATION_SCOPES:
         raise BudgetError(
             f"calibration_scope must be one of {CALIBRATION_SCOPES}, got {o['calibration_scope']!r}"
+        )
+    if o["ring_frequency_ghz"] not in SATURN_RING_TB_K:
+        raise BudgetError(
+            f"ring_frequency_ghz must be one of {sorted(SATURN_RING_TB_K)}, "
+            f"got {o['ring_frequency_ghz']!r}"
         )
     if o["disc"] not in (None, *DISCS):
         raise BudgetError(f"disc must be one of {DISCS}, got {o['disc']!r}")
@@ -346,7 +354,7 @@ def _target_budget(s: _Setup, trs: list, notes: list) -> dict:
         z_d = _normal_from_uniform(s.u[f"distance_{pl}"])  # common to the planet's transits
         for wt, t in zip(w, trs, strict=True):
             dist += wt * 2.0 * np.log1p(s.dist_err_km(pl) / t.distance_km * z_d)
-    beam, radii = a_term + b_term, eq + pol
+    radii = eq + pol
     cal = np.zeros(n)
     for wt, t in zip(w, trs, strict=True):  # a radiometer's error is common to its transits
         cal += wt * s.cal.get(t.radiometer if o["calibration_scope"] == "radiometer" else "")
@@ -359,7 +367,24 @@ def _target_budget(s: _Setup, trs: list, notes: list) -> dict:
             for wt, t in zip(w, trs, strict=True)
         )
     )
-    ln_t = ln_tc + beam + cal + s.sidelobe + radii + dist
+    sidelobe = s.sidelobe
+    rings = _ring_setup(s, trs, pl, b_rad, areas, disc, notes, w)
+    if rings is not None:  # T_disc = (T_eff - T_ring rho_R) / (1 - rho_H), term by term
+        t_eff = math.exp(ln_tc)
+        k = t_eff - rings["t_ring"] * rings["rho_ring"]
+
+        def disc_term(term):
+            return np.log((t_eff * np.exp(term) - rings["t_ring"] * rings["rho_ring"]) / k)
+
+        a_term, b_term, cal, sidelobe = map(disc_term, (a_term, b_term, cal, sidelobe))
+        eq, pol, dist = map(disc_term, (eq, pol, dist))
+        radii = disc_term(radii)
+        ring_term = np.log((k - (rings["draws"] - rings["t_ring"]) * rings["rho_ring"]) / k)
+        ln_tc = math.log(k / (1.0 - rings["rho_hidden"]))
+    beam = a_term + b_term
+    ln_t = ln_tc + beam + cal + sidelobe + radii + dist
+    if rings is not None:
+        ln_t = ln_t + ring_term
     t_b, t_c = np.exp(ln_t), math.exp(ln_tc)
     var_total, var_k_total = float(np.var(ln_t)), float(np.var(t_b))
 
@@ -408,7 +433,7 @@ def _target_budget(s: _Setup, trs: list, notes: list) -> dict:
             inp=f"{100 * o['calibration']:g} %"
             + (" per radiometer" if o["calibration_scope"] == "radiometer" else ""),
         ),
-        row("sidelobe", s.sidelobe, inp=f"f_sl = {f0:g} +- {100 * o['sidelobe_rel_error']:g} %"),
+        row("sidelobe", sidelobe, inp=f"f_sl = {f0:g} +- {100 * o['sidelobe_rel_error']:g} %"),
         row("radii", radii, inp="IAU 2015" + (f" x {scale:g}" if scale != 1 else "")),
         row(
             "radius_eq",
@@ -427,6 +452,8 @@ def _target_budget(s: _Setup, trs: list, notes: list) -> dict:
             )
         )
     rows.append(row("distance", dist, inp=f"{s.dist_err_km(pl):g} km ({dist_src})"))
+    if rings is not None:
+        rows.append(row("rings", ring_term, inp=rings["input"]))
     top = [r for r in rows if r["parent"] is None]
     rows.append(
         row(
@@ -459,6 +486,7 @@ def _target_budget(s: _Setup, trs: list, notes: list) -> dict:
             "plane": [math.exp(s.ln_om_plane[t.file].mean()) for t in trs],
         },
         "t_b_k_plane_central": t_c * math.exp(ln_plane),
+        "rings": None if rings is None else {k: v for k, v in rings.items() if k != "draws"},
         "mean_distance_km": [t.distance_km for t in trs],
         "weights": w.tolist(),
         "t_b_k": {
@@ -492,6 +520,51 @@ def _target_budget(s: _Setup, trs: list, notes: list) -> dict:
                 "between transits, or the posteriors are too narrow"
             )
     return target
+
+
+def _ring_setup(s: _Setup, trs, pl, b_rad, areas, disc, notes, w) -> dict | None:
+    """Saturn's ring term of one target, or None (no rings, or not Saturn).
+
+    rho_H, rho_R: the hidden disc area and the rings' emitting area over the disc area
+    (:func:`saturn_ring_areas_km2`, weighted as the transits are); T_ring ~ N(mu, sd)
+    truncated to >= 0 at ``ring_frequency_ghz`` (``constants.SATURN_RING_TB_K``), own
+    Sobol stream (seed [seed, 3]).
+    """
+    o = s.opts
+    on = o["rings"]
+    if on is None:
+        on = any(s.draws[t.file].meta.get("rings") for t in trs)
+    if not on or pl != "saturn":
+        return None
+    if any(b is None for b in b_rad):
+        notes.append(
+            f"{pl}: rings asked for, but the ring opening angle B is unknown: no ring term"
+        )
+        return None
+    if disc == "paper":
+        notes.append(f"{pl}: the ring term with the paper's disc pi R_eq^2 (use disc projected)")
+    from scipy.stats import qmc
+
+    hid = [saturn_ring_areas_km2(b) for b in b_rad]
+    rho_h = sum(wt * h[0] / a for wt, h, a in zip(w, hid, areas, strict=True))
+    rho_r = sum(wt * h[1] / a for wt, h, a in zip(w, hid, areas, strict=True))
+    mu, sd = SATURN_RING_TB_K[o["ring_frequency_ghz"]]
+    draws = np.full(s.n, mu)
+    if "rings" not in s.off and sd > 0:
+        u = qmc.Sobol(1, scramble=True, seed=np.random.default_rng([o["seed"], 3])).random_base2(
+            int(math.log2(s.n))
+        )[:, 0]
+        draws = mu + sd * _normal_from_uniform(u, -mu / sd)
+    return {
+        "t_ring": mu,
+        "t_ring_sd": sd,
+        "frequency_ghz": o["ring_frequency_ghz"],
+        "rho_hidden": rho_h,
+        "rho_ring": rho_r,
+        "draws": draws,
+        "input": f"T_ring = {mu:g} +- {sd:g} K ({o['ring_frequency_ghz']:g} GHz); hides "
+        f"{100 * rho_h:.1f} %, emits from {100 * rho_r:.1f} % of the disc area",
+    }
 
 
 def _comparisons(p_data, median_k: float, sd_k: float, presets) -> list[dict]:
@@ -531,6 +604,8 @@ def tb_budget(
     n_mc: int = DEFAULTS["n_mc"],
     seed: int = DEFAULTS["seed"],
     calibration_scope: str = DEFAULTS["calibration_scope"],
+    rings: bool | None = DEFAULTS["rings"],
+    ring_frequency_ghz: float = DEFAULTS["ring_frequency_ghz"],
 ) -> dict:
     """T_b posterior and error budget of every transit (and of each planet, ``same_tb``).
 
@@ -574,6 +649,12 @@ def tb_budget(
         ``"channel"``: one calibration error common to every transit; ``"radiometer"``:
         one per radiometer (``BeamDraws.radiometers``), common to all its transits,
         independent between radiometers. Neither is averaged down over transits.
+    rings : bool or None
+        Saturn's rings (:func:`saturn_ring_areas_km2`): T_disc = (T_eff A - T_ring R) /
+        (A - H), the ring brightness's uncertainty as its own share ("rings"). None: as
+        the data (the TOD's ``rings``).
+    ring_frequency_ghz : float
+        The band of the ring brightness (a key of ``constants.SATURN_RING_TB_K``).
 
     Returns
     -------
@@ -597,6 +678,8 @@ def tb_budget(
         "n_mc": n_mc,
         "seed": seed,
         "calibration_scope": calibration_scope,
+        "rings": rings,
+        "ring_frequency_ghz": ring_frequency_ghz,
     }
     _check_options(opts)
     if not draws:

@@ -185,6 +185,7 @@ def meta_from_tod_attrs(attrs: dict) -> dict:
         "ephemeris": sc_info.get("ephemeris"),
         "sub_latitude_deg": _sub_latitude(attrs),
         "radiometer": str(attrs["radiometer"]) if "radiometer" in attrs else None,
+        "rings": bool(attrs.get("rings", False)),
     }
 
 
@@ -286,6 +287,7 @@ def draws_from_posterior(path) -> BeamDraws:
         "sim_sidelobe_fraction": fsl.pop() if len(fsl) == 1 else None,
         "ephemeris": sc_info.get("ephemeris"),
         "seed": int(a["seed"]) if "seed" in a else None,
+        "rings": any(bool((t or {}).get("rings", False)) for t in tods),
         "posterior_version": str(a.get("beaminfer_version", "")),
     }
     factor = None
@@ -350,6 +352,7 @@ def laplace_draws(model, map_result: dict, n_draws: int = 4000, seed: int = 0) -
             "sim_sidelobe_fraction": fsl.pop() if len(fsl) == 1 else None,
             "ephemeris": metas[0]["ephemeris"],
             "approximation": "Laplace (MAP + Gauss-Newton covariance)",
+            "rings": any(m["rings"] for m in metas),
             "seed": seed,
         },
         sphere_factor=sphere_factor(np.exp(theta[:, idx["log_sigma"]]).ravel(), **rep),
