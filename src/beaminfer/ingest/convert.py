@@ -102,9 +102,7 @@ def transit_datasets(
         raise BeamInferError("--patch-half-width-deg and --chunk-s must be > 0")
     h = math.radians(half_width_deg)
     x_star, y_star = ext.beam_centre
-    g, dist, (x, y, z) = planet_in_frame(ext, planet, ephemeris)
-    keep = (np.abs(x - x_star) <= h) & (np.abs(y - y_star) <= h) & (z > 0)
-    idx = np.flatnonzero(keep)
+    idx, g, dist, (x, y, _) = planet_in_frame(ext, planet, (x_star, y_star, h), ephemeris)
     if idx.size == 0:
         span = (ext.jd_tdb[-1] - ext.jd_tdb[0]) if ext.n else 0.0
         raise BeamInferError(
@@ -114,15 +112,16 @@ def transit_datasets(
         )
     out = []
     for number, seg in enumerate(_segments(ext.jd_tdb[idx], gap_days), start=1):
-        out.append(_dataset(ext, planet, number, idx[seg], g, dist, h, chunk_s, x, y))
+        parts = (g[seg], dist[seg], x[seg], y[seg])
+        out.append(_dataset(ext, planet, number, idx[seg], parts, h, chunk_s))
     return out
 
 
-def _dataset(ext, planet, number, sel, g, dist, h, chunk_s, x, y):
+def _dataset(ext, planet, number, sel, parts, h, chunk_s):
     import xarray as xr
 
+    gs, d, x, y = parts
     ax, ay, _ = quat.axes(ext.quat[sel])
-    gs = g[sel]
     t_s = ext.time_s[sel]
     if ext.ring is not None and ext.spin_axis is not None:
         ring = ext.ring[sel].astype(np.int64)
@@ -134,7 +133,6 @@ def _dataset(ext, planet, number, sel, g, dist, h, chunk_s, x, y):
         model = "chunks"
     jac = pointing_jacobian(gs, ax, ay, e1, e2)
     dt_s = 1.0 / ext.sample_rate_hz if ext.sample_rate_hz > 0 else float(np.median(np.diff(t_s)))
-    d = dist[sel]
     mean_d = float(np.mean(d))
     event = f"{planet.capitalize()} {_ROMAN.get(number, str(number))}"
     from astropy.time import Time
@@ -143,8 +141,8 @@ def _dataset(ext, planet, number, sel, g, dist, h, chunk_s, x, y):
         "time_s": ("sample", t_s, {"units": "s", "long_name": "time since the file's epoch (TDB)"}),
         "ring": ("sample", ring, {"long_name": f"pointing {model} index"}),
         "circle": ("sample", np.zeros(sel.size, np.int32)),
-        "x_t": ("sample", x[sel], {"long_name": "planet direction cosine on x_T"}),
-        "y_t": ("sample", y[sel], {"long_name": "planet direction cosine on y_T"}),
+        "x_t": ("sample", x, {"long_name": "planet direction cosine on x_T"}),
+        "y_t": ("sample", y, {"long_name": "planet direction cosine on y_T"}),
         "distance_km": ("sample", d, {"units": "km"}),
         "total_mk": ("sample", ext.signal_mk[sel], {"units": "mK", "long_name": "signal (K_RJ)"}),
         "flags": ("sample", ext.flags[sel].astype(np.uint8)),
@@ -152,8 +150,8 @@ def _dataset(ext, planet, number, sel, g, dist, h, chunk_s, x, y):
         "jac_x_d2": ("sample", jac[1], {"units": "1/rad"}),
         "jac_y_d1": ("sample", jac[2], {"units": "1/rad"}),
         "jac_y_d2": ("sample", jac[3], {"units": "1/rad"}),
-        "smear_x": ("sample", _smear(x[sel], t_s, dt_s)),
-        "smear_y": ("sample", _smear(y[sel], t_s, dt_s)),
+        "smear_x": ("sample", _smear(x, t_s, dt_s)),
+        "smear_y": ("sample", _smear(y, t_s, dt_s)),
     }
     ds = xr.Dataset(data)
     ds.attrs = {

@@ -68,8 +68,32 @@ def spacecraft(ext: ExternalTOD, ephemeris: str = "builtin"):
     return Orbit(sun, emb, jd_ref=jd0)
 
 
-def planet_in_frame(ext: ExternalTOD, planet: str, ephemeris: str = "builtin"):
-    """The planet's direction, distance and direction cosines in the detector frame.
+#: The planet's direction is computed exactly at the first and last sample of every bin of
+#: this many seconds and interpolated linearly in between to find the candidate samples
+#: (error ~1e-11 rad from L2); the candidates' directions are then computed exactly.
+COARSE_STEP_S = 60.0
+#: Margin (rad) of the candidates around the patch, far above the interpolation error.
+COARSE_MARGIN = 1e-4
+
+
+def _coarse_knots(time_s: np.ndarray) -> np.ndarray:
+    """Indices of the first and last sample of every ``COARSE_STEP_S`` bin."""
+    b = np.floor(time_s / COARSE_STEP_S)
+    first = np.flatnonzero(np.diff(b)) + 1
+    return np.unique(np.concatenate([[0], first, first - 1, [time_s.size - 1]]))
+
+
+def planet_in_frame(
+    ext: ExternalTOD,
+    planet: str,
+    patch: tuple[float, float, float],
+    ephemeris: str = "builtin",
+):
+    """The samples that see the planet in the patch, with its direction and cosines there.
+
+    The planet's apparent direction is found for every sample by a coarse pass
+    (:data:`COARSE_STEP_S`), then computed exactly for the samples within
+    :data:`COARSE_MARGIN` of the patch.
 
     Parameters
     ----------
@@ -77,25 +101,41 @@ def planet_in_frame(ext: ExternalTOD, planet: str, ephemeris: str = "builtin"):
         The input.
     planet : str
         A planet of :data:`beaminfer.constants.PLANETS`.
+    patch : tuple of float
+        (x*, y*, h): the patch |x - x*| <= h, |y - y*| <= h (and z > 0).
     ephemeris : str
         "builtin" or a JPL kernel path, as ``mission.ephemeris``.
 
     Returns
     -------
-    g : numpy.ndarray, shape (n, 3)
-        Unit apparent directions (ecliptic).
-    distance_km : numpy.ndarray, shape (n,)
+    idx : numpy.ndarray of int
+        The samples in the patch.
+    g : numpy.ndarray, shape (k, 3)
+        Unit apparent directions there (ecliptic).
+    distance_km : numpy.ndarray, shape (k,)
         Light-time-corrected distances.
-    xyz : numpy.ndarray, shape (3, n)
+    xyz : numpy.ndarray, shape (3, k)
         g.x_T, g.y_T, g.z_T.
     """
     if planet not in PLANETS:
         raise BeamInferError(f"--planet: unknown planet {planet!r} (one of {', '.join(PLANETS)})")
+    x_star, y_star, h = patch
     body = tabulate_body(planet, ext.jd_epoch_tdb, float(ext.jd_tdb[-1]), ephemeris)
     orbit = spacecraft(ext, ephemeris)
-    g, dist = apparent_direction(
-        body, orbit, ext.jd_tdb, light_time=ext.light_time, aberration=ext.aberration
-    )
+
+    def direction(jd):
+        return apparent_direction(
+            body, orbit, jd, light_time=ext.light_time, aberration=ext.aberration
+        )
+
+    knots = _coarse_knots(ext.time_s)
+    g_k, _ = direction(ext.jd_tdb[knots])
+    g = np.stack([np.interp(ext.time_s, ext.time_s[knots], g_k[:, c]) for c in range(3)], -1)
     ax, ay, az = quat.axes(ext.quat)
-    xyz = np.stack([np.einsum("ij,ij->i", g, a) for a in (ax, ay, az)])
-    return g, dist, xyz
+    x, y, z = (np.einsum("ij,ij->i", g, a) for a in (ax, ay, az))
+    m = h + COARSE_MARGIN
+    cand = np.flatnonzero((np.abs(x - x_star) <= m) & (np.abs(y - y_star) <= m) & (z > 0))
+    g, dist = direction(ext.jd_tdb[cand])
+    xyz = np.stack([np.einsum("ij,ij->i", g, a[cand]) for a in (ax, ay, az)])
+    keep = (np.abs(xyz[0] - x_star) <= h) & (np.abs(xyz[1] - y_star) <= h) & (xyz[2] > 0)
+    return cand[keep], g[keep], dist[keep], xyz[:, keep]
