@@ -87,7 +87,7 @@ def test_tod_attrs_describe_the_grid_beam(realistic_tod):
     beam = load_grid_beam(load(SCENARIO))
     assert a["beam_kind"] == "grid" and a["grid_model"] == "physical_optics"
     assert a["grid_source"].endswith("realistic_30ghz.toml") and len(a["grid_sha256"]) == 64
-    assert a["omega_main_sr"] == pytest.approx(beam.power.sum() * beam.du_rad * beam.dv_rad)
+    assert a["omega_main_plane_sr"] == pytest.approx(beam.power.sum() * beam.du_rad * beam.dv_rad)
     assert 0.95 < a["grid_main_beam_fraction"] < 1.0
     assert a["grid_fit_fwhm_arcmin"] == pytest.approx(
         2 * math.sqrt(2 * math.log(2)) * a["grid_fit_sigma_arcmin"]
@@ -133,7 +133,7 @@ def test_grasp_gaussian_grid_simulates_like_eq1(tmp_path):
     np.testing.assert_allclose(ds_grid.x_t, ds_gau.x_t, rtol=0, atol=0)
     peak = float(ds_gau.signal_mk.max())
     np.testing.assert_allclose(ds_grid.signal_mk, ds_gau.signal_mk, rtol=0, atol=2e-4 * peak)
-    assert ds_grid.attrs["omega_main_sr"] == pytest.approx(2 * math.pi * sp * sm, rel=1e-6)
+    assert ds_grid.attrs["omega_main_plane_sr"] == pytest.approx(2 * math.pi * sp * sm, rel=1e-6)
     assert ds_grid.attrs["grid_fit_r"] == pytest.approx(b.r, rel=1e-4)
     assert ds_grid.attrs["grid_fit_x_star"] == pytest.approx(b.x_star, abs=1e-8)
 
