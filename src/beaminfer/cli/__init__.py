@@ -23,6 +23,7 @@ COMMANDS = (
     "simulate",
     "fit",
     "sample",
+    "compare",
     "budget",
     "shape",
     "validate",
@@ -31,6 +32,7 @@ COMMANDS = (
     "window",
     "import_tod",
     "noise",
+    "paper",
 )
 
 
