@@ -18,9 +18,11 @@ NUMBERS = (
     ("sidelobe_rel_error", float, "1-sigma relative error of f_sl"),
     ("radius_error_scale", float, "multiply the IAU planet-radius errors (0: off)"),
     ("distance_error_km", float, "1-sigma error of <d> (None: the ephemeris's figure)"),
+    ("ring_frequency_ghz", float, "frequency of Saturn's ring brightness model (GHz)"),
     ("n_mc", int, "Monte Carlo draws"),
     ("seed", int, "Monte Carlo seed"),
 )
+RINGS = {"data": None, "yes": True, "no": False}
 PRESET_CHOICES = {"paper": ("paper",), "planck": ("planck",), "all": ("paper", "planck")}
 
 
@@ -41,8 +43,11 @@ def add_parser(subparsers) -> None:
     p.add_argument("posteriors", nargs="+", metavar="POSTERIOR.nc", help="ArviZ posterior files")
     for name, kind, text in NUMBERS:
         p.add_argument("--" + name.replace("_", "-"), type=kind, default=DEFAULTS[name], help=text)
-    disc_help = "disc pi R_eq R_pol or pi R_eq^2; None: as the data"
+    disc_help = "projected (seen from the spacecraft), pi R_eq R_pol, pi R_eq^2; None: as data"
     p.add_argument("--disc", choices=DISCS, default=DEFAULTS["disc"], help=disc_help)
+    scope_help = "one calibration error for all, or one per radiometer shared by its transits"
+    p.add_argument("--calibration-scope", choices=("channel", "radiometer"), help=scope_help)
+    p.add_argument("--rings", choices=RINGS, default="data", help="Saturn's ring term")
     p.add_argument("--same-tb", action="store_true", help="also a combined T_b per planet")
     p.add_argument(
         "--exclude",
@@ -75,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
 
     options = {name: getattr(args, name) for name, _, _ in NUMBERS}
     options.update(disc=args.disc, same_tb=args.same_tb, exclude=args.exclude)
+    options.update(rings=RINGS[args.rings], calibration_scope=args.calibration_scope or "channel")
     options["presets"] = PRESET_CHOICES.get(args.preset, ())
     for path in budget_command(args.posteriors, args.out, force=args.force, **options):
         print(f"wrote {path}")
