@@ -46,8 +46,9 @@ def add_parser(sub) -> None:
     p = sub.add_parser(
         "fit",
         help="MAP fit of a beam model with Hessian errors and chi2/DOF",
-        description="Regularised least-squares (MAP) fit of the elliptical or circular beam "
-        "model to one or more transit TODs. Prints a table like the paper's Table 2 and "
+        description="Regularised least-squares (MAP) fit of a beam model (elliptical, circular, "
+        "hermite<n>: the elliptical Gaussian times a Gauss-Hermite series of order n) "
+        "to one or more transit TODs. Prints a table like the paper's Table 2 and "
         "writes fit_<model>[_pointing].json (values, Hessian errors, chi2, DOF, inputs).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
