@@ -378,3 +378,64 @@ def test_litebird_missing_pointing_is_refused(raster, tmp_path):
         del f["pointing_provider_rot_quaternion"]
     with pytest.raises(BeamInferError, match="no pointing"):
         read_litebird(path, "other")
+
+
+# ---------------------------------------------------------------- a file made by litebird_sim
+
+LBS_FILE = MODELS.parent / "tests" / "data" / "litebird_jupiter.h5"
+LBS_DETECTOR = "L1-040_demo"
+
+
+@pytest.fixture(scope="module")
+def litebird_transit():
+    """The transit of the litebird_sim-made sample (scripts/make_litebird_sample.py)."""
+    import h5py
+
+    from beaminfer.ingest.convert import transit_datasets
+    from beaminfer.ingest.litebird import read_litebird
+
+    (ds,) = transit_datasets(read_litebird(LBS_FILE, LBS_DETECTOR), "jupiter")
+    with h5py.File(LBS_FILE) as f:
+        ref = (f["reference_index"][()], f["reference_angle_rad"][()])
+        truth = json.loads(f.attrs["beaminfer_truth"])
+    return ds, ref, truth
+
+
+def test_litebird_sim_angles_agree_with_litebird_sim(litebird_transit):
+    ds, (ref_index, ref_angle), _ = litebird_transit
+    rate = float(ds.attrs["sample_rate_hz"])
+    index = np.rint(ds.time_s.values * rate).astype(np.int64)
+    np.testing.assert_array_equal(index, ref_index)  # the same samples in the patch
+    angle = np.arccos(np.sqrt(1.0 - ds.x_t.values**2 - ds.y_t.values**2))
+    assert np.max(np.abs(angle - ref_angle)) * 10800 / math.pi < 0.1  # arcmin
+
+
+def test_litebird_sim_fit_recovers_the_beam(litebird_transit):
+    from beaminfer.api import fit
+
+    ds, _, truth = litebird_transit
+    res = fit(ds)
+    p = res["params"]
+    mean_d = float(ds.attrs["mean_distance_km"])
+    want = {
+        "sigma_arcmin": truth["sigma_arcmin"],
+        "r": truth["r"],
+        "eps_deg": truth["eps_deg"],
+        "x_star": truth["x_star"],
+        "y_star": truth["y_star"],
+        "r_k_mk": 1e3 * truth["t_b_k"] * truth["area_km2"] / mean_d**2 / truth["omega_sr"],
+    }
+    for name, value in want.items():
+        got, error = np.ravel(p[name]["value"])[0], np.ravel(p[name]["error"])[0]
+        assert abs(got - value) < 3 * error, name
+    assert abs(res["chi2_dof"] - 1.0) < 0.03
+
+
+def test_cli_import_litebird(tmp_path):
+    from beaminfer.cli import main
+
+    out = tmp_path / "lbs"
+    argv = ["import", "litebird", str(LBS_FILE), "--detector", LBS_DETECTOR, "--out", str(out)]
+    assert main(argv) == 0
+    assert [f.name for f in out.glob("*.nc")] == [f"jupiter_1_{LBS_DETECTOR}.nc"]
+    assert main(argv) == 2  # exists: refused without --force

@@ -35,8 +35,10 @@ class ExternalTOD:
     beam_centre : tuple of float
         The nominal beam centre (x*, y*) in the detector frame (0, 0 when the quaternions
         are the detector's own line of sight).
-    sc_pos_km : numpy.ndarray or None, shape (n, 3)
+    sc_pos_km : numpy.ndarray or None, shape (n, 3) or (m, 3)
         Barycentric ecliptic spacecraft positions; None: beaminfer's L2 model.
+    sc_jd_tdb : numpy.ndarray or None, shape (m,)
+        The times of ``sc_pos_km`` when they are not the samples' (linear between them).
     ring : numpy.ndarray or None, shape (n,)
         Repointing-period index, when the scanning has rings.
     spin_axis : numpy.ndarray or None, shape (n, 3)
@@ -60,6 +62,7 @@ class ExternalTOD:
     noise_sigma_mk: float
     beam_centre: tuple[float, float] = (0.0, 0.0)
     sc_pos_km: np.ndarray | None = None
+    sc_jd_tdb: np.ndarray | None = None
     ring: np.ndarray | None = None
     spin_axis: np.ndarray | None = None
     light_time: bool = True

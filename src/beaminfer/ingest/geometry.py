@@ -61,7 +61,14 @@ def spacecraft(ext: ExternalTOD, ephemeris: str = "builtin"):
     the simulator's start at the mission start (the same spline knots).
     """
     if ext.sc_pos_km is not None:
-        return SampledOrbit(ext.jd_tdb, ext.sc_pos_km)
+        jd = ext.sc_jd_tdb if ext.sc_jd_tdb is not None else ext.jd_tdb
+        if jd.size != ext.sc_pos_km.shape[0]:
+            raise BeamInferError(
+                f"{ext.source}: {ext.sc_pos_km.shape[0]} spacecraft positions for {jd.size} times"
+            )
+        if ext.jd_tdb[0] < jd[0] - 1e-9 or ext.jd_tdb[-1] > jd[-1] + 1e-9:
+            raise BeamInferError(f"{ext.source}: the spacecraft positions do not cover the TOD")
+        return SampledOrbit(jd, ext.sc_pos_km)
     jd0, jd1 = ext.jd_epoch_tdb, float(ext.jd_tdb[-1])
     sun = tabulate_body("sun", jd0, jd1, ephemeris)
     emb = tabulate_body(L2_ORIGIN_BODY, jd0, jd1, ephemeris)

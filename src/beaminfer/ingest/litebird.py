@@ -160,9 +160,12 @@ def read_litebird(path, detector: str, *, time_scale: str = "UTC") -> ExternalTO
             flags = (_rle_decompress(np.asarray(f[f"flags_{i:04d}"]), n) != 0).astype(np.uint8)
         if "global_flags" in f:
             flags |= (_rle_decompress(np.asarray(f["global_flags"]), n) != 0).astype(np.uint8)
-        pos = None
+        pos = pos_jd = None
         if "spacecraft_position_km" in f:
-            pos = np.asarray(f["spacecraft_position_km"], dtype=float)
+            sc = f["spacecraft_position_km"]
+            pos = np.asarray(sc, dtype=float)
+            if pos.shape[0] != n:
+                pos_jd = _quaternion_times(sc, float(jd[0]), time_scale, where)
         net = float(info.get("net_ukrts", 0.0) or 0.0)
         if not net > 0:
             raise BeamInferError(f"{p}: detector {detector!r} has no white-noise level (net_ukrts)")
@@ -180,6 +183,7 @@ def read_litebird(path, detector: str, *, time_scale: str = "UTC") -> ExternalTO
         flags=flags,
         noise_sigma_mk=float(sigma),
         sc_pos_km=pos,
+        sc_jd_tdb=pos_jd,
         light_time=True,
         aberration=True,
         sample_rate_hz=rate,
