@@ -1,7 +1,7 @@
 """Coverage of the window function's credible bands over an ensemble (issue 17).
 
 ``python benchmarks/window_coverage.py [--n-sims 50] [--ell 300] [--out FILE.json]``
-simulates paper Jupiter I with seeds 0..N-1 (elliptical beam, the scenario's noise),
+simulates paper Jupiter I with seeds first..first+N-1 (elliptical beam, the scenario's noise),
 samples each with NUTS, computes the beam window B_l^2 of its posterior, and counts
 how often the 68 % and 95 % bands contain the input beam's B_l^2 at multipole ``ell``
 (and at every l up to B_l^2 = 1e-3). A calibrated posterior gives 68 +- 10 % and
@@ -27,6 +27,7 @@ def main(argv=None) -> int:
     """Run the ensemble and print the coverage fractions."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n-sims", type=int, default=50)
+    ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--ell", type=int, default=300)
     ap.add_argument("--lmax", type=int, default=800)
     ap.add_argument("--chains", type=int, default=2)
@@ -43,7 +44,7 @@ def main(argv=None) -> int:
     configure()
     rows, t0 = [], time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
-        for seed in range(args.n_sims):
+        for seed in range(args.first_seed, args.first_seed + args.n_sims):
             (ds,) = beaminfer.simulate_scenario(SCENARIO, seed=seed)
             idata = beaminfer.sample(
                 [ds],
@@ -68,7 +69,7 @@ def main(argv=None) -> int:
         "beaminfer_version": beaminfer.__version__,
         "date": time.strftime("%Y-%m-%d"),
         "scenario": str(SCENARIO.relative_to(ROOT)),
-        "seeds": [0, n - 1],
+        "seeds": [args.first_seed, args.first_seed + n - 1],
         "nuts": f"{args.chains} x ({args.warmup} + {args.draws})",
         "ell": args.ell,
         "n_sims": n,
