@@ -49,6 +49,10 @@ def test_roundtrip_same_samples_and_geometry(roundtrip):
     assert np.max(np.abs(imp.y_t.values - sim.y_t.values)) < 1e-9
     for k in ("jac_x_d1", "jac_x_d2", "jac_y_d1", "jac_y_d2"):
         assert np.max(np.abs(imp[k].values - sim[k].values)) < 1e-9, k
+    for k in ("smear_x", "smear_y"):  # neighbour differences (with the planet's own motion,
+        # 3e-10 per sample) vs the simulator's frame change over one phase step
+        scale = np.max(np.abs(sim[k].values))
+        assert np.max(np.abs(imp[k].values - sim[k].values)) < 1e-2 * scale + 1e-9, k
     rel = np.abs(imp.distance_km.values / sim.distance_km.values - 1.0)
     assert rel.max() < 1e-8
     assert imp.attrs["import_pointing_model"] == "rings"
