@@ -443,3 +443,22 @@ def test_cli_import_litebird(tmp_path):
     assert main(argv) == 0
     assert [f.name for f in out.glob("*.nc")] == [f"jupiter_1_{LBS_DETECTOR}.nc"]
     assert main(argv) == 2  # exists: refused without --force
+
+
+@pytest.mark.slow
+def test_litebird_sim_sample_and_pointing_fit_run_unchanged(litebird_transit):
+    from beaminfer.api import fit, sample
+
+    ds, _, truth = litebird_transit
+    post = sample(ds, chains=2, draws=200, warmup=200, seed=1, cache=False).posterior
+    sigma = post["sigma_arcmin"].values.ravel()
+    assert abs(sigma.mean() - truth["sigma_arcmin"]) < 3 * sigma.std()
+    from beaminfer.ingest.convert import transit_datasets
+    from beaminfer.ingest.litebird import read_litebird
+
+    ext = read_litebird(LBS_FILE, LBS_DETECTOR)
+    (daily,) = transit_datasets(ext, "jupiter", chunk_s=86400.0)  # one (d1, d2) a day
+    assert daily.attrs["n_rings"] > 1
+    res = fit(daily, pointing=True)
+    p = res["params"]["sigma_arcmin"]
+    assert abs(p["value"] - truth["sigma_arcmin"]) < 3 * p["error"]
