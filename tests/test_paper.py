@@ -54,23 +54,9 @@ def test_missing_models_folder_is_one_line(tmp_path, capsys):
     assert not list(tmp_path.iterdir())
 
 
-def _start(name: str) -> str:
-    import tomllib
-
-    return tomllib.loads((ROOT / "models" / name).read_text())["mission"]["start"]
-
-
-#: measured 2026-12-16 with the 2006-01-01 start: Jupiter II +1.81 %, Saturn I -1.30 %,
-#: Saturn II -1.74 % (Jupiter I -0.56 %); with 2004-05-01 all four within 0.42 %
-OLD_START = _start("paper_elliptical.toml").startswith("2006-01-01")
-
-
+#: measured 2026-12-16 with the 2004-05-01 start: -0.36, -0.25, +0.42, +0.38 % (with the
+#: earlier 2006-01-01 start Jupiter II was +1.81 %, Saturn I/II -1.30/-1.74 %)
 @pytest.mark.slow
-@pytest.mark.xfail(
-    OLD_START,
-    strict=True,
-    reason="models/ still start on 2006-01-01: Table 1 r_k up to 1.8 % off (issue 18)",
-)
 def test_quick_table1_within_one_percent(tmp_path, capsys):
     out = tmp_path / "p"
     assert main(["paper", "--out", str(out), "--quick", "--models", str(ROOT / "models")]) == 0

@@ -54,7 +54,7 @@ class ScanLaw:
 class Mission:
     """The ``[mission]`` table: start (TDB), duration, L2 orbit, ephemeris."""
 
-    start: str = "2006-01-01T00:00:00"  # TDB; see docs/scenarios.md
+    start: str = "2004-05-01T00:00:00"  # TDB; see docs/scenarios.md
     duration_days: float = 365.25
     ephemeris: str = "builtin"
     light_time: bool = True
