@@ -48,17 +48,16 @@ def _segments(jd: np.ndarray, gap_days: float) -> list[np.ndarray]:
 
 
 def _smear(values: np.ndarray, t_s: np.ndarray, dt_s: float) -> np.ndarray:
-    """Change of ``values`` over one sample: the central difference of neighbours closer
-    than 1.5 sample steps (one-sided at the ends of a run, 0 for a lone sample)."""
-    out = np.zeros_like(values)
+    """Change of ``values`` over one sample: the mean slope to the neighbours closer than
+    1.5 sample steps, times the step (one-sided at the ends of a run, 0 for a lone sample)."""
     if values.size < 2:
-        return out
-    near = np.diff(t_s) < 1.5 * dt_s
-    d = np.where(near, np.diff(values) / np.maximum(np.diff(t_s), 1e-30) * dt_s, np.nan)
-    left = np.concatenate([[np.nan], d])
-    right = np.concatenate([d, [np.nan]])
-    both = np.nanmean(np.stack([left, right]), axis=0) if values.size else out
-    return np.nan_to_num(both)
+        return np.zeros_like(values)
+    step = np.diff(t_s)
+    near = step < 1.5 * dt_s
+    slope = np.where(near, np.diff(values) / np.where(near, step, 1.0) * dt_s, 0.0)
+    total = np.concatenate([[0.0], slope]) + np.concatenate([slope, [0.0]])
+    count = np.concatenate([[0], near]).astype(int) + np.concatenate([near, [0]]).astype(int)
+    return np.where(count > 0, total / np.maximum(count, 1), 0.0)
 
 
 def transit_datasets(
