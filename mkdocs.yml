@@ -55,6 +55,7 @@ nav:
       - Validation ensembles: validation.md
       - Straylight (Sect. 4): straylight.md
       - CMB-convolved TOD (Sect. 3.3): cmb_convolution.md
+      - Bring your own TOD (import): ingest.md
   - Physics:
       - Conventions: conventions.md
       - Beams: beams.md
