@@ -71,3 +71,4 @@ nav:
   - Results:
       - The paper's Tables 1-2: paper.md
       - Benchmarks: benchmarks.md
+      - Reliability (bad input): reliability.md
