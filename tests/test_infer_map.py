@@ -83,13 +83,15 @@ def test_pointing_error_flagged_by_chi2_and_fixed_by_pointing_model(tods):
     m, plain = _fit(path)
     dof = plain["dof"]
     assert plain["chi2_dof"] > 1 + 5 * math.sqrt(2 / dof)  # clearly above 1
-    r = plain["params"]["r"]
-    assert abs(r["value"] - 1.3) > 2 * r["error"]  # r - 1 biased, as Table 2 reports
-    assert r["value"] > 1.3
+    # whether the plain fit's r is biased depends on the offsets drawn (1.3084 +- 0.0024 with
+    # the 2006-01-01 start, 1.3010 +- 0.0023 with 2004-05-01); what always holds is chi2
+    # flagging the misfit and the pointing model absorbing it, with honest, wider errors
     _, point = _fit(path, pointing=True)
     r = point["params"]["r"]
     assert abs(r["value"] - 1.3) < 2 * r["error"]
     assert abs(point["chi2_dof"] - 1) < 0.03
+    for name in ("sigma_arcmin", "r"):
+        assert point["params"][name]["error"] > 2 * plain["params"][name]["error"]
 
 
 def test_joint_fit_shares_beam_with_own_r_k(tods):

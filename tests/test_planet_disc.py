@@ -66,9 +66,12 @@ def test_projected_area_matches_independent_geometry(saturn_tods):
         assert math.radians(a["sub_latitude_deg"]) == pytest.approx(b, abs=2e-4)
         assert a["disc_area_km2"] / area - 1 == pytest.approx(0.0, abs=1e-4)
         bs.append(b)
-    # two transits at different B (2006: -20 and -12 deg), areas differing by ~1 %
-    assert abs(math.degrees(bs[0] - bs[1])) > 5.0
-    assert saturn_tods[0].attrs["disc_area_km2"] / saturn_tods[1].attrs["disc_area_km2"] > 1.005
+    # two transits at different B (2004-05-01 start: -23.9 and -21.8 deg)
+    assert abs(math.degrees(bs[0] - bs[1])) > 1.0
+    areas = [float(ds.attrs["disc_area_km2"]) for ds in saturn_tods]
+    # the disc looks larger the more the pole tilts towards us: ~0.3 % between these two
+    assert abs(areas[0] / areas[1] - 1) > 1e-3
+    assert (areas[0] > areas[1]) == (abs(bs[0]) > abs(bs[1]))
 
 
 def test_projected_area_limits():
