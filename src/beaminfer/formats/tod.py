@@ -25,10 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from beaminfer import __version__
 from beaminfer.errors import TODError
 from beaminfer.formats.files import atomic_path
-from beaminfer.formats.provenance import SCENARIO_ATTR, sha256_text
+from beaminfer.formats.provenance import SCENARIO_ATTR, sha256_text, version_attrs
 
 REQUIRED_VARS = ("time_s", "ring", "x_t", "y_t", "distance_km", "total_mk", "flags")
 REQUIRED_ATTRS = (
@@ -114,7 +113,7 @@ def make_dataset(samples, signal_mk, noise_mk, attrs: dict):
         {
             "format": FORMAT_NAME,
             "format_version": FORMAT_VERSION,
-            "beaminfer_version": __version__,
+            **version_attrs(),
             **attrs,
         }
     )

@@ -10,8 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.optimize import least_squares
 
-from beaminfer import __version__
 from beaminfer.errors import BeamInferError
+from beaminfer.formats.provenance import version_record
 from beaminfer.infer.checks import (
     PatchTooSmallError,
     UnconstrainedError,
@@ -128,7 +128,7 @@ def fit_map(model: BeamModel, *, max_nfev: int = 200, strict: bool = True) -> di
     params = propagate(model, vec, cov)
     checks = _checks(model, params, cov, chi2 / dof, dof, strict)
     return {
-        "beaminfer_version": __version__,
+        **version_record(),
         "model": model.kind,
         "pointing": model.pointing,
         "smearing": model.smearing,

@@ -21,7 +21,6 @@ from dataclasses import dataclass, field
 import jax
 import numpy as np
 
-from beaminfer import __version__
 from beaminfer.constants import (
     ESS_MIN,
     NUTS_CHAINS,
@@ -30,6 +29,7 @@ from beaminfer.constants import (
     R_HAT_MAX,
     RAD_PER_ARCMIN,
 )
+from beaminfer.formats.provenance import version_attrs
 from beaminfer.infer.checks import chi2_check, contraction, unconstrained_message, warn
 from beaminfer.infer.fit import fit_map
 from beaminfer.infer.models import BeamModel
@@ -263,7 +263,7 @@ def to_inference_data(model: BeamModel, result: NutsDraws, info: dict, extra_att
         dims=dims,
     )
     attrs = {
-        "beaminfer_version": __version__,
+        **version_attrs(),
         "model": model.kind,
         "pointing": int(model.pointing),
         "smearing": int(model.smearing),

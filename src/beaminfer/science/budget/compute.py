@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
-from beaminfer import __version__
 from beaminfer.constants import PLANETS, RAD_PER_ARCMIN, SATURN_RING_TB_K, planet
 from beaminfer.errors import BeamInferError
+from beaminfer.formats.provenance import version_record
 from beaminfer.instrument.planet_disc import saturn_ring_areas_km2, spheroid_area_km2
 from beaminfer.science.budget.draws import DISCS, BeamDraws, draws_from_posterior
 
@@ -717,7 +717,7 @@ def tb_budget(
     setup = _setup(draws, opts)
     targets = [_target_budget(setup, trs, notes) for trs in groups]
     return {
-        "beaminfer_version": __version__,
+        **version_record(),
         "formula": "T_b = c r_k <d>^2 Omega_main / ((1 - f_sl) A), Omega_main = 2 pi "
         "sigma_+ sigma_- <1/z> (the sphere integral; the plane one, 2 pi sigma^2, recorded "
         "beside it), A = pi R_eq R_pol'(B) (projected), pi R_eq R_pol (oblate) or pi R_eq^2 "

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from beaminfer.formats.files import sha256_file, write_atomic, write_json_atomic
+from beaminfer.formats.provenance import version_attrs, version_record
 from beaminfer.science.cmb.study import difference_pairs
 
 TOD_NAME = "cmb_tod.nc"
@@ -89,7 +90,6 @@ def tod_dataset(res, samples, beams, cfg, text: str, cl_path: Path):
     """
     import xarray as xr
 
-    from beaminfer import __version__
     from beaminfer.science.cmb.convolve import beam_pointing
 
     data = {}
@@ -111,7 +111,7 @@ def tod_dataset(res, samples, beams, cfg, text: str, cl_path: Path):
         },
         attrs={
             "title": "CMB TODs through several beams (Burigana et al. 2000, Sect. 3.3)",
-            "beaminfer_version": __version__,
+            **version_attrs(),
             "seed": int(cfg.seed),
             "lmax": int(cfg.lmax),
             "mmax": int(cfg.mmax),
@@ -148,11 +148,9 @@ def rms_table(res, samples, beams, cfg, text: str, cl_path: Path, scenario: Path
     dict
         The JSON document of ``cmb_rms.json``.
     """
-    from beaminfer import __version__
-
     std = {f"{a}-{b}": float(np.std(d)) for (a, b), d in res.differences.items()}
     return {
-        "beaminfer_version": __version__,
+        **version_record(),
         "seed": int(cfg.seed),
         "lmax": int(cfg.lmax),
         "mmax": int(cfg.mmax),

@@ -6,8 +6,8 @@ import json
 import math
 from pathlib import Path
 
-from beaminfer import __version__
 from beaminfer.formats.files import atomic_group, refuse_existing, sha256_file
+from beaminfer.formats.provenance import version_record
 from beaminfer.science.compare.compute import (
     CONSTANT_RING_NATS,
     DSE_FACTOR,
@@ -50,7 +50,7 @@ def compare_record(comparison: Comparison, paths) -> dict:
         rec["warning"] = bool(row["warning"])
         models.append(rec)
     return {
-        "beaminfer_version": __version__,
+        **version_record(),
         "inputs": [{"name": n, "path": str(p), "sha256": sha256_file(p)} for n, p in paths.items()],
         "method": "PSIS-LOO, leave one ring out (arviz.loo, arviz.compare, stacking weights)",
         "dse_factor": DSE_FACTOR,

@@ -12,9 +12,9 @@ import dataclasses
 import json
 from pathlib import Path
 
-from beaminfer import __version__
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.files import refuse_existing, sha256_file, write_json_atomic
+from beaminfer.formats.provenance import version_record
 from beaminfer.science.noise.compute import NoiseEstimate
 from beaminfer.science.noise.read import NoiseBlocks
 
@@ -79,7 +79,7 @@ def write_noise(
     doc = {
         "format": FORMAT_NAME,
         "version": FORMAT_VERSION,
-        "beaminfer_version": __version__,
+        **version_record(),
         "inputs": [{"path": str(tod_path), "sha256": sha256_file(tod_path)}],
         "selection": {
             "radius_rad": blocks.radius_rad,

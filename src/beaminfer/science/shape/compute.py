@@ -15,10 +15,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from beaminfer import __version__
 from beaminfer.constants import ARCMIN_PER_RAD
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.files import sha256_file
+from beaminfer.formats.provenance import version_record
 from beaminfer.instrument.beams import GaussianBeam
 from beaminfer.science.shape.read import NormalisedSamples, normalise_tod, read_fit, true_grid_beam
 
@@ -329,7 +329,7 @@ def shape_from_tods(
     snr1 = snr_level_db(bmap, 1.0)
     acc1 = snr_level_db(bmap, ACCURACY_1DB_SNR)
     summary = {
-        "beaminfer_version": __version__,
+        **version_record(),
         "command": "shape",
         "inputs": [
             {

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from beaminfer.formats.files import atomic_path, sha256_file, write_json_atomic
+from beaminfer.formats.provenance import version_record
 
 FITS_TEMPLATE = "straylight_{}.fits"
 PNG_TEMPLATE = "straylight_{}.png"
@@ -186,15 +187,13 @@ def summary_record(
     -------
     dict
     """
-    from beaminfer import __version__
-
     scan = cfg.scan
     for entry in summary["maps"].values():
         for k in ("max_k", "min_k", "mean_k", "rms_k", "std_k", "tod_max_k"):
             v = entry[k]
             entry[k.replace("_k", "_uk")] = None if v is None else v * 1e6
     return {
-        "beaminfer_version": __version__,
+        **version_record(),
         "command": "beaminfer straylight",
         "created_utc": datetime.datetime.now(datetime.UTC).isoformat(),
         "machine": f"{platform.node()} {platform.machine()} {platform.python_version()}",
