@@ -126,3 +126,12 @@ def test_joint_fit_of_two_transits(written, tmp_path):
     assert m, out
     assert abs(float(m.group(1)) - written["t_b_k"]) < 4 * float(m.group(2))
     assert (tmp_path / "posterior_joint.nc").is_file()
+
+
+@pytest.mark.slow
+def test_model_comparison_keeps_the_gaussian_on_a_gaussian_beam(written, tmp_path):
+    out = run_example(
+        "model_comparison.py", "--scenario", written["dir"] / "small.toml", cwd=tmp_path
+    )
+    assert "elpd_loo" in out or "elpd" in out
+    assert out.strip().splitlines()[-1] == "selected: elliptical"

@@ -13,7 +13,9 @@ that ``import beaminfer`` is fast and changes no global state:
 - :func:`fit`: MAP fit with Hessian errors and chi2/DOF;
 - :func:`sample`: NUTS posterior as ``arviz.InferenceData``;
 - :func:`numpyro_model`: the plain NumPyro model, for your own sampler;
-- :func:`tb_budget`: the planet's T_b and its error budget.
+- :func:`tb_budget`: the planet's T_b and its error budget;
+- :func:`window`: the beam window function B_l with credible bands;
+- :func:`compare`: PSIS-LOO comparison of beam models.
 
 Everything else is internal.
 """
@@ -26,7 +28,16 @@ except PackageNotFoundError:  # running from a source tree without install
     __version__ = "0.0.0+unknown"
 
 #: the public functions, all defined in :mod:`beaminfer.api`
-API = ("simulate_scenario", "read_tod", "fit", "sample", "numpyro_model", "tb_budget")
+API = (
+    "simulate_scenario",
+    "read_tod",
+    "fit",
+    "sample",
+    "numpyro_model",
+    "tb_budget",
+    "window",
+    "compare",
+)
 
 __all__ = ["__version__", *API]
 

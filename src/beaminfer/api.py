@@ -24,7 +24,8 @@ import tempfile
 from pathlib import Path
 
 #: the beam models :func:`fit`, :func:`sample` and :func:`numpyro_model` take
-MODELS = ("elliptical", "circular")
+#: (``hermite<n>``: the elliptical Gaussian times a Gauss-Hermite series of order n)
+MODELS = ("elliptical", "circular", *(f"hermite{n}" for n in range(3, 9)))
 
 
 def _scenario(scenario):
@@ -366,12 +367,102 @@ def tb_budget(posteriors, **options) -> dict:
     return _budget(draws, **options)
 
 
+def _posterior_paths(posteriors, tmp: Path) -> list[Path]:
+    """Paths of posterior files; InferenceData objects are written to ``tmp`` first."""
+    from beaminfer.formats.posterior import write_posterior
+
+    single = isinstance(posteriors, str | Path) or hasattr(posteriors, "posterior")
+    paths = []
+    for k, p in enumerate([posteriors] if single else list(posteriors)):
+        if isinstance(p, str | Path):
+            paths.append(Path(p))
+        else:
+            name = p.posterior.attrs.get("model", "model")
+            pointing = "_pointing" if int(p.posterior.attrs.get("pointing", 0)) else ""
+            path = tmp / str(k) / f"posterior_{name}{pointing}.nc"
+            path.parent.mkdir()
+            write_posterior(p, path)
+            paths.append(path)
+    return paths
+
+
+def window(
+    posteriors,
+    lmax: int,
+    *,
+    sidelobe_fraction: float | None = None,
+    sidelobe_rel_error: float | None = None,
+    seed: int = 0,
+) -> dict:
+    """The beam window function B_l of posterior draws, its bands and eigenmodes.
+
+    For each draw the azimuthally symmetrised window of the main beam (B_0 = 1), then
+    the median and 68/95 % bands of B_l and B_l^2, sigma(B_l^2)/B_l^2 and the first
+    eigenmodes of the covariance of B_l over draws (docs/window.md).
+
+    Parameters
+    ----------
+    posteriors : InferenceData, path-like, or a sequence of them
+        Posteriors of one beam fit (:func:`sample`, or ``beaminfer sample`` files).
+    lmax : int
+        Largest multipole (>= 2; B_l^2 must reach 1e-3 by lmax).
+    sidelobe_fraction : float, optional
+        f_sl: the window of main beam plus far sidelobes, normalised over 4 pi.
+    sidelobe_rel_error : float, optional
+        1-sigma relative error of f_sl, drawn per posterior draw.
+    seed : int
+        Seed of the f_sl draws.
+
+    Returns
+    -------
+    dict
+        ``stats`` (``bl`` and ``bl2`` quantiles per l, ``frac_err_bl2``, eigenmodes),
+        ``truth`` (the input beam's B_l where the posterior embeds its scenario, else
+        None), ``truth_check``, ``settings``, ``n_draws``, ``notes``.
+    """
+    from beaminfer.science.window.products import window_result
+
+    with tempfile.TemporaryDirectory(prefix="beaminfer-window-") as tmp:
+        return window_result(
+            _posterior_paths(posteriors, Path(tmp)),
+            lmax=lmax,
+            sidelobe_fraction=sidelobe_fraction,
+            sidelobe_rel_error=sidelobe_rel_error,
+            seed=seed,
+        )
+
+
+def compare(posteriors):
+    """PSIS-LOO comparison of beam models fitted to the same TODs (leave one ring out).
+
+    Parameters
+    ----------
+    posteriors : sequence of InferenceData or path-like
+        At least two posteriors of different models (:func:`sample` with ``model=``).
+
+    Returns
+    -------
+    beaminfer.science.compare.compute.Comparison
+        ``table`` (ArviZ's comparison: elpd_loo, se, d_loo, dse, weight, p_loo),
+        the Pareto k's per ring and ``selected``: the simplest model within 2 dse of
+        the best. ``beaminfer.science.compare.compute.format_table`` prints it.
+    """
+    from beaminfer.science.compare.compute import compare_posteriors
+    from beaminfer.science.compare.read import read_posteriors
+
+    with tempfile.TemporaryDirectory(prefix="beaminfer-compare-") as tmp:
+        named = read_posteriors(_posterior_paths(posteriors, Path(tmp)))
+        return compare_posteriors([(name, idata) for name, idata, _ in named])
+
+
 __all__ = [
     "MODELS",
+    "compare",
     "fit",
     "numpyro_model",
     "read_tod",
     "sample",
     "simulate_scenario",
     "tb_budget",
+    "window",
 ]
