@@ -60,22 +60,31 @@ def test_sigint_while_nuts_is_traced_or_compiled_exits_130(tod, tmp_path):
     import, the MAP fit, NUTS tracing and compilation): exit 130 each time, with the
     message, and nothing written (no product, no temporary)."""
     delays = (1.0, 4.0, 6.0, 8.0, 10.0)
+    # long enough that no run can finish before its signal, on any machine
+    long_run = ["--chains", "2", "--draws", "50000", "--warmup", "500", "--seed", "1", "--quiet"]
     procs = []
-    for i, delay in enumerate(delays):
-        out = tmp_path / f"out{i}"
-        proc = _start("sample", tod, "--out", out, *TINY, cache=tmp_path / f"cache{i}")
-        procs.append((delay, out, proc))
-    t0 = time.monotonic()
-    for delay, _, proc in procs:  # the processes run side by side; each gets its moment
-        time.sleep(max(0.0, t0 + delay - time.monotonic()))
-        proc.send_signal(signal.SIGINT)
-    for delay, out, proc in procs:
-        _, err = proc.communicate(timeout=120)
-        assert proc.returncode == 130, (delay, proc.returncode, err[-1500:])
-        assert err.strip().splitlines()[-1].endswith("interrupted; no partial output was left")
-        assert "Traceback" not in err, err[-1500:]
-        left = sorted(out.iterdir()) if out.exists() else []
-        assert left == [], (delay, left)
+    try:
+        for i, delay in enumerate(delays):
+            out = tmp_path / f"out{i}"
+            proc = _start("sample", tod, "--out", out, *long_run, cache=tmp_path / f"cache{i}")
+            procs.append((delay, out, proc))
+        t0 = time.monotonic()
+        for delay, _, proc in procs:  # the processes run side by side; each gets its moment
+            time.sleep(max(0.0, t0 + delay - time.monotonic()))
+            proc.send_signal(signal.SIGINT)
+        for delay, out, proc in procs:
+            _, err = proc.communicate(timeout=120)
+            assert proc.returncode == 130, (delay, proc.returncode, err[-1500:])
+            last = err.strip().splitlines()[-1]
+            assert last.endswith("interrupted; no partial output was left")
+            assert "Traceback" not in err, err[-1500:]
+            left = sorted(out.iterdir()) if out.exists() else []
+            assert left == [], (delay, left)
+    finally:
+        for _, _, proc in procs:  # close every pipe, even after a failed assertion
+            if proc.poll() is None:
+                proc.kill()
+            proc.communicate()
 
 
 def _wait_for_names(folder: Path, proc, n: int, timeout: float = 60.0) -> None:
