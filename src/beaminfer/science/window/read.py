@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -69,6 +70,14 @@ def _one(path: Path) -> tuple[dict, dict]:
         raise
     post = idata.posterior
     model = str(post.attrs.get("model", ""))
+    if model.startswith("hermite") or any(re.fullmatch(r"a\d\d", str(k)) for k in post.data_vars):
+        # the closed form is the Gaussian's: for a Gauss-Hermite beam it would silently
+        # drop the series
+        raise PosteriorError(
+            f"{path}: a {model or 'Gauss-Hermite'} posterior: the window function is "
+            "computed for the Gaussian models (elliptical, circular) only, not yet for a "
+            "Gauss-Hermite beam"
+        )
     if "sigma_arcmin" not in post:
         raise PosteriorError(f"{path}: the posterior has no sigma_arcmin draws")
     try:
