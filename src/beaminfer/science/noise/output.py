@@ -9,11 +9,11 @@ and, for a simulated TOD, the true values.
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.files import refuse_existing, sha256_file, write_json_atomic
+from beaminfer.formats.products import read_json
 from beaminfer.formats.provenance import version_record
 from beaminfer.science.noise.compute import NoiseEstimate
 from beaminfer.science.noise.read import NoiseBlocks
@@ -115,10 +115,7 @@ def read_noise(path) -> dict:
     BeamInferError
         When it is not a noise estimate of this format version.
     """
-    try:
-        doc = json.loads(Path(path).read_text())
-    except (OSError, ValueError) as exc:
-        raise BeamInferError(f"{path}: not a readable noise estimate ({exc})") from None
+    doc = read_json(path)
     if doc.get("format") != FORMAT_NAME or doc.get("version") != FORMAT_VERSION:
         raise BeamInferError(f"{path}: not a {FORMAT_NAME} file of version {FORMAT_VERSION}")
     return doc
