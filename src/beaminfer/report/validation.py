@@ -9,7 +9,7 @@ import numpy as np
 from scipy import stats
 
 from beaminfer.formats.files import atomic_path, write_text_atomic
-from beaminfer.formats.provenance import version_record
+from beaminfer.formats.provenance import version_attrs
 from beaminfer.science.validate import ranks as rk
 from beaminfer.science.validate.config import INTERVALS, EnsembleConfig, param_names
 
@@ -148,7 +148,7 @@ def to_dataset(cfg: EnsembleConfig, results: list[dict], summary: dict):
     ds.attrs.update(
         {
             "title": f"beaminfer validate: {cfg.mode} ensemble",
-            **version_record(),
+            **version_attrs(),
             "config_json": json.dumps({k: v for k, v in cfg.to_dict().items()}),
             "config_digest": cfg.digest(),
             "n_ranks": cfg.n_ranks,
