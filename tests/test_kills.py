@@ -14,6 +14,18 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
 RUNNER = "import sys\nfrom beaminfer.cli import main\nsys.exit(main(sys.argv[1:]))\n"
+#: what ``beaminfer sample`` writes (all of it, or nothing)
+PRODUCTS = sorted(
+    f"{kind}_elliptical.{ext}"
+    for kind, ext in (
+        ("fisher", "json"),
+        ("fit", "json"),
+        ("map_model", "nc"),
+        ("posterior", "nc"),
+        ("summary", "csv"),
+        ("summary", "json"),
+    )
+)
 TINY = ["--chains", "2", "--draws", "100", "--warmup", "100", "--seed", "1", "--quiet"]
 
 
@@ -78,8 +90,11 @@ def test_sigint_while_nuts_is_traced_or_compiled_exits_130(tod, tmp_path):
             last = err.strip().splitlines()[-1]
             assert last.endswith("interrupted; no partial output was left")
             assert "Traceback" not in err, err[-1500:]
-            left = sorted(out.iterdir()) if out.exists() else []
-            assert left == [], (delay, left)
+            left = sorted(p.name for p in out.iterdir()) if out.exists() else []
+            # no partial output: nothing, or (a signal landing after the last rename) the
+            # complete set of products; never a temporary or a part of the set
+            assert left in ([], PRODUCTS), (delay, left)
+            assert _parts(out) == [] if out.exists() else True
     finally:
         for _, _, proc in procs:  # close every pipe, even after a failed assertion
             if proc.poll() is None:
