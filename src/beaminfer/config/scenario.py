@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from beaminfer.config.paths import anchor_paths
 from beaminfer.config.schema import build, parse_toml, read_toml, require
 from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR, L2_DISTANCE_KM, PLANETS
 from beaminfer.errors import ScenarioError
@@ -155,7 +156,10 @@ class Priors:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A loaded, validated scenario: its tables, the raw extension tables and its text."""
+    """A loaded, validated scenario: its tables, the raw extension tables and its text.
+
+    ``text`` is the file's text with its relative paths made absolute (:func:`loads`).
+    """
 
     name: str
     description: str
@@ -322,7 +326,26 @@ def read_extension_table(path, name: str) -> tuple[dict, str]:
 
 
 def loads(text: str, path: str = "<string>") -> Scenario:
-    """Parse and validate scenario TOML text."""
+    """Parse and validate scenario TOML text.
+
+    Parameters
+    ----------
+    text : str
+        The scenario's TOML text.
+    path : str
+        Its file; or a name in angle brackets (``"<ensemble scenario>"``) for text that is
+        not a file's. For a file, every relative path the text names (``beam.grid_file``,
+        ... :data:`~beaminfer.config.paths.PATH_KEYS`) is made absolute against the file's
+        folder, in the dataclasses and in :attr:`Scenario.text` alike, so that every copy of
+        the text (run folder, TOD attributes, ensemble, worker) names the same files.
+
+    Returns
+    -------
+    Scenario
+        The validated scenario.
+    """
+    if not str(path).startswith("<"):
+        text = anchor_paths(text, Path(path).parent, str(path))
     raw = parse_toml(text, str(path))
     for k in raw:
         if k not in _TOP:
