@@ -71,7 +71,10 @@ def detector_scenario(base, det, planet: str, channel: float, seed: int):
             "patch_half_width_deg": max(1.0, 9.0 * sig * math.sqrt(det.ellipticity) / 60.0),
         },
         noise={"net_uk_sqrt_s": det.net_uk_sqrt_s, "radiometers": 1},
-        targets={"t_b_k": {planet: published_tb(planet, channel).t_b_k}},
+        targets={
+            "t_b_k": {planet: published_tb(planet, channel).t_b_k},
+            "ring_frequency_ghz": channel,  # the rings' T_b of this band (SATURN_RING_TB_K)
+        },
         priors={"sigma_median_arcmin": sig, "centroid_x_star": x, "centroid_y_star": y},
     )
 

@@ -122,13 +122,6 @@ SATURN_RINGS = (
     Ring("B", 91980.0, 117580.0, 1.5),
     Ring("A", 122170.0, 136775.0, 0.5),
 )
-#: Microwave brightness temperature (K) of an opaque ring (thermal emission plus scattered
-#: planetary emission) at 30, 44, 70 GHz: (central, 1-sigma). The literature gives a range,
-#: not a value: a few K to ~15 K for the A and B rings at cm-mm wavelengths (VLA: Dunn et
-#: al. 2002, Icarus 160, 132; WMAP ring fits: Weiland et al. 2011, ApJS 192, 19; Cassini
-#: 2.2 cm radiometry: Zhang et al. 2017, Icarus 281, 297); the range 5-15 K is taken as
-#: 10 +- 5 K at each frequency (docs/planets.md).
-SATURN_RING_TB_K = {30.0: (10.0, 5.0), 44.0: (10.0, 5.0), 70.0: (10.0, 5.0)}
 
 
 @dataclass(frozen=True)
@@ -188,12 +181,32 @@ PUBLISHED_TB: dict[tuple[str, float], PublishedTb] = {
     ("jupiter", 61.0): _w11("jupiter", 61.0, 60.41, 165.0),
 }
 #: Saturn's rings as Planck-LFI measured them at 30, 44, 70 GHz (Maris et al. 2021,
-#: abstract: 9.2 +- 1.4, 12.6 +- 2.3, 16.2 +- 0.8 K), beside the model the simulator and
-#: budget use (``SATURN_RING_TB_K``, 10 +- 5 K, which covers them).
+#: abstract: 9.2 +- 1.4, 12.6 +- 2.3, 16.2 +- 0.8 K), fitted with the disc to the 2009-2013
+#: transits; the ring model of the simulator and the budget (``SATURN_RING_TB_K``).
 PUBLISHED_RING_TB: dict[float, PublishedTb] = {
     30.0: _lfi("saturn_rings", 30.0, 9.2, 1.4),
     44.0: _lfi("saturn_rings", 44.0, 12.6, 2.3),
     70.0: _lfi("saturn_rings", 70.0, 16.2, 0.8),
+}
+#: Relative 1-sigma added in quadrature to Planck-LFI's ring errors where their values are
+#: our ring model. Their errors are measurement errors of one effective ring brightness in
+#: their ring geometry over 2009-2013 (rings nearly edge-on); ours applies it to another
+#: geometry and epoch (e.g. B = -20 deg in 2006) with a simpler ring model: the A ring's
+#: rounded tau = 0.5 (0.3-0.7 moves its opacity at B = -20 deg by +-15 %), the C ring and
+#: Cassini division left out (a few %). The WMAP ring model (Weiland et al. 2011, read from
+#: a secondary source only; 9.6, 11.3, 14.5 K at 33, 41, 61 GHz) differs from Planck-LFI's
+#: values at the neighbouring bands by 4-11 %.
+#: 20 % covers these (docs/planets.md).
+RING_TB_MODEL_REL_SD = 0.20
+#: Microwave brightness temperature (K) of an opaque ring (thermal emission plus scattered
+#: planetary emission) per band (GHz): (central, 1-sigma) = (Planck-LFI's value, its error
+#: and RING_TB_MODEL_REL_SD of the value in quadrature): 9.2 +- 2.3, 12.6 +- 3.4,
+#: 16.2 +- 3.3 K at 30, 44, 70 GHz. The simulator takes the central value of the scenario's
+#: ``targets.ring_frequency_ghz``, the budget the value and its error at its
+#: ``ring_frequency_ghz``.
+SATURN_RING_TB_K: dict[float, tuple[float, float]] = {
+    f: (r.t_b_k, math.hypot(r.err_k, RING_TB_MODEL_REL_SD * r.t_b_k))
+    for f, r in PUBLISHED_RING_TB.items()
 }
 
 

@@ -17,7 +17,13 @@ from typing import Any
 
 from beaminfer.config.paths import anchor_paths
 from beaminfer.config.schema import build, parse_toml, read_toml, require
-from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR, L2_DISTANCE_KM, PLANETS
+from beaminfer.constants import (
+    DESIGN_X_STAR,
+    DESIGN_Y_STAR,
+    L2_DISTANCE_KM,
+    PLANETS,
+    SATURN_RING_TB_K,
+)
 from beaminfer.errors import ScenarioError
 
 #: Tables owned by other commands; the core loader keeps them as raw dicts.
@@ -112,6 +118,7 @@ class Targets:
     # R_pol; "paper": pi R_eq^2 (the paper's Eq. 2)
     disc: str = "projected"
     rings: bool = False  # Saturn's rings: the disc area they hide and their own emission
+    ring_frequency_ghz: float = 30.0  # the band of the rings' T_b (constants.SATURN_RING_TB_K)
     t_b_k: dict = field(default_factory=dict)  # per planet; default the paper's values
 
     def brightness_k(self, name: str) -> float:
@@ -289,6 +296,11 @@ def validate(sc: Scenario) -> None:
         "targets.disc must be 'projected', 'oblate' or 'paper'",
     )
     _check(isinstance(t.rings, bool), "targets.rings must be true or false")
+    _check(
+        t.ring_frequency_ghz in SATURN_RING_TB_K,
+        f"targets.ring_frequency_ghz must be one of {sorted(SATURN_RING_TB_K)} (GHz, the bands "
+        f"of the ring brightness model), got {t.ring_frequency_ghz!r}",
+    )
     _check(n.white_sigma_mk >= 0, "noise.white_sigma_mk must be >= 0")
     _check(n.net_uk_sqrt_s >= 0, "noise.net_uk_sqrt_s must be >= 0")
     _check(n.radiometers >= 1, "noise.radiometers must be >= 1")

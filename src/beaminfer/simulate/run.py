@@ -106,7 +106,8 @@ def ring_attrs(sc: Scenario, planet: str, b_sub: float) -> dict:
     -------
     dict
         ``rings`` (bool) and, with rings, ``ring_hidden_km2``, ``ring_area_km2`` and
-        ``ring_t_b_k`` (the 30 GHz central value of ``constants.SATURN_RING_TB_K``).
+        ``ring_t_b_k`` (the central value of ``constants.SATURN_RING_TB_K`` at the
+        scenario's ``targets.ring_frequency_ghz``) and that ``ring_frequency_ghz``.
     """
     if not (sc.targets.rings and planet == "saturn"):
         return {"rings": False}
@@ -115,7 +116,8 @@ def ring_attrs(sc: Scenario, planet: str, b_sub: float) -> dict:
         "rings": True,
         "ring_hidden_km2": hidden,
         "ring_area_km2": ring,
-        "ring_t_b_k": SATURN_RING_TB_K[30.0][0],
+        "ring_t_b_k": SATURN_RING_TB_K[float(sc.targets.ring_frequency_ghz)][0],
+        "ring_frequency_ghz": float(sc.targets.ring_frequency_ghz),
     }
 
 

@@ -565,6 +565,13 @@ def _ring_setup(s: _Setup, trs, pl, b_rad, areas, disc, notes, w) -> dict | None
     rho_h = sum(wt * h[0] / a for wt, h, a in zip(w, hid, areas, strict=True))
     rho_r = sum(wt * h[1] / a for wt, h, a in zip(w, hid, areas, strict=True))
     mu, sd = SATURN_RING_TB_K[o["ring_frequency_ghz"]]
+    sims = sorted({v for t in trs for v in s.draws[t.file].meta.get("sim_ring_t_b_k") or ()})
+    if sims and any(abs(v - mu) > 1e-9 for v in sims):
+        notes.append(
+            f"{pl}: the data were simulated with T_ring = {', '.join(f'{v:g}' for v in sims)} K, "
+            f"the ring model at ring_frequency_ghz = {o['ring_frequency_ghz']:g} is "
+            f"{mu:g} +- {sd:.2g} K: set ring_frequency_ghz to the data's band"
+        )
     draws = np.full(s.n, mu)
     if "rings" not in s.off and sd > 0:
         u = qmc.Sobol(_RING_DIM + 1, scramble=True, seed=np.random.default_rng([o["seed"], 3]))
@@ -579,7 +586,7 @@ def _ring_setup(s: _Setup, trs, pl, b_rad, areas, disc, notes, w) -> dict | None
         "rho_hidden_each": [h[0] / a for h, a in zip(hid, areas, strict=True)],
         "rho_ring_each": [h[1] / a for h, a in zip(hid, areas, strict=True)],
         "draws": draws,
-        "input": f"T_ring = {mu:g} +- {sd:g} K ({o['ring_frequency_ghz']:g} GHz); hides "
+        "input": f"T_ring = {mu:g} +- {sd:.2g} K ({o['ring_frequency_ghz']:g} GHz); hides "
         f"{100 * rho_h:.1f} %, emits from {100 * rho_r:.1f} % of the disc area",
     }
 

@@ -230,8 +230,15 @@ def meta_from_tod_attrs(attrs: dict) -> dict:
         "sub_latitude_deg": _sub_latitude(attrs),
         "radiometer": str(attrs["radiometer"]) if "radiometer" in attrs else None,
         "rings": bool(attrs.get("rings", False)),
+        "sim_ring_t_b_k": float(attrs["ring_t_b_k"]) if "ring_t_b_k" in attrs else None,
         "beam_model": beam_model_from_tod_attrs(attrs),
     }
+
+
+def _sim_ring_t_b_k(attrs_list) -> tuple[float, ...]:
+    """The distinct ring T_b (K) the transits were simulated with (sorted; () if none)."""
+    vals = {float(a["ring_t_b_k"]) for a in attrs_list if a.get("ring_t_b_k") is not None}
+    return tuple(sorted(vals))
 
 
 def _one_beam_model(models: list):
@@ -339,6 +346,7 @@ def draws_from_posterior(path) -> BeamDraws:
         "ephemeris": sc_info.get("ephemeris"),
         "seed": int(a["seed"]) if "seed" in a else None,
         "rings": any(bool((t or {}).get("rings", False)) for t in tods),
+        "sim_ring_t_b_k": _sim_ring_t_b_k(t or {} for t in tods),
         "beam_model": _one_beam_model([beam_model_from_tod_attrs(t or {}) for t in tods]),
         "posterior_version": str(a.get("beaminfer_version", "")),
     }
@@ -418,6 +426,7 @@ def laplace_draws(model, map_result: dict, n_draws: int = 4000, seed: int = 0) -
             "ephemeris": metas[0]["ephemeris"],
             "approximation": "Laplace (MAP + Gauss-Newton covariance)",
             "rings": any(m["rings"] for m in metas),
+            "sim_ring_t_b_k": _sim_ring_t_b_k({"ring_t_b_k": m["sim_ring_t_b_k"]} for m in metas),
             "beam_model": _one_beam_model([m["beam_model"] for m in metas]),
             "seed": seed,
         },
