@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import time
 
 import arviz as az
@@ -167,3 +168,68 @@ def test_physical_optics_beam_loo_prefers_hermite4(realistic_tod):
     assert 0.05 < p < 0.95
     m0, _, i0 = runs["elliptical"]
     assert ppc(m0, i0.posterior, n=100)["p_value"] < 0.01
+
+
+# -- the selection rule's derived-product check (science.compare.agreement) ---------------------
+def _beam_posterior(model, ll, sigma_arcmin, sd_arcmin, r_k_mk=35.0, seed=0):
+    """A circular beam on the telescope axis (r = 1, x* = y* = 0) as an ``elliptical`` or a
+    ``hermite3`` posterior (all coefficients 0), with draws of sigma and r_k."""
+    rng = np.random.default_rng(seed)
+    shape = ll.shape[:2]
+    post = {
+        "sigma_arcmin": rng.normal(sigma_arcmin, sd_arcmin, shape),
+        "r": np.ones(shape),
+        "eps_deg": np.zeros(shape),
+        "x_star": np.zeros(shape),
+        "y_star": np.zeros(shape),
+        "r_k_mk": rng.normal(r_k_mk, 0.01, shape),
+    }
+    if model == "hermite3":
+        post |= {k: np.zeros(shape) for k in ("a30", "a21", "a12", "a03")}
+    idata = az.from_dict(posterior=post, log_likelihood={"obs_0": ll}, dims={"obs_0": ["ring_0"]})
+    idata.posterior.attrs.update({"model": model, "pointing": 0})
+    return idata
+
+
+@pytest.mark.parametrize("case", ["same", "wider", "brighter"])
+def test_simpler_model_is_kept_only_when_its_window_and_flux_agree_with_the_richest(case):
+    """Two LOO-equivalent models of a circular Gaussian beam: the elliptical is kept when its
+    medians lie inside hermite3's 95 % intervals; when its B_l^2 (a narrower beam) or its
+    r_k Omega (a brighter planet) does not, hermite3 is kept, while the fewest-parameter
+    rule alone (no products: a bare table) would keep the elliptical."""
+    from beaminfer.science.compare import format_table
+    from beaminfer.science.compare.compute import choose
+
+    base = np.random.default_rng(5).normal(-50, 5, 120)
+    n = 601  # 2.5, 50 and 97.5 % points fall on draws: quantiles commute with B_l^2(sigma)
+    ll_a, ll_b = (_gaussian_ll(base + d, shape=(1, n), seed=s) for d, s in ((0, 3), (0.002, 4)))
+    sig_ref = {"same": 14.0, "wider": 14.3, "brighter": 14.0}[case]
+    simple = _beam_posterior("elliptical", ll_a, 14.0, 0.01, 36.05 if case == "brighter" else 35.0)
+    # the wider reference beam sees a fainter planet: the same flux r_k Omega (~ r_k sigma^2)
+    ref = _beam_posterior("hermite3", ll_b, sig_ref, 0.05, 35.0 * (14.0 / sig_ref) ** 2, seed=1)
+    comp = compare_posteriors([("elliptical", simple), ("hermite3", ref)])
+    t = comp.table
+    assert t.loc["elliptical", "elpd_diff"] <= 2 * t.loc["elliptical", "dse"]  # LOO-equivalent
+    assert choose(t)[0] == "elliptical"  # parsimony alone
+    rec = comp.agreement["models"]["elliptical"]
+    assert comp.agreement["reference"] == "hermite3"
+    # independently: B_l^2 = exp(-l (l + 1) sigma^2) of each draw, so the reference's band
+    # is that of its sigma quantiles, and 1e-3 is reached where l (l + 1) sigma_med^2 = ln 1e3
+    s_ref = np.quantile(ref.posterior["sigma_arcmin"].values, [0.025, 0.5, 0.975]) * math.pi
+    s_ref /= 180 * 60
+    ell = np.arange(2000)
+    floor = int(np.argmax(ell * (ell + 1) * s_ref[1] ** 2 >= math.log(1e3)))
+    assert rec["l_checked"] == [1, floor]
+    s_med = float(np.median(simple.posterior["sigma_arcmin"].values)) * math.pi / (180 * 60)
+    inside = s_ref[0] <= s_med <= s_ref[2]
+    assert rec["bl2_outside"] == (0 if inside else floor)
+    assert inside == (case != "wider")
+    assert rec["flux_outside"] == (case == "brighter")
+    if case == "brighter":
+        assert rec["flux_rel_diff"][0] == pytest.approx(0.03, abs=0.005)
+    want = "elliptical" if case == "same" else "hermite3"
+    assert comp.selected == select_model(comp) == want
+    assert comp.agreement["interchangeable"] == (
+        ["elliptical", "hermite3"] if case == "same" else ["hermite3"]
+    )
+    assert ("differs" in format_table(comp)) == (case != "same")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -303,7 +304,11 @@ def test_grid_truth_found_through_the_sampled_tods_record(realistic_tod, tmp_pat
     from beaminfer.science.window.products import window_result
 
     tattrs = read_tod(realistic_tod).attrs
-    attrs = {"scenario_toml": tattrs["scenario_toml"], "files": [str(realistic_tod)]}
+    # scenarios read from a file anchor their paths (config.paths): an embedded copy made
+    # before that, or moved, names the grid relative to a folder it no longer has
+    toml = re.sub(r'grid_file = "[^"]*/beams/', 'grid_file = "beams/', tattrs["scenario_toml"])
+    assert 'grid_file = "beams/' in toml
+    attrs = {"scenario_toml": toml, "files": [str(realistic_tod)]}
     post = _hermite_posterior(tmp_path / "posterior_hermite4.nc", attrs=attrs)
     res = window_result([post], lmax=700)
     assert res["truth_check"]["available"], res["notes"]

@@ -9,9 +9,12 @@ errors of their pointwise difference. Stopping rule: the sequence stops after
 :data:`PATIENCE` (2) successive candidates that do not improve, or at the cap (one
 order that gains little is not the end: on the physical-optics beam hermite5 gains
 little over hermite4 and hermite6 much over both). The model kept is
-:func:`~beaminfer.science.compare.select_model` of the final table (the fewest beam
-parameters within 2 dse of the best); compare.csv and compare.json record the table,
-each ring's Pareto k and the choice.
+:func:`~beaminfer.science.compare.select_model`'s choice from the final comparison: among
+the models within 2 dse of the best, the fewest beam parameters whose derived products
+(window B_l^2, r_k Omega_sphere) agree with those of the richest of them; compare.csv and
+compare.json record the table, each ring's Pareto k, that check and the choice. The run's
+window is made from the models the check found interchangeable (``candidates`` of
+:func:`selection_record`).
 """
 
 from __future__ import annotations
@@ -80,7 +83,7 @@ class Selection:
 
 
 def select_sequence(posterior_of: Callable, cap: int = ORDER_CAP, names=None) -> Selection:
-    """Fit the candidates in order until LOO stops improving; keep the one LOO prefers.
+    """Fit the candidates in order until LOO stops improving; keep the rule's choice.
 
     Parameters
     ----------
@@ -97,17 +100,17 @@ def select_sequence(posterior_of: Callable, cap: int = ORDER_CAP, names=None) ->
     Selection
         The choice, the final table and the stopping reason.
     """
-    from beaminfer.science.compare import DSE_FACTOR, compare_posteriors, select_model
+    from beaminfer.science.compare import DSE_FACTOR, compare_posteriors
 
     name = names or (lambda kind: kind)
     fitted, history, stop, comparison = [], [], "", None
-    posteriors, idle = [], 0
+    posteriors, idle, products = [], 0, {}
     for kind in candidates(cap):
         posteriors.append((name(kind), posterior_of(kind)))
         fitted.append(kind)
         if len(posteriors) < 2:
             continue
-        comparison = compare_posteriors(posteriors)
+        comparison = compare_posteriors(posteriors, products)
         t = comparison.table
         earlier = t.loc[[n for n, _ in posteriors[:-1]]]
         best_earlier = earlier["elpd_loo"].idxmax()
@@ -136,7 +139,7 @@ def select_sequence(posterior_of: Callable, cap: int = ORDER_CAP, names=None) ->
     else:
         stop = f"reached the order cap ({cap})"
     kind_of = {name(k): k for k in fitted}
-    return Selection(kind_of[select_model(comparison)], comparison, fitted, stop, history)
+    return Selection(kind_of[comparison.selected], comparison, fitted, stop, history)
 
 
 def pair_dse(posteriors, a: str, b: str) -> float:
@@ -229,14 +232,21 @@ def selection_record(selection: Selection, stems: dict) -> dict:
     -------
     dict
         ``selected`` (kind), ``selected_stem``, ``fitted``, ``stop``, ``history``,
-        ``order`` (the Gauss-Hermite order, 0 for the elliptical Gaussian).
+        ``order`` (the Gauss-Hermite order, 0 for the elliptical Gaussian) and
+        ``candidates`` (kind -> stem): the models the run's window is the LOO-stacked
+        mixture of, those whose derived products the selection found interchangeable
+        (:func:`~beaminfer.science.compare.compute.choose`; the kept model alone when no
+        other agrees).
     """
+    kind_of = {stems[k]: k for k in selection.fitted}
+    agreed = selection.comparison.agreement.get("interchangeable", [])
+    window = [kind_of[n] for n in agreed if n in kind_of] or [selection.selected]
     return {
         "selected": selection.selected,
         "selected_stem": stems[selection.selected],
         "order": shapelets.order_of(selection.selected),
         "fitted": list(selection.fitted),
-        "candidates": {k: stems[k] for k in selection.fitted},
+        "candidates": {k: stems[k] for k in window},
         "stop": selection.stop,
         "history": selection.history,
     }

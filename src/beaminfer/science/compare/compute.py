@@ -56,22 +56,30 @@ class Comparison:
         The model :func:`select_model`'s rule keeps.
     rule : str
         That rule, in words.
+    agreement : dict
+        How the choice was made among the models within 2 dse of the best
+        (:func:`choose`): ``reference``, ``interchangeable`` and, per simpler model
+        checked, :func:`~beaminfer.science.compare.agreement.agreement`'s record.
     """
 
     table: object
     pareto_k: dict = field(default_factory=dict)
     selected: str = ""
     rule: str = ""
+    agreement: dict = field(default_factory=dict)
 
 
 RULE = (
-    f"the model with the fewest natural beam parameters among those whose elpd_loo is "
-    f"within {DSE_FACTOR:g} dse of the best's (elpd_diff <= {DSE_FACTOR:g} dse); "
-    f"ties by the higher elpd_loo"
+    f"among the models whose elpd_loo is within {DSE_FACTOR:g} dse of the best's "
+    f"(elpd_diff <= {DSE_FACTOR:g} dse), the one with the fewest natural beam parameters "
+    "whose derived products (posterior medians of the window B_l^2 up to B_l^2 = 1e-3 and "
+    "of r_k Omega_sphere per transit) lie inside the 95 % intervals of the richest such "
+    "model's (the reference; kept itself when no simpler model agrees); ties by the higher "
+    "elpd_loo; posteriors without beam draws: the fewest parameters"
 )
 
 
-def compare_posteriors(named) -> Comparison:
+def compare_posteriors(named, products: dict | None = None) -> Comparison:
     """PSIS-LOO (leave one ring out) of each posterior and ArviZ's comparison table.
 
     Parameters
@@ -79,6 +87,10 @@ def compare_posteriors(named) -> Comparison:
     named : sequence of (str, arviz.InferenceData)
         Distinct model names and their posteriors (``beaminfer sample``), all of the
         same TODs.
+    products : dict, optional
+        A cache name -> :class:`~beaminfer.science.compare.agreement.Products` (or the
+        reason it is unavailable) that the selection fills and reuses (pass the same
+        dict to repeated comparisons of a growing set of posteriors).
 
     Returns
     -------
@@ -123,22 +135,90 @@ def compare_posteriors(named) -> Comparison:
     n_params = {name: complexity(idata) for name, idata in named}
     table["n_params"] = [n_params[n] for n in table.index]
     table = table[list(COLUMNS)]
-    return Comparison(table, pareto_k, select_model(table), RULE)
+    cache = {} if products is None else products
+    by_name = dict(named)
+
+    def products_of(name):
+        if name not in cache:
+            from beaminfer.science.compare.agreement import derived_products
+
+            try:
+                cache[name] = derived_products(by_name[name], name)
+            except BeamInferError as exc:
+                cache[name] = str(exc)
+        return cache[name]
+
+    selected, record = choose(table, products_of)
+    return Comparison(table, pareto_k, selected, RULE, record)
+
+
+def choose(table, products_of=None) -> tuple[str, dict]:
+    """The rule of :func:`select_model`, with the record of how it chose.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        The comparison table (columns ``elpd_loo``, ``elpd_diff``, ``dse``, ``n_params``).
+    products_of : callable, optional
+        name -> :class:`~beaminfer.science.compare.agreement.Products`, or a str saying
+        why a posterior has none. None: no products (the fewest parameters is kept).
+
+    Returns
+    -------
+    tuple
+        The kept name and ``{"reference", "interchangeable", "models"}``: the richest
+        model within 2 dse, the models whose products agree with its (it included), and
+        per simpler model checked its agreement record (or ``{"unavailable": why}``).
+    """
+    from beaminfer.science.compare.agreement import agreement
+
+    ok = table[table["elpd_diff"] <= DSE_FACTOR * table["dse"]]
+    simplest = ok.sort_values(["n_params", "elpd_loo"], ascending=[True, False], kind="stable")
+    names = [str(n) for n in simplest.index]
+    if products_of is None or len(names) == 1:
+        return names[0], {}
+    richest = ok.sort_values(["n_params", "elpd_loo"], ascending=[False, False], kind="stable")
+    reference = str(richest.index[0])
+    record = {"reference": reference, "interchangeable": [reference], "models": {}}
+    ref = products_of(reference)
+    if isinstance(ref, str):
+        record["models"][reference] = {"unavailable": ref}
+        return names[0], record
+    kept = None
+    for name in names:
+        if name == reference:
+            continue
+        own = products_of(name)
+        if isinstance(own, str):
+            record["models"][name] = {"unavailable": own}
+            kept = kept or name
+            continue
+        record["models"][name] = agreement(own, ref)
+        if record["models"][name]["agrees"]:
+            record["interchangeable"].insert(-1, name)
+            kept = kept or name
+    return kept or reference, record
 
 
 def select_model(comparison) -> str:
-    """The model to keep: the simplest one as good as the best by PSIS-LOO.
+    """The model to keep: the simplest one as good as the best by PSIS-LOO that reports
+    what the richest as-good model reports.
 
     Rule: among the models whose elpd_loo is within :data:`DSE_FACTOR` (2) standard
     errors of the difference of the best's (``elpd_diff <= 2 dse``), the one with the
-    fewest natural beam parameters; ties go to the higher elpd_loo. A richer model is
-    kept only when it beats every simpler one by more than 2 dse.
+    fewest natural beam parameters whose derived products agree with the richest such
+    model's (:mod:`beaminfer.science.compare.agreement`: medians of the window B_l^2 and
+    of r_k Omega_sphere inside its 95 % intervals); when none does, that richest model.
+    Ties go to the higher elpd_loo. Parsimony alone ("the fewest parameters within 2
+    dse") presumes the models it chooses between report the same window; on the
+    physical-optics beam they do not (docs/window.md).
 
     Parameters
     ----------
     comparison : Comparison, pandas.DataFrame or sequence of (str, InferenceData)
-        A comparison, its table (columns ``elpd_loo``, ``elpd_diff``, ``dse``,
-        ``n_params``), or the named posteriors (compared here).
+        A comparison (its choice), the named posteriors (compared here), or a bare table
+        (columns ``elpd_loo``, ``elpd_diff``, ``dse``, ``n_params``): without posteriors
+        there are no products to compare, and the fewest parameters within 2 dse is kept.
 
     Returns
     -------
@@ -146,14 +226,10 @@ def select_model(comparison) -> str:
         The selected model's name.
     """
     if isinstance(comparison, Comparison):
-        table = comparison.table
-    elif hasattr(comparison, "columns"):
-        table = comparison
-    else:
-        table = compare_posteriors(comparison).table
-    ok = table[table["elpd_diff"] <= DSE_FACTOR * table["dse"]]
-    ok = ok.sort_values(["n_params", "elpd_loo"], ascending=[True, False], kind="stable")
-    return str(ok.index[0])
+        return comparison.selected
+    if hasattr(comparison, "columns"):
+        return choose(comparison)[0]
+    return compare_posteriors(comparison).selected
 
 
 def format_table(comparison: Comparison) -> str:
@@ -181,4 +257,15 @@ def format_table(comparison: Comparison) -> str:
             f"{r['max_pareto_k']:>7.2f}{int(r['n_pareto_k_bad']):>6}  {bool(r['warning'])}"
         )
     lines.append(f"selected: {comparison.selected} ({comparison.rule})")
+    ref = comparison.agreement.get("reference")
+    for name, rec in comparison.agreement.get("models", {}).items():
+        if "unavailable" in rec:
+            how = f"no derived products ({rec['unavailable']})"
+        elif rec["agrees"]:
+            how = "agrees"
+        else:
+            runs = ", ".join(f"{a}-{b}" for a, b in rec["bl2_outside_ranges"][:4]) or "none"
+            flux = "outside" if rec["flux_outside"] else "inside"
+            how = f"differs: median B_l^2 outside at l = {runs}; r_k Omega {flux}"
+        lines.append(f"  {name} vs {ref} (reference): {how}")
     return "\n".join(lines) + "\n"

@@ -41,7 +41,8 @@ def compare_record(comparison: Comparison, paths) -> dict:
     dict
         ``beaminfer_version``, ``inputs`` (name, path, sha256), ``method``,
         ``models`` (one record per table row, best first), ``pareto_k`` (per ring),
-        ``selected`` and ``rule``.
+        ``selected``, ``rule`` and ``agreement`` (the derived-product check behind the
+        choice: :func:`~beaminfer.science.compare.compute.choose`).
     """
     models = []
     for name, row in comparison.table.iterrows():
@@ -60,6 +61,7 @@ def compare_record(comparison: Comparison, paths) -> dict:
         "pareto_k": comparison.pareto_k,
         "selected": comparison.selected,
         "rule": comparison.rule,
+        "agreement": comparison.agreement,
     }
 
 

@@ -66,21 +66,25 @@ def _flat(post, name: str) -> np.ndarray:
     return np.asarray(da.values, dtype=np.float64).reshape(-1)
 
 
-def _one(path: Path) -> tuple[dict, dict]:
-    try:
-        idata = read_posterior(path)
-    except PosteriorError:
-        if path.is_file() and _is_tod(path):
-            raise PosteriorError(
-                f"{path}: this is a TOD, not a posterior: sample it first "
-                "(beaminfer sample TOD --out DIR) and pass the posterior.nc"
-            ) from None
-        raise
-    post = idata.posterior
+def _beam_draws(post, label) -> tuple[dict, int]:
+    """The beam draws of one posterior group (flattened over chains) and its hermite order.
+
+    Parameters
+    ----------
+    post : xarray.Dataset
+        The ``posterior`` group.
+    label : object
+        What error messages name (the file).
+
+    Returns
+    -------
+    tuple
+        (draws by name, Gauss-Hermite order or 0).
+    """
     model = str(post.attrs.get("model", ""))
-    order = _hermite_order(path, post, model)
+    order = _hermite_order(label, post, model)
     if "sigma_arcmin" not in post:
-        raise PosteriorError(f"{path}: the posterior has no sigma_arcmin draws")
+        raise PosteriorError(f"{label}: the posterior has no sigma_arcmin draws")
     try:
         d = {"sigma_arcmin": _flat(post, "sigma_arcmin")}
         has = [k for k in ("r", "eps_deg") if k in post]
@@ -102,22 +106,36 @@ def _one(path: Path) -> tuple[dict, dict]:
         for name in shapelets.coefficient_names(order):
             d[name] = _flat(post, name)
     except PosteriorError as exc:
-        raise PosteriorError(f"{path}: {exc}") from None
+        raise PosteriorError(f"{label}: {exc}") from None
     bad = [k for k, v in d.items() if not np.all(np.isfinite(v))]
     if bad or not np.all(d["sigma_arcmin"] > 0) or not np.all(d["r"] > 0):
-        raise PosteriorError(f"{path}: non-finite or non-positive beam draws ({bad or 'sigma/r'})")
+        raise PosteriorError(f"{label}: non-finite or non-positive beam draws ({bad or 'sigma/r'})")
     if d["sigma_arcmin"].size < 2:
-        raise PosteriorError(f"{path}: need at least 2 posterior draws")
+        raise PosteriorError(f"{label}: need at least 2 posterior draws")
+    return d, order
+
+
+def _one(path: Path) -> tuple[dict, dict]:
+    try:
+        idata = read_posterior(path)
+    except PosteriorError:
+        if path.is_file() and _is_tod(path):
+            raise PosteriorError(
+                f"{path}: this is a TOD, not a posterior: sample it first "
+                "(beaminfer sample TOD --out DIR) and pass the posterior.nc"
+            ) from None
+        raise
+    d, order = _beam_draws(idata.posterior, path)
     record = {
         "path": str(path),
         "sha256": sha256_file(path),
-        "model": model,
+        "model": str(idata.posterior.attrs.get("model", "")),
         "n_draws": int(d["sigma_arcmin"].size),
     }
-    return d, {"record": record, "attrs": dict(post.attrs), "order": order}
+    return d, {"record": record, "attrs": dict(idata.posterior.attrs), "order": order}
 
 
-def _hermite_order(path: Path, post, model: str) -> int:
+def _hermite_order(path, post, model: str) -> int:
     """The Gauss-Hermite order of a posterior (0: Gaussian), its coefficients all present."""
     names = sorted(str(k) for k in post.data_vars if re.fullmatch(r"a\d\d", str(k)))
     order = shapelets.order_of(model)
@@ -184,6 +202,33 @@ def read_window_draws(paths) -> WindowDraws:
         order=order,
         coeffs=coeffs,
     )
+
+
+def posterior_draws(idata, label: str = "posterior") -> WindowDraws:
+    """The beam draws of one posterior already in memory (no file: ``inputs`` has no sha256).
+
+    Parameters
+    ----------
+    idata : arviz.InferenceData
+        A beam posterior (``beaminfer sample``, or a Laplace approximation of a fit).
+    label : str
+        What error messages and ``inputs`` name it by.
+
+    Returns
+    -------
+    WindowDraws
+        Its draws, as :func:`read_window_draws` would give for its file.
+
+    Raises
+    ------
+    PosteriorError
+        The checks of :func:`read_window_draws` on one posterior.
+    """
+    post = idata.posterior
+    d, order = _beam_draws(post, label)
+    coeffs = {k: d.pop(k) for k in shapelets.coefficient_names(order)} if order else {}
+    record = {"path": label, "model": str(post.attrs.get("model", "")), "n_draws": d["r"].size}
+    return WindowDraws(**d, inputs=(record,), attrs=dict(post.attrs), order=order, coeffs=coeffs)
 
 
 def input_beam(attrs) -> tuple[object | None, str]:
