@@ -11,6 +11,10 @@ a synthetic 1000-detector plane (``beaminfer focalplane synth``); ``--subset`` d
 are run, fits per minute per core and the peak memory per worker measured, and the
 projection to a 100-core Dask cluster printed (the plane's detectors / (fits/min/core x 100)).
 
+Both run white noise by default (``--noise white``, the campaign the acceptance and the
+3-minute target were measured on); ``--noise auto`` simulates each detector's 1/f noise
+and fits it with the correlated likelihood (one program per detector, no batching).
+
 Both print one JSON record (and write it to OUT/bench.json).
 """
 
@@ -79,6 +83,7 @@ def lfi(args) -> dict:
         draws=args.draws,
         warmup=args.warmup,
         seed=args.seed,
+        noise=args.noise,
     )
     res, wall, rss = _run(cfg, Path(args.out), args.workers, args.batch)
     ok = [r for r in res if r.get("status") == "ok"]
@@ -90,6 +95,7 @@ def lfi(args) -> dict:
     }
     return {
         "case": "lfi",
+        "noise": args.noise,
         "detectors": len(res),
         "transits_per_detector": len(ok[0]["transits"]) if ok else 0,
         "nuts": cfg.nuts.to_dict(),
@@ -130,6 +136,7 @@ def synthetic(args) -> dict:
         draws=args.draws,
         warmup=args.warmup,
         seed=args.seed,
+        noise=args.noise,
     )
     res, wall, rss = _run(cfg, out / "run", args.workers, args.batch)
     ok = [r for r in res if r.get("status") == "ok"]
@@ -165,6 +172,12 @@ def main(argv=None) -> int:
     p.add_argument("--draws", type=int, default=500)
     p.add_argument("--warmup", type=int, default=300)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--noise",
+        choices=("white", "auto", "correlated"),
+        default="white",
+        help="the campaign's noise (white: the acceptance run's; auto: each detector's 1/f)",
+    )
     p.add_argument("--detectors", nargs="*", default=(), help="lfi: a subset of radiometers")
     p.add_argument("--n", type=int, default=1000, help="synthetic: plane size")
     p.add_argument("--subset", type=int, default=24, help="synthetic: detectors run")

@@ -188,6 +188,7 @@ def tiny_config(plane_text: str | None = None):
         nuts=NutsSettings(2, 150, 150),
         seed=3,
         patch_sigmas=5.0,
+        noise="white",  # the 1/f campaign: tests/test_campaign_tods.py
     )
 
 

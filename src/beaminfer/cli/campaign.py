@@ -11,14 +11,15 @@ def add_parser(sub) -> None:
         "campaign",
         help="every detector of a focal plane: simulate its transits, fit them jointly, NUTS, "
         "T_b per channel, on Dask",
-        description="For every detector of FOCALPLANE (a focal-plane TOML file, or the name of "
-        "a shipped one: lfi), simulate all the scenario's transits with the detector's beam, "
-        "centre, noise and sample rate, fit them jointly (one beam, one r_k per transit) and "
-        "sample the posterior with NUTS. Each detector's result goes to OUT/detectors/NAME.json "
-        "as it finishes (a rerun skips detectors whose inputs are unchanged); then "
-        "OUT/results.csv and results.nc, channels.json (T_b per planet and channel, with its "
-        "budget) and focalplane.html. Without --scheduler a dask.distributed LocalCluster with "
-        "one worker per core is started.",
+        description="For every detector of FOCALPLANE (a focal-plane TOML file, or the name "
+        "of a shipped one: lfi), simulate (or, with --tods, read) all the scenario's "
+        "transits with the detector's beam, centre, noise and sample rate, fit them "
+        "jointly (one beam, one r_k per transit) and sample the posterior with NUTS. Each "
+        "detector's result goes to OUT/detectors/NAME.json as it finishes (a rerun skips "
+        "detectors whose inputs are unchanged); then OUT/results.csv and results.nc, "
+        "channels.json (T_b per planet and channel, with its budget) and focalplane.html. "
+        "Without --scheduler a dask.distributed LocalCluster with one worker per core is "
+        "started.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("focalplane", help="focal-plane TOML file (or 'lfi')")
@@ -26,11 +27,23 @@ def add_parser(sub) -> None:
     p.add_argument("--detectors", nargs="+", default=(), help="detector or channel names")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address tcp://HOST:PORT")
     p.add_argument("--workers", type=int, default=0, help="LocalCluster workers (0: one per core)")
-    p.add_argument(
-        "--batch", type=int, default=8, help="detectors per Dask task (sampled together)"
-    )
+    p.add_argument("--batch", type=int, default=8, help="detectors per Dask task (fitted together)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--model", choices=("elliptical", "circular"), default="elliptical")
+    p.add_argument(
+        "--noise",
+        choices=("auto", "white", "correlated"),
+        default="auto",
+        help="auto: simulate each detector's 1/f noise, fit it with the correlated likelihood "
+        "where f_knee > 0; white: white noise only (f_knee ignored); with --tods the fit's model",
+    )
+    p.add_argument("--tods", default=None, help="imported TODs: TODS/NAME/<planet>_<n>.nc")
+    p.add_argument(
+        "--write-scenarios",
+        action="store_true",
+        help="write OUT/scenarios/NAME.toml (each detector's scenario and seed, for beaminfer "
+        "simulate) and stop",
+    )
     p.add_argument("--chains", type=int, default=4)
     p.add_argument("--draws", type=int, default=500, help="draws per chain")
     p.add_argument("--warmup", type=int, default=300)
@@ -44,18 +57,13 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     """Run the campaign of ``args`` and print its summary; exit code 0."""
-    from beaminfer.workflow.campaign import campaign, make_config, summary_text
+    from beaminfer.workflow.campaign import campaign, make_config, summary_text, write_scenarios
 
-    cfg = make_config(
-        args.focalplane,
-        args.scenario,
-        detectors=args.detectors,
-        chains=args.chains,
-        draws=args.draws,
-        warmup=args.warmup,
-        model=args.model,
-        seed=args.seed,
-    )
+    keys = ("detectors", "chains", "draws", "warmup", "model", "seed", "noise", "tods")
+    cfg = make_config(args.focalplane, args.scenario, **{k: getattr(args, k) for k in keys})
+    if args.write_scenarios:
+        print("\n".join(str(p) for p in write_scenarios(cfg, args.out)))
+        return 0
     summary = campaign(
         cfg,
         args.out,

@@ -35,8 +35,15 @@ def make_config(
     model: str = "elliptical",
     seed: int = 0,
     patch_sigmas: float | None = None,
+    noise: str = "auto",
+    tods=None,
 ) -> CampaignConfig:
-    """The :class:`CampaignConfig` of a focal-plane file and a scenario file (both checked)."""
+    """The :class:`CampaignConfig` of a focal-plane file and a scenario file (both checked).
+
+    ``noise`` is the campaign's noise model (``auto``, ``white``, ``correlated``:
+    :data:`~beaminfer.science.campaign.compute.NOISE_CHOICES`); ``tods`` a folder of
+    imported TODs (``TODS/NAME/<planet>_<n>.nc``), None: simulate them.
+    """
     fp = load_focal_plane(focal_plane)
     fp.select(tuple(detectors))  # names checked now, with the file named
     sc = load_scenario(scenario or _default_scenario())
@@ -48,8 +55,21 @@ def make_config(
         nuts=NutsSettings(chains, draws, warmup),
         model=model,
         seed=seed,
+        noise=noise,
+        tod_dir=str(Path(tods).resolve()) if tods else "",
         **extra,
     )
+
+
+def write_scenarios(cfg: CampaignConfig, out_dir) -> list[Path]:
+    """Write ``out_dir/scenarios/NAME.toml``: each detector's scenario with its noise seed.
+
+    ``beaminfer simulate OUT/scenarios/NAME.toml --out TODS/NAME`` then writes the TODs
+    the campaign simulates for NAME; ``beaminfer campaign --tods TODS`` reads them.
+    """
+    from beaminfer.science.campaign.export import write_detector_scenarios
+
+    return write_detector_scenarios(cfg, Path(out_dir) / "scenarios")
 
 
 def _default_scenario() -> str:

@@ -18,6 +18,7 @@ import math
 import time
 import zlib
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -28,15 +29,18 @@ from beaminfer.constants import ESS_MIN, R_HAT_MAX
 from beaminfer.errors import BeamInferError
 from beaminfer.science.campaign.detector import PATCH_SIGMAS, channel_tb_k, detector_scenario
 from beaminfer.science.campaign.engine import NutsSettings, fit_batch, sample_batch
+from beaminfer.science.campaign.tods import NOMINAL_CENTRE, read_detector_tods, tod_hashes
 
 #: Reported parameters of every detector, in table order.
 PARAMS = ("sigma_arcmin", "r", "eps_deg", "x_star", "y_star")
 #: Joint posterior draws kept per detector for the channel budget.
 KEPT_DRAWS = 1000
-#: The nominal beam centre (x*, y*) of every campaign TOD: the boresight. The centroid
-#: prior is centred on each detector's focal-plane centre instead (detector_scenario), so
-#: every detector's model shares one compiled structure (programs.structure).
-NOMINAL_CENTRE = (0.0, 0.0)
+#: The noise models a campaign takes (``--noise``): white simulates and fits white noise
+#: only; auto and correlated simulate each detector's 1/f noise and fit it with the
+#: correlated likelihood (auto: where f_knee > 0). With imported TODs only the fit's.
+NOISE_CHOICES = ("auto", "white", "correlated")
+
+__all__ = ["NOMINAL_CENTRE", "CampaignConfig", "DetectorRunner", "summarise"]
 
 
 @dataclass(frozen=True)
@@ -57,6 +61,11 @@ class CampaignConfig:
         Campaign seed.
     patch_sigmas : float
         Patch half-width in major-axis beam sigmas.
+    noise : {"auto", "white", "correlated"}
+        The noise model (:data:`NOISE_CHOICES`).
+    tod_dir : str
+        A folder of imported TODs, ``tod_dir/NAME/<planet>_<n>.nc``
+        (:mod:`beaminfer.science.campaign.tods`); empty: simulate them.
     """
 
     focal_plane_toml: str
@@ -66,10 +75,16 @@ class CampaignConfig:
     model: str = "elliptical"
     seed: int = 0
     patch_sigmas: float = PATCH_SIGMAS
+    noise: str = "auto"
+    tod_dir: str = ""
 
     def __post_init__(self):
         if self.model not in ("elliptical", "circular"):
             raise BeamInferError(f"model must be elliptical or circular, got {self.model!r}")
+        if self.noise not in NOISE_CHOICES:
+            raise BeamInferError(f"noise must be one of {', '.join(NOISE_CHOICES)}: {self.noise!r}")
+        if self.tod_dir and not Path(self.tod_dir).is_dir():
+            raise BeamInferError(f"TOD folder not found: {self.tod_dir}")
         for key in ("chains", "draws", "warmup"):
             if getattr(self.nuts, key) < (1 if key == "chains" else 10):
                 raise BeamInferError(f"{key} too small: {getattr(self.nuts, key)}")
@@ -94,11 +109,15 @@ class CampaignConfig:
             "model": self.model,
             "seed": self.seed,
             "patch_sigmas": self.patch_sigmas,
+            "noise": self.noise,
+            "tods": "imported" if self.tod_dir else "simulated",
         }
 
     def input_hash(self, det: Detector) -> str:
         """SHA-256 of one detector's inputs: a rerun skips a result carrying the same."""
         rec = {"detector": detector_digest(det), **self.settings()}
+        if self.tod_dir:
+            rec["tods_sha256"] = tod_hashes(self.tod_dir, det.name, self.scenario)
         return hashlib.sha256(json.dumps(rec, sort_keys=True).encode()).hexdigest()
 
     def detector_seed(self, name: str, stream: int) -> int:
@@ -175,13 +194,27 @@ class DetectorRunner:
             self._geometry = build_geometry(sc)
         return self._geometry
 
+    def scenario(self, det: Detector):
+        """The detector's scenario (1/f noise simulated unless the campaign's is white)."""
+        base = self._sc = self._sc or self.cfg.scenario
+        return detector_scenario(
+            base, det, patch_sigmas=self.cfg.patch_sigmas, one_over_f=self.cfg.noise != "white"
+        )
+
+    def transits(self, det: Detector) -> tuple:
+        """The detector's scenario and its transits' TODs: read if imported, else simulated."""
+        if self.cfg.tod_dir:
+            sc = self.scenario(det)
+            return sc, read_detector_tods(self.cfg.tod_dir, det, sc)
+        return self.simulate(det)
+
     def simulate(self, det: Detector) -> tuple:
         """The detector's scenario and its transits' TOD Datasets (in memory)."""
         from beaminfer.simulate.run import simulate_transit
         from beaminfer.simulate.transits import find_transits
 
-        base = self._sc = self._sc or self.cfg.scenario
-        sc = detector_scenario(base, det, patch_sigmas=self.cfg.patch_sigmas)
+        sc = self.scenario(det)
+        base = self._sc
         geom = self.geometry(sc)
         h = math.radians(sc.scanning.patch_half_width_deg)
         seed = self.cfg.detector_seed(det.name, 0)
@@ -242,11 +275,15 @@ class DetectorRunner:
             }
             recs[name] = rec
             try:
-                sc, datasets = self.simulate(det)
+                sc, datasets = self.transits(det)
                 model = BeamModel(
-                    self.cfg.model, [load_transit(ds) for ds in datasets], priors=sc.priors
+                    self.cfg.model,
+                    [load_transit(ds) for ds in datasets],
+                    priors=sc.priors,
+                    noise=self.cfg.noise,
                 )
                 rec["timing_s"] = {"simulate": time.perf_counter() - t0}
+                rec["noise"] = model.noise
                 built.append((name, sc, model))
             except (BeamInferError, np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:
                 rec.update(status="failed", converged=False, error=f"{type(exc).__name__}: {exc}")
@@ -319,28 +356,26 @@ def summarise(model, fit: dict, draws, sc) -> dict:
     from beaminfer.science.budget.draws import sphere_factor
 
     post = posterior_draws(model, draws)
-    b = sc.beam
+    b, first = sc.beam, model.transits[0].attrs
+    # a simulated TOD's own truth (an imported one's: the simulator's); else the plane's
     truth = {
-        "sigma_arcmin": b.sigma_arcmin,
-        "r": b.r,
-        "eps_deg": b.eps_deg,
-        "x_star": b.x_star,
-        "y_star": b.y_star,
+        n: float(first.get(f"true_{n}", getattr(b, n)))
+        for n in ("sigma_arcmin", "r", "eps_deg", "x_star", "y_star")
     }
     names = PARAMS if model.kind == "elliptical" else ("sigma_arcmin", "x_star", "y_star")
     params = {n: _param_stats(np.asarray(post[n]), truth[n], n == "eps_deg") for n in names}
     transits = []
     for k, t in enumerate(model.transits):
         a = t.attrs
-        st = _param_stats(np.asarray(post["r_k_mk"])[..., k], float(a["true_r_k_mk"]))
+        st = _param_stats(np.asarray(post["r_k_mk"])[..., k], float(a.get("true_r_k_mk", math.nan)))
         transits.append(
             {
-                "event": str(a["event"]),
+                "event": str(a.get("event", t.event)),
                 "planet": t.planet,
-                "t_b_k": float(a["t_b_k"]),
+                "t_b_k": float(a.get("t_b_k", sc.targets.brightness_k(t.planet))),
                 "t_b_source": str(a.get("t_b_source", "")),
                 "mean_distance_km": t.mean_distance_km,
-                "sub_latitude_deg": float(a["sub_latitude_deg"]),
+                "sub_latitude_deg": float(a.get("sub_latitude_deg", math.nan)),
                 "n_samples": int(t.n),
                 "r_k_mk": st,
             }
@@ -367,7 +402,7 @@ def summarise(model, fit: dict, draws, sc) -> dict:
         "transits": transits,
         **diag,
         "converged": converged(diag, R_HAT_MAX, ESS_MIN),
-        "max_abs_z": max(abs(p["z"]) for p in every),
+        "max_abs_z": max((abs(p["z"]) for p in every if not math.isnan(p["z"])), default=0.0),
         "chi2_dof_map": float(fit["chi2_dof"]),
         "draws": {
             "sigma_arcmin": keep["sigma_arcmin"].tolist(),

@@ -14,7 +14,10 @@ orientation, centre), its noise, its sample rate and its frequency. From those:
   :data:`beaminfer.science.campaign.compute.NOMINAL_CENTRE`), so that every detector's
   model has the same compiled structure and detectors can be sampled in one batch;
 - the planets' T_b are the published ones at the detector's frequency
-  (:func:`channel_tb_k`).
+  (:func:`channel_tb_k`);
+- the noise is the detector's NET (or white level) and, unless the campaign fits white
+  noise only, its 1/f noise (``f_knee_hz``, ``slope``: the simulator's ring-averaged 1/f
+  noise, :mod:`beaminfer.instrument.noise`).
 """
 
 from __future__ import annotations
@@ -82,7 +85,59 @@ def sample_step_arcmin(sc: Scenario, sample_rate_hz: float) -> float:
     return 360.0 * s.spin_rate_rpm * math.sin(math.radians(s.alpha_deg)) / sample_rate_hz
 
 
-def detector_scenario(sc: Scenario, det: Detector, *, patch_sigmas: float = PATCH_SIGMAS):
+def detector_overrides(
+    sc: Scenario, det: Detector, *, patch_sigmas: float = PATCH_SIGMAS, one_over_f: bool = True
+) -> dict:
+    """The scenario sections one detector replaces (see the module docstring).
+
+    Parameters
+    ----------
+    sc : Scenario
+        The campaign scenario.
+    det : Detector
+        The detector.
+    patch_sigmas : float
+        Patch half-width in major-axis sigmas.
+    one_over_f : bool
+        Simulate the detector's 1/f noise (``f_knee_hz``, ``slope``); False: white only.
+
+    Returns
+    -------
+    dict
+        ``{section: {key: value}}``, as :func:`~beaminfer.config.scenario.with_overrides`
+        takes them.
+    """
+    sigma = det.beam_sigma_arcmin
+    x, y = det.centre
+    sigma_major = sigma * math.sqrt(det.ellipticity)
+    patch = max(patch_sigmas, PATCH_BEAM_SIGMAS + 0.1) * sigma_major / 60.0
+    noise = {"net_uk_sqrt_s": det.net_uk_sqrt_s, "radiometers": 1, "slope": det.slope}
+    if det.net_uk_sqrt_s <= 0:
+        noise["white_sigma_mk"] = det.white_sigma_mk
+    noise["f_knee_hz"] = det.f_knee_hz if one_over_f else 0.0
+    tb = {p: channel_tb_k(sc, p, det.frequency_ghz)[0] for p in sc.targets.planets}
+    return {
+        "beam": {
+            "kind": "gaussian",
+            "sigma_arcmin": sigma,
+            "r": det.ellipticity,
+            "eps_deg": det.psi_ell_deg,
+            "x_star": x,
+            "y_star": y,
+        },
+        "scanning": {
+            "sample_step_arcmin": sample_step_arcmin(sc, det.sample_rate_hz),
+            "patch_half_width_deg": patch,
+        },
+        "noise": noise,
+        "targets": {"t_b_k": tb},
+        "priors": {"sigma_median_arcmin": sigma, "centroid_x_star": x, "centroid_y_star": y},
+    }
+
+
+def detector_scenario(
+    sc: Scenario, det: Detector, *, patch_sigmas: float = PATCH_SIGMAS, one_over_f: bool = True
+):
     """The scenario of one detector (see the module docstring).
 
     Parameters
@@ -93,37 +148,14 @@ def detector_scenario(sc: Scenario, det: Detector, *, patch_sigmas: float = PATC
         The detector.
     patch_sigmas : float
         Patch half-width in major-axis sigmas.
+    one_over_f : bool
+        Simulate the detector's 1/f noise; False: white noise only.
 
     Returns
     -------
     Scenario
         Validated.
     """
-    sigma = det.beam_sigma_arcmin
-    x, y = det.centre
-    sigma_major = sigma * math.sqrt(det.ellipticity)
-    patch = max(patch_sigmas, PATCH_BEAM_SIGMAS + 0.1) * sigma_major / 60.0
-    noise = {"net_uk_sqrt_s": det.net_uk_sqrt_s, "radiometers": 1, "slope": det.slope}
-    if det.net_uk_sqrt_s <= 0:
-        noise["white_sigma_mk"] = det.white_sigma_mk
-    # the focal plane's 1/f parameters are recorded; the campaign simulates white noise
-    noise["f_knee_hz"] = 0.0
-    tb = {p: channel_tb_k(sc, p, det.frequency_ghz)[0] for p in sc.targets.planets}
     return with_overrides(
-        sc,
-        beam={
-            "kind": "gaussian",
-            "sigma_arcmin": sigma,
-            "r": det.ellipticity,
-            "eps_deg": det.psi_ell_deg,
-            "x_star": x,
-            "y_star": y,
-        },
-        scanning={
-            "sample_step_arcmin": sample_step_arcmin(sc, det.sample_rate_hz),
-            "patch_half_width_deg": patch,
-        },
-        noise=noise,
-        targets={"t_b_k": tb},
-        priors={"sigma_median_arcmin": sigma, "centroid_x_star": x, "centroid_y_star": y},
+        sc, **detector_overrides(sc, det, patch_sigmas=patch_sigmas, one_over_f=one_over_f)
     )

@@ -146,6 +146,12 @@ def run_campaign(
     todo = [n for n in names if n not in done]
     if not todo:
         return [done[n] for n in names]
+    if cfg.tod_dir:  # every imported TOD checked before anything starts (tods.py)
+        from beaminfer.science.campaign.tods import read_detector_tods
+
+        by_name, sc = {d.name: d for d in cfg.focal_plane.detectors}, cfg.scenario
+        for n in todo:
+            read_detector_tods(cfg.tod_dir, by_name[n], sc)
     batches = _batches(todo, batch_size)
     cluster = None
     if scheduler is None:
