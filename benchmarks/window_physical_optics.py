@@ -1,11 +1,17 @@
 """The window function on the physical-optics 30 GHz beam: Gauss-Hermite vs Gaussian (issue 17).
 
-``python benchmarks/window_physical_optics.py [--models elliptical hermite4 hermite6 hermite8]
-[--chains 2 --warmup 300 --draws 500] [--lmax 800] [--l-check 600] [--figure PNG] [--out JSON]``
+``python benchmarks/window_physical_optics.py [--models auto | elliptical hermite4 ...]
+[--order-cap 8] [--chains 2 --warmup 300 --draws 500] [--lmax 800] [--l-check 600]
+[--figure PNG] [--out JSON]``
 
 Simulates ``models/paper_realistic_alpha80.toml`` (Jupiter I seen through the
-physical-optics stand-in of the GRASP8 30 GHz beam), samples each beam model with NUTS,
-ranks them by PSIS-LOO (``beaminfer compare``), and compares the 68/95 % bands of each
+physical-optics stand-in of the GRASP8 30 GHz beam) and samples beam models with NUTS:
+with ``--models auto`` (the default) the sequence of ``beaminfer run --model auto``
+(``workflow.select.select_sequence``: elliptical, hermite3, ... until LOO stops improving or
+``--order-cap``), else the models named. It ranks them by PSIS-LOO, applies the selection
+rule (``science.compare.select_model``: the simplest LOO-equivalent model whose window and
+r_k Omega agree with the richest LOO-equivalent model's) and, for comparison, the
+fewest-parameters-within-2-dse rule alone, and compares the 68/95 % bands of each
 posterior's B_l^2 with the grid beam's own B_l^2 (the ducc0 transform of the grid,
 ``science/window/compute.grid_window``) at every l up to ``--l-check``, under two pointing
 conventions:
@@ -19,7 +25,11 @@ conventions:
 With more than one model it also checks the model-averaged window (``beaminfer window
 --stack``, science/window/stacking.py): the mixture of the models' centroid windows weighted
 by their LOO stacking weights (the compare table's ``weight``), as ``stacked`` (centroid
-convention only), and the product path's own truth check (``stacked_product``).
+convention only), and the product path's own truth check (``stacked_product``); and the
+window ``run --model auto`` reports, the stacked mixture of the models the rule found
+interchangeable (``run_window``; the kept model's alone when it is the only one).
+The JSON's ``selection`` block names the kept model, the parsimony-only choice, the rule's
+agreement record and each one's misses.
 
 Writes a figure (B_l^2 / B_l^2(grid) - 1 with the 95 % bands) and a JSON of the numbers;
 docs/window.md quotes them.
@@ -103,14 +113,16 @@ def _figure(path: Path, results: dict, truths: dict, l_check: int) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 1, figsize=(8, 8), sharex=True)
-    colours = {"elliptical": "C3", "hermite4": "C1", "hermite6": "C2", "hermite8": "C0"}
+    # the orders 3, 5 (and others) are in the JSON, not drawn
+    colours = {"elliptical": "C3", "hermite4": "C1", "hermite6": "C2", "hermite7": "C4"}
+    colours["hermite8"] = "C0"
     colours["stacked"] = "k"
     for ax, conv, title in (
         (axes[0], "centroid", "about each beam's centroid (the product's convention)"),
         (axes[1], "fitted_centre", "about each model's fitted centre (x*, y*)"),
     ):
         for model, res in results.items():
-            if conv not in res:
+            if conv not in res or model not in colours:
                 continue
             q = res[conv]["_q"]
             t2 = truths[conv][model] ** 2
@@ -163,12 +175,37 @@ def _stacked(table, bls: dict, paths: list, truth_bl: np.ndarray, args) -> tuple
     return res, out
 
 
+def _selection(comp, bls: dict, truth_bl: np.ndarray, args) -> dict:
+    """The rule's choice, parsimony's, and the window ``run --model auto`` reports, checked."""
+    from beaminfer.science.compare.compute import choose
+    from beaminfer.science.window.stacking import stack_windows
+
+    parsimony = choose(comp.table)[0]
+    window_models = comp.agreement.get("interchangeable") or [comp.selected]
+    w = np.array([float(comp.table.loc[n, "weight"]) for n in window_models])
+    w = np.ones_like(w) if w.sum() <= 0 else w
+    mix, _ = stack_windows([bls[n] for n in window_models], w / w.sum(), seed=0)
+    run_window = _check(mix, truth_bl, args.l_check)
+    out = {
+        "selected": comp.selected,
+        "parsimony_only": parsimony,
+        "agreement": comp.agreement,
+        "run_window_models": window_models,
+        "run_window_weights": [float(x) for x in w / w.sum()],
+        "run_window": {k: v for k, v in run_window.items() if k != "_q"},
+    }
+    for key, name in (("selected", comp.selected), ("parsimony_only", parsimony)):
+        c = _check(bls[name], truth_bl, args.l_check)
+        out[f"{key}_outside95"] = c["outside95_count"]
+        out[f"{key}_outside95_ranges"] = c["outside95_ranges"]
+    return out
+
+
 def main(argv=None) -> int:
     """Run the study, print and write its numbers."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument(
-        "--models", nargs="+", default=["elliptical", "hermite4", "hermite6", "hermite8"]
-    )
+    ap.add_argument("--models", nargs="+", default=["auto"])
+    ap.add_argument("--order-cap", type=int, default=8)
     ap.add_argument("--chains", type=int, default=2)
     ap.add_argument("--warmup", type=int, default=300)
     ap.add_argument("--draws", type=int, default=500)
@@ -188,6 +225,7 @@ def main(argv=None) -> int:
     from beaminfer.runtime import configure
     from beaminfer.science.window.compute import grid_centre_offset, grid_window
     from beaminfer.science.window.read import read_window_draws
+    from beaminfer.workflow.select import select_sequence
 
     configure()
     t0 = time.perf_counter()
@@ -199,7 +237,8 @@ def main(argv=None) -> int:
     bls = {}
     with tempfile.TemporaryDirectory() as tmp:
         (ds,) = beaminfer.simulate_scenario(SCENARIO, seed=args.seed)
-        for model in args.models:
+
+        def posterior_of(model):
             t = time.perf_counter()
             idata = beaminfer.sample(
                 [ds], model, chains=args.chains, draws=args.draws, warmup=args.warmup, seed=0
@@ -227,12 +266,23 @@ def main(argv=None) -> int:
             ]
             results[model] = res
             print(model, json.dumps({k: v for k, v in res["centroid"].items() if k != "_q"}))
+            return idata
+
+        sequence = None
+        if args.models == ["auto"]:
+            sel = select_sequence(posterior_of, args.order_cap)
+            sequence = {"fitted": sel.fitted, "stop": sel.stop, "history": sel.history}
+        else:
+            for model in args.models:
+                posterior_of(model)
         comparison = None
         if len(paths) > 1:
             comp = beaminfer.compare(list(paths.values()))
             comparison = {
                 "selected": comp.selected,
                 "rule": comp.rule,
+                "sequence": sequence,
+                "selection": _selection(comp, bls, truth_centroid, args),
                 "elpd_loo": {str(k): float(v) for k, v in comp.table["elpd_loo"].items()},
                 "d_loo": {str(k): float(v) for k, v in comp.table["elpd_diff"].items()},
                 "dse": {str(k): float(v) for k, v in comp.table["dse"].items()},

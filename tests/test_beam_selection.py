@@ -161,19 +161,28 @@ def test_sequence_goes_past_one_idle_order_stops_after_two_and_keeps_loos_choice
 
 
 # -- MAP + Laplace on simulated transits ------------------------------------------------------
-def _laplace_sequence(tod, cap):
+def _laplace(tod, kind):
+    """(model, MAP fit, Laplace posterior) of one beam model."""
     from beaminfer.infer.fit import fit_map
     from beaminfer.infer.products import build_model
-    from beaminfer.workflow.select import laplace_posterior, select_sequence
+    from beaminfer.workflow.select import laplace_posterior
 
+    model = build_model([str(tod)], kind)
+    fit = fit_map(model, strict=False)
+    return model, fit, laplace_posterior(model, fit, chains=2, draws=250, seed=1)
+
+
+def _laplace_sequence(tod, cap, cache=None):
+    from beaminfer.workflow.select import select_sequence
+
+    cache = {} if cache is None else cache
     runs = {}
 
     def posterior_of(kind):
-        model = build_model([str(tod)], kind)
-        fit = fit_map(model, strict=False)
-        idata = laplace_posterior(model, fit, chains=2, draws=250, seed=1)
-        runs[kind] = (model, fit, idata)
-        return idata
+        if kind not in cache:
+            cache[kind] = _laplace(tod, kind)
+        runs[kind] = cache[kind]
+        return runs[kind][2]
 
     return select_sequence(posterior_of, cap), runs
 
@@ -198,6 +207,22 @@ def realistic_tod(sim_dir):
     return path
 
 
+@pytest.fixture(scope="module")
+def realistic_fits():
+    """Laplace fits of the physical-optics transit, shared by this module's tests."""
+    return {}
+
+
+def _outside95(idata, truth_bl2, l_top):
+    """Multipoles 0..l_top where the posterior's 95 % band of B_l^2 misses ``truth_bl2``."""
+    from beaminfer.science.window.compute import draw_windows
+    from beaminfer.science.window.read import posterior_draws
+
+    bl2 = draw_windows(posterior_draws(idata), truth_bl2.size - 1) ** 2
+    lo, hi = np.quantile(bl2, [0.025, 0.975], axis=0)
+    return np.nonzero(((truth_bl2 < lo) | (truth_bl2 > hi))[: l_top + 1])[0]
+
+
 def _layout_index(model, names):
     """Positions of natural parameters in the model's parameter vector."""
     pos, k = {}, 0
@@ -213,6 +238,7 @@ def test_gaussian_input_keeps_the_elliptical_beam_and_the_extra_modes_are_zero(
 ):
     import json
 
+    from helpers import MODELS
     from scipy import stats
 
     from beaminfer.formats.posterior import write_posterior
@@ -236,6 +262,23 @@ def test_gaussian_input_keeps_the_elliptical_beam_and_the_extra_modes_are_zero(
     saved = json.loads((tmp_path / "compare.json").read_text())
     assert saved["selected"] == "elliptical" and saved["sequence"]["stop"] == rec["stop"]
     assert {p.name for p in rec["paths"]} >= {"compare.csv", "compare.json"}
+    # the richest LOO-equivalent model reports the elliptical's window and flux: the run's
+    # window is made from the models found interchangeable, and covers the input beam's
+    # B_l^2 (its closed form) up to B_l^2 = 1e-3
+    from beaminfer.config.scenario import load
+    from beaminfer.formats.posterior import read_posterior
+    from beaminfer.science.window.compute import beam_window
+    from beaminfer.simulate.run import make_beam
+
+    agree = saved["agreement"]
+    assert agree["reference"] in ("hermite3", "hermite4")
+    assert agree["models"]["elliptical"]["agrees"]
+    assert "elliptical" in rec["candidates"] and agree["reference"] in rec["candidates"]
+    truth = beam_window(make_beam(load(MODELS / "paper_jupiter1_elliptical.toml")), 800) ** 2
+    l_floor = int(np.argmax(truth <= 1e-3))
+    for kind in rec["candidates"]:
+        idata = read_posterior(tmp_path / f"posterior_{kind}.nc")
+        assert _outside95(idata, truth, l_floor).size == 0, kind
     rows = {m["name"]: m for m in saved["models"]}
     for kind in ("hermite3", "hermite4"):  # not preferred: within 2 dse of the elliptical
         diff = rows["elliptical"]["elpd_loo"] - rows[kind]["elpd_loo"]
@@ -253,8 +296,52 @@ def test_gaussian_input_keeps_the_elliptical_beam_and_the_extra_modes_are_zero(
     assert float(a @ np.linalg.solve(cov, a)) < stats.chi2.ppf(0.999, len(names))
 
 
+def test_physical_optics_selection_keeps_a_model_whose_window_covers_the_grid(
+    realistic_tod, realistic_fits
+):
+    """hermite6 and hermite7 are as good as hermite8 by LOO (within 2 dse), so the
+    fewest-parameters rule keeps hermite6; their windows miss the grid beam's own B_l^2 at
+    low l (too little power in the wings). The rule keeps a model whose window agrees with
+    the richest LOO-equivalent model's, and its 95 % band (and the run's window) covers the
+    grid's B_l^2 (ducc0 transform of the grid, about its centroid) at every l <= 600."""
+    from helpers import MODELS
+
+    from beaminfer.config.scenario import load
+    from beaminfer.instrument.realistic import load_grid_beam
+    from beaminfer.science.compare import compare_posteriors
+    from beaminfer.science.compare.compute import choose
+    from beaminfer.science.window.compute import draw_windows, grid_window
+    from beaminfer.science.window.read import posterior_draws
+    from beaminfer.science.window.stacking import stack_windows
+
+    kinds = ("elliptical", "hermite6", "hermite7", "hermite8")
+    for kind in kinds:
+        if kind not in realistic_fits:
+            realistic_fits[kind] = _laplace(realistic_tod, kind)
+    named = [(k, realistic_fits[k][2]) for k in kinds]
+    comp = compare_posteriors(named)
+    t = comp.table
+    parsimony = choose(t)[0]
+    assert parsimony in ("hermite6", "hermite7")
+    assert t.loc[parsimony, "elpd_diff"] <= 2 * t.loc[parsimony, "dse"]
+    truth = grid_window(load_grid_beam(load(MODELS / "paper_realistic_alpha80.toml")), 700) ** 2
+    missed = _outside95(dict(named)[parsimony], truth, 600)
+    assert missed.size > 50 and missed[0] <= 10  # low l: the wings' second moment
+    assert comp.selected != parsimony
+    assert not comp.agreement["models"][parsimony]["agrees"]
+    assert _outside95(dict(named)[comp.selected], truth, 600).size == 0
+    # the run's window: the stacked mixture of the models found interchangeable
+    inter = comp.agreement["interchangeable"]
+    w = np.array([t.loc[n, "weight"] for n in inter]) + 1e-12
+    bls = [draw_windows(posterior_draws(dict(named)[n]), 700) for n in inter]
+    lo, hi = np.quantile(stack_windows(bls, w / w.sum(), seed=0)[0] ** 2, [0.025, 0.975], axis=0)
+    assert not np.any(((truth < lo) | (truth > hi))[:601])
+
+
 @pytest.mark.slow  # seven MAP fits (one per order), about 80 s on 2 shared cores
-def test_physical_optics_beam_chosen_model_fits_and_recovers_beam_and_tb(realistic_tod):
+def test_physical_optics_beam_chosen_model_fits_and_recovers_beam_and_tb(
+    realistic_tod, realistic_fits
+):
     from helpers import MODELS
 
     from beaminfer.config.scenario import load
@@ -265,7 +352,7 @@ def test_physical_optics_beam_chosen_model_fits_and_recovers_beam_and_tb(realist
     from beaminfer.workflow.beam_check import beam_record
     from beaminfer.workflow.select import pair_dse
 
-    sel, runs = _laplace_sequence(realistic_tod, cap=8)
+    sel, runs = _laplace_sequence(realistic_tod, cap=8, cache=realistic_fits)
     chosen = sel.selected
     model, fit, idata = runs[chosen]
     assert shapelets.order_of(chosen) >= 4

@@ -236,15 +236,35 @@ def centroid_offsets(sigma_arcmin, g1, g2, coeffs: dict, order: int) -> np.ndarr
     numpy.ndarray, shape (n, 2)
         (dx, dy) in direction cosines: u = A^-1 w of :func:`whitened_centroid`.
     """
+    sig, g1, g2, a = draw_arrays(sigma_arcmin, g1, g2, coeffs, order)
+    a_inv = np.linalg.inv(whitening_matrices(sig, g1, g2))
+    return np.einsum("nij,nj->ni", a_inv, whitened_centroid(a, order))
+
+
+def draw_arrays(sigma_arcmin, g1, g2, coeffs: dict, order: int) -> tuple:
+    """The draws of a Gauss-Hermite beam as float arrays of one length n.
+
+    Parameters
+    ----------
+    sigma_arcmin, g1, g2 : array_like
+        The Gaussian part per draw (scalars broadcast to the draws of sigma).
+    coeffs : dict
+        ``a<i><j>`` -> scalar or array of n draws.
+    order : int
+        The Gauss-Hermite order.
+
+    Returns
+    -------
+    tuple
+        sigma (rad), g1, g2, each shape (n,), and :func:`coefficient_matrix` (n, n_modes).
+    """
     from beaminfer.constants import RAD_PER_ARCMIN
 
     sig = np.atleast_1d(np.asarray(sigma_arcmin, dtype=np.float64)) * RAD_PER_ARCMIN
     n = sig.size
     g1 = np.broadcast_to(np.asarray(g1, dtype=np.float64), (n,))
     g2 = np.broadcast_to(np.asarray(g2, dtype=np.float64), (n,))
-    a = coefficient_matrix(coeffs, order, n)
-    a_inv = np.linalg.inv(whitening_matrices(sig, g1, g2))
-    return np.einsum("nij,nj->ni", a_inv, whitened_centroid(a, order))
+    return sig, g1, g2, coefficient_matrix(coeffs, order, n)
 
 
 def whitening_matrices(sigma_rad, g1, g2) -> np.ndarray:
@@ -384,13 +404,8 @@ def hermite_windows(
     """
     from scipy.special import j0
 
-    from beaminfer.constants import RAD_PER_ARCMIN
-
-    sig = np.atleast_1d(np.asarray(sigma_arcmin, dtype=np.float64)) * RAD_PER_ARCMIN
+    sig, g1, g2, a = draw_arrays(sigma_arcmin, g1, g2, coeffs, order)
     n = sig.size
-    g1 = np.broadcast_to(np.asarray(g1, dtype=np.float64), (n,))
-    g2 = np.broadcast_to(np.asarray(g2, dtype=np.float64), (n,))
-    a = coefficient_matrix(coeffs, order, n)
     m = projection_matrix(x_star, y_star)
     t = whitening_matrices(sig, g1, g2) @ m  # w = T s
     t_inv = np.linalg.inv(t)
@@ -399,11 +414,11 @@ def hermite_windows(
     c_s = np.einsum("nij,nj->ni", t_inv, whitened_centroid(a, order))
     if centre == "gaussian":
         c_s = np.zeros_like(c_s)
-    # largest sky dispersion: 1 / smallest singular value of T
-    s_plus = 1.0 / np.linalg.svd(t, compute_uv=False)[:, -1]
+    # sky dispersions: 1 / the singular values of T (largest: 1 / the smallest)
+    sv = np.linalg.svd(t, compute_uv=False)
+    s_plus = 1.0 / sv[:, -1]
     if n_phi is None:
-        s_minus = 1.0 / np.linalg.svd(t, compute_uv=False)[:, 0]
-        n_phi = azimuths_needed(float(np.max(s_plus / s_minus)), order)
+        n_phi = azimuths_needed(float(np.max(sv[:, 0] / sv[:, -1])), order)
     rho_max = RHO_MAX_SIGMAS * float(np.max(s_plus)) + float(np.max(np.hypot(*c_s.T)))
     if n_rho is None:
         n_rho = radii_needed(math.sqrt(lmax * (lmax + 1.0)) * rho_max)
