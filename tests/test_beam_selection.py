@@ -492,11 +492,14 @@ def test_report_section_shows_model_order_loo_table_and_beam_difference(tmp_path
     ]
     seq = {"fitted": ["elliptical", "hermite6"], "stop": "reached the order cap (6)"}
     (tmp_path / "beam_model.json").write_text(json.dumps(rec))
+    differs = {"agrees": False, "bl2_outside_ranges": [[1, 241]], "flux_outside": False}
+    agreement = {"reference": "hermite8", "models": {"hermite6": differs}}
     (tmp_path / "compare.json").write_text(
-        json.dumps({"models": models, "rule": "the rule", "sequence": seq})
+        json.dumps({"models": models, "rule": "the rule", "sequence": seq, "agreement": agreement})
     )
     html_text, figs = beam_model_section(tmp_path, "hermite6")
     assert '<tr class="good"><td class="name">hermite6</td>' in html_text
     assert "elliptical" in html_text and "reached the order cap (6)" in html_text
     assert 'data-value="1.04"' in html_text  # the elliptical's max Pareto k
     assert "0.0054" in html_text and figs["beam_difference"][:4] == b"\x89PNG"
+    assert "hermite6 vs hermite8" in html_text and "at l = 1–241" in html_text

@@ -78,6 +78,36 @@ def _loo_rows(compare: dict, selected: str) -> list[str]:
     return rows
 
 
+def agreement_pairs(agreement: dict) -> list[tuple[str, str]]:
+    """Rows of the derived-product check behind the choice (compare.json's ``agreement``).
+
+    Parameters
+    ----------
+    agreement : dict
+        :func:`beaminfer.science.compare.compute.choose`'s record (empty: no rows).
+
+    Returns
+    -------
+    list of (str, str)
+        The reference model, then one row per simpler model checked against it.
+    """
+    ref = agreement.get("reference")
+    if not ref:
+        return []
+    rows = [("reference (richest model within 2 dse)", ref)]
+    for name, rec in agreement.get("models", {}).items():
+        if "unavailable" in rec:
+            how = f"no derived products: {rec['unavailable']}"
+        elif rec["agrees"]:
+            how = "window and r_k Ω inside its 95 % intervals: interchangeable"
+        else:
+            runs = ", ".join(f"{a}–{b}" for a, b in rec["bl2_outside_ranges"][:4]) or "none"
+            flux = "outside" if rec["flux_outside"] else "inside"
+            how = f"median B_l² outside its 95 % band at l = {runs}; r_k Ω {flux}"
+        rows.append((f"{name} vs {ref}", how))
+    return rows
+
+
 def beam_model_section(d: Path, selected_stem: str = "") -> tuple[str, dict]:
     """The section's HTML and its figures (name -> PNG bytes).
 
@@ -111,6 +141,7 @@ def beam_model_section(d: Path, selected_stem: str = "") -> tuple[str, dict]:
             ("sequence stopped", seq.get("stop")),
             ("rule", compare.get("rule")),
         ]
+        pairs += agreement_pairs(compare.get("agreement") or {})
     pairs += [
         ("Ω_main on the sphere, per unit peak (sr)", rec.get("omega_sphere_sr")),
         ("Ω_main in the plane, per unit peak (sr)", rec.get("omega_plane_sr")),
