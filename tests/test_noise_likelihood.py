@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 from helpers import MODELS, simulate_one
 
+from beaminfer.errors import BeamInferError
 from beaminfer.infer import noise_cov as nc
 from beaminfer.infer import quasisep as qs
 
@@ -98,18 +99,78 @@ def test_quasisep_equals_dense_cholesky():
     ref = float(nc.gaussian_loglike(jnp.asarray(y), chol))
     white, amps, rates = qs.fold_fast(t, spec.sigma_mk**2, spec.variances, spec.rates)
     assert amps.size < spec.rates.size  # the fastest components were folded ...
-    folded = np.asarray(qs.dense_covariance(t, white, amps, rates))
+    folded = qs.dense_covariance(t, white, amps, rates)
     np.testing.assert_allclose(folded, dense, rtol=1e-14, atol=1e-16)  # ... changing nothing
-    dt, w, d = qs.factor(t, white, amps, rates)
-    assert abs(float(qs.loglike(dt, rates, w, d, amps, y)) - ref) < 1e-8
+    fac = qs.factor(t, white, amps, rates)
+    key, d = qs.register(fac), jnp.asarray(fac.d)
+    assert abs(float(qs.loglike(key, d, y)) - ref) < 1e-8
     # chi2 of the whitened residuals, and L (L^-1 y) = y
-    zw = np.asarray(qs.whiten(dt, rates, w, d, amps, y))
+    zw = np.asarray(qs.whiten(key, d, y))
     assert np.sum(zw**2) == pytest.approx(float(y @ np.linalg.solve(dense, y)), rel=1e-10)
-    back = qs.apply_lower(dt, rates, w, amps, qs.solve_lower(dt, rates, w, amps, y))
+    back = qs.apply_lower(key, qs.solve_lower(key, y))
     np.testing.assert_allclose(np.asarray(back), y, atol=1e-12)
-    # and its gradient in the residuals: -K^-1 y
-    g = jax.grad(lambda v: qs.loglike(dt, rates, w, d, amps, v))(jnp.asarray(y))
+    # and its gradient in the residuals: -K^-1 y (reverse mode: the transposed solve)
+    g = jax.jit(jax.grad(lambda v: qs.loglike(key, d, v)))(jnp.asarray(y))
     np.testing.assert_allclose(np.asarray(g), -np.linalg.solve(dense, y), rtol=1e-7, atol=1e-9)
+
+
+def test_quasisep_products_against_the_dense_factor():
+    """L^-1, L^-T, L, L^T against the dense Cholesky factor; jacfwd, hessian and vmap."""
+    t, spec, rng = _series(n=120, seed=4)
+    white, amps, rates = qs.fold_fast(t, spec.sigma_mk**2, spec.variances, spec.rates)
+    dense = qs.dense_covariance(t, white, amps, rates)
+    fac = qs.factor(t, white, amps, rates)
+    key, d = qs.register(fac), jnp.asarray(fac.d)
+    chol = np.linalg.cholesky(dense)
+    np.testing.assert_allclose(fac.d, np.diag(chol) ** 2, rtol=1e-12)
+    unit = chol / np.diag(chol)  # K = L D L^T, L unit lower triangular
+    inv = np.linalg.inv(unit)
+    y = rng.normal(0.0, 1.0, (t.size, 3))
+    for op, mat in [
+        ("solve_lower", inv),
+        ("solve_upper", inv.T),
+        ("matmul_lower", unit),
+        ("matmul_upper", unit.T),
+    ]:
+        np.testing.assert_allclose(np.asarray(qs.linear(key, y, op)), mat @ y, atol=1e-11)
+    # forward mode (the MAP's Jacobian) and the Hessian of the log-likelihood
+    jac = jax.jit(jax.jacfwd(lambda v: qs.whiten(key, d, v)))(jnp.asarray(y[:, 0]))
+    np.testing.assert_allclose(np.asarray(jac), inv / np.sqrt(fac.d)[:, None], atol=1e-11)
+    hess = jax.hessian(lambda v: qs.loglike(key, d, v))(jnp.asarray(y[:, 0]))
+    np.testing.assert_allclose(np.asarray(hess), -np.linalg.inv(dense), rtol=1e-8, atol=1e-9)
+    # a batch of residuals (the PPC, vectorised chains): one call, the batch as columns
+    batch = jax.jit(jax.vmap(jax.grad(lambda v: qs.loglike(key, d, v))))(jnp.asarray(y.T))
+    np.testing.assert_allclose(np.asarray(batch), -np.linalg.solve(dense, y).T, atol=1e-9)
+
+
+def test_quasisep_factor_lives_as_long_as_its_key():
+    """A factor is released with its key; a key without a factor is refused in one line."""
+    import gc
+
+    t, spec, _ = _series(n=40)
+    white, amps, rates = qs.fold_fast(t, spec.sigma_mk**2, spec.variances, spec.rates)
+    token = qs.register(qs.factor(t, white, amps, rates))
+    k = int(token)
+    assert qs.lookup(k).n_components == amps.size
+    del token
+    gc.collect()
+    with pytest.raises(BeamInferError, match="no celerite factor"):
+        qs.lookup(k)
+    with pytest.raises(BeamInferError, match="time order"):
+        qs.factor(t[::-1], white, amps, rates)
+
+
+def test_series_draws_have_the_series_covariance():
+    """The PPC's every-circle noise draws L (sqrt(D) xi) have the covariance K, data order."""
+    t, spec, rng = _series(n=80, seed=6)
+    shuffled = rng.permutation(t.size)  # the data need not be in time order
+    factors = nc.series_factor(spec, t[shuffled])
+    draws = nc.series_draws(factors, np.random.default_rng(2), 4000)
+    white, amps, rates = qs.fold_fast(t, spec.sigma_mk**2, spec.variances, spec.rates)
+    cov = qs.dense_covariance(t[shuffled], white, amps, rates)
+    emp = np.cov(draws.T)
+    se = np.sqrt((np.outer(np.diag(cov), np.diag(cov)) + cov**2) / 4000)
+    assert np.max(np.abs(emp - cov) / se) < 5.0
 
 
 def test_ring_blocks_offset_and_conditioning():
@@ -220,7 +281,7 @@ def test_every_circle_correlated_map(tmp_path):
         noise={"white_sigma_mk": 0.17, "f_knee_hz": 0.1, "slope": 1.0},
     )[0]
     model = _model(load_transit(path), None)
-    assert model.noise == "correlated" and "q_w" in model.arrays[0]
+    assert model.noise == "correlated" and "q_key" in model.arrays[0]
     fit = fit_map(model, strict=False)
     pulls = (fit["_vec"] - truth_vector(model)) / np.sqrt(np.diag(fit["_cov"]))
     assert np.all(np.abs(pulls) < 3.0), pulls

@@ -261,15 +261,9 @@ class BeamModel:
         terms are the celerite's per-sample conditionals in time order and ``groups``
         their ring index (sum per ring: ln p(ring | earlier samples)).
         """
-        from beaminfer.infer import quasisep
-
         if "w_inv" in arr:
             return noise_cov.block_loglike(arr, resid), None
-        order = arr["q_order"]
-        terms = quasisep.loglike_terms(
-            arr["q_dt"], arr["q_rates"], arr["q_w"], arr["q_d"], arr["q_amps"], resid[order]
-        )
-        return terms, arr["ring"][order]
+        return noise_cov.series_loglike_terms(arr, resid), arr["ring"][arr["q_order"]]
 
     def whitened_residuals(self, i: int, arr, resid):
         """Transit ``i``'s residuals whitened by its noise model (length: its samples).

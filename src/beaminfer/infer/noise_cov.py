@@ -71,6 +71,11 @@ __all__ = [
     "log_det",
     "gaussian_loglike",
     "offset_marginal_loglike",
+    "series_factor",
+    "series_components",
+    "series_whiten",
+    "series_loglike_terms",
+    "series_draws",
 ]
 
 
@@ -497,7 +502,8 @@ def series_factor(spec: NoiseSpec, time_s) -> dict:
 
     The samples are taken in time order; the components that correlate no two
     samples are folded into the white part (:func:`beaminfer.infer.quasisep.fold_fast`);
-    :func:`beaminfer.infer.quasisep.factor` runs jitted.
+    :func:`beaminfer.infer.quasisep.factor` (celerite2's compiled recursion) factors the
+    rest, and the factor is held by :func:`beaminfer.infer.quasisep.register`.
 
     Parameters
     ----------
@@ -509,25 +515,35 @@ def series_factor(spec: NoiseSpec, time_s) -> dict:
     Returns
     -------
     dict of arrays
-        ``q_order`` (n,): the time order, ``q_dt``, ``q_w``, ``q_d`` (the factors),
-        ``q_rates`` and ``q_amps`` (the kept components).
+        ``q_order`` (n,): the time order, ``q_d`` (n,): D of the factor in time order,
+        ``q_key``: the registry key of the factor (keep this array: the factor lives as
+        long as it does).
     """
-    import jax
-
     from beaminfer.infer import quasisep
 
     t = np.asarray(time_s, dtype=float)
     order = np.argsort(t, kind="stable")
     white, amps, rates = quasisep.fold_fast(t[order], spec.sigma_mk**2, spec.variances, spec.rates)
-    dt, w, d = jax.jit(quasisep.factor)(t[order], white, amps, rates)
-    return {
-        "q_order": order.astype(np.int32),
-        "q_dt": np.asarray(dt),
-        "q_w": np.asarray(w),
-        "q_d": np.asarray(d),
-        "q_rates": rates,
-        "q_amps": amps,
-    }
+    fac = quasisep.factor(t[order], white, amps, rates)
+    return {"q_order": order.astype(np.int32), "q_d": fac.d, "q_key": quasisep.register(fac)}
+
+
+def series_components(factors: dict) -> int:
+    """J, the OU components a series factor kept after folding the fastest.
+
+    Parameters
+    ----------
+    factors : dict
+        :func:`series_factor`'s arrays (or a model's arrays holding them).
+
+    Returns
+    -------
+    int
+        The number of components.
+    """
+    from beaminfer.infer import quasisep
+
+    return quasisep.lookup(factors["q_key"]).n_components
 
 
 def series_whiten(factors: dict, resid):
@@ -548,6 +564,51 @@ def series_whiten(factors: dict, resid):
     from beaminfer.infer import quasisep
 
     f = factors
-    return quasisep.whiten(
-        f["q_dt"], f["q_rates"], f["q_w"], f["q_d"], f["q_amps"], resid[f["q_order"]]
-    )
+    return quasisep.whiten(f["q_key"], f["q_d"], resid[f["q_order"]])
+
+
+def series_loglike_terms(factors: dict, resid):
+    """Per-sample terms of the series' log-likelihood, in time order, O(N J).
+
+    Parameters
+    ----------
+    factors : dict
+        :func:`series_factor`'s arrays.
+    resid : array, shape (n,)
+        Residuals in the data's order.
+
+    Returns
+    -------
+    jax.Array, shape (n,)
+        ln p(r_n | r_1 .. r_{n-1}) in time order (their sum: the log-likelihood).
+    """
+    from beaminfer.infer import quasisep
+
+    f = factors
+    return quasisep.loglike_terms(f["q_key"], f["q_d"], resid[f["q_order"]])
+
+
+def series_draws(factors: dict, rng: np.random.Generator, k: int) -> np.ndarray:
+    """``k`` draws of the series' noise under its model, L (sqrt(D) xi), data order.
+
+    Parameters
+    ----------
+    factors : dict
+        :func:`series_factor`'s arrays.
+    rng : numpy.random.Generator
+        The source of xi ~ N(0, I).
+    k : int
+        Number of draws.
+
+    Returns
+    -------
+    ndarray, shape (k, n)
+        The draws (mK).
+    """
+    from beaminfer.infer import quasisep
+
+    order = np.asarray(factors["q_order"])
+    e = np.sqrt(np.asarray(factors["q_d"]))[:, None] * rng.standard_normal((order.size, k))
+    out = np.zeros((k, order.size))
+    out[:, order] = quasisep.lookup(factors["q_key"]).apply(e, "matmul_lower").T
+    return out

@@ -115,7 +115,7 @@ def noise_draws(model, i: int, rng: np.random.Generator, k: int) -> np.ndarray:
 
     Ring mode: per ring, L (the inverse of the precomputed L^-1) times z ~ N(0, I);
     every-circle mode: the celerite product L (sqrt(D) xi)
-    (:func:`beaminfer.infer.quasisep.apply_lower`), in the data's order.
+    (:func:`beaminfer.infer.noise_cov.series_draws`), in the data's order.
 
     Parameters
     ----------
@@ -133,7 +133,7 @@ def noise_draws(model, i: int, rng: np.random.Generator, k: int) -> np.ndarray:
     ndarray, shape (k, n)
         The noise draws (mK).
     """
-    from beaminfer.infer import quasisep
+    from beaminfer.infer import noise_cov
 
     arr = model.arrays[i]
     n = int(arr["obs"].shape[0])
@@ -147,11 +147,7 @@ def noise_draws(model, i: int, rng: np.random.Generator, k: int) -> np.ndarray:
             chol = np.linalg.inv(w_inv[r, :c, :c])
             out[:, index[r, :c]] = rng.standard_normal((k, c)) @ chol.T
         return out
-    order = np.asarray(arr["q_order"])
-    e = np.sqrt(np.asarray(arr["q_d"]))[:, None] * rng.standard_normal((n, k))
-    y = quasisep.apply_lower(arr["q_dt"], arr["q_rates"], arr["q_w"], arr["q_amps"], e)
-    out[:, order] = np.asarray(y).T
-    return out
+    return noise_cov.series_draws(arr, rng, k)
 
 
 def _ppc_correlated(model, vecs, seed: int) -> dict:

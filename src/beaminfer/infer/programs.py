@@ -282,6 +282,8 @@ def _save(path: Path, fn, *args):
             Path(tmp).write_bytes(blob)
     except (OSError, ImportError):  # read-only cache, or no flatbuffers: memory only
         return None
+    except NotImplementedError:  # a host callback (the every-circle celerite likelihood)
+        return None
     return export.deserialize(blob).call
 
 

@@ -21,35 +21,60 @@ This factorisation costs O(N J^2) and is done once for fixed noise parameters
 
     f_1 = 0,   f_n = phi_n o (f_{n-1} + W_{n-1} z_{n-1}),   z_n = y_n - a^T f_n,
 
-and
+the product y = L e the same recursion with e in place of z, and L^-T, L^T the same
+two run backwards in time. Then
 
     ln N(y | 0, K) = -1/2 sum_n z_n^2 / D_n - 1/2 sum_n ln D_n - N/2 ln 2 pi.
 
 The whitened residuals z_n / sqrt(D_n) are the Kalman-filter innovations divided by
-their standard deviation (this is the same recursion as the Kalman filter of the J
-independent OU states observed through their sum, written in celerite's form):
-unit-variance and uncorrelated under the model, so their sum of squares is the chi2 of
-the correlated likelihood. The product y = L e (a draw y = L (sqrt(D) xi) of the
-noise) runs the same recursion with e in place of z (:func:`apply_lower`).
+their standard deviation: unit-variance and uncorrelated under the model, so their sum
+of squares is the chi2 of the correlated likelihood. A draw of the noise is
+y = L (sqrt(D) xi), xi ~ N(0, I) (:func:`apply_lower`).
+
+Implementation. The recursions are the compiled C++ loops of celerite2
+(Foreman-Mackey et al.; its numpy driver: ``factor``, ``solve_lower``,
+``solve_upper``, ``matmul_lower``, ``matmul_upper``), about 0.1-0.5 us per sample
+where a ``jax.lax.scan`` step costs 2-4 us. The factor (t, c, U, W) stays in numpy,
+held by a registry under an integer key (:func:`register`); the traced programs carry
+only that key (a scalar array), never the N x J arrays, so one compiled program serves
+every factor of the same length. The four products are one linear JAX primitive,
+:data:`series_linear_p` (parameter ``op``), run through ``jax.pure_callback`` and
+given its rules: JVP (linear: the same product of the tangent), transpose
+(``solve_lower`` <-> ``solve_upper``, ``matmul_lower`` <-> ``matmul_upper``) and
+batching (the batch becomes extra right-hand sides of one call). So ``jax.grad``,
+``jax.jacfwd``, ``jax.hessian`` and ``jax.vmap`` all work in the data ``y``; the noise
+parameters are fixed numbers (the factor is not differentiated).
 
 Components so fast that exp(-c_j dt) is below ``1e-17`` for the smallest positive
 gap dt correlate no two distinct samples to double precision: :func:`fold_fast` adds
 their variance to the white part, which leaves K unchanged to rounding and shortens J.
-
-All functions are pure ``jax.numpy`` (``jax.lax.scan``), jittable and differentiable
-in ``y`` (and in ``a``, ``c``, ``d`` for :func:`factor`).
 """
 
 from __future__ import annotations
 
+import itertools
 import math
+import weakref
+from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.extend.core import Primitive
+from jax.interpreters import ad, batching, mlir
+
+from beaminfer.errors import BeamInferError
 
 #: exp(-c dt) below which a component is folded into the white part (e^-39 ~ 1e-17).
 FOLD_EXPONENT = 39.0
+
+#: the products of :data:`series_linear_p` and their transposes
+TRANSPOSE = {
+    "solve_lower": "solve_upper",
+    "solve_upper": "solve_lower",
+    "matmul_lower": "matmul_upper",
+    "matmul_upper": "matmul_lower",
+}
 
 
 def fold_fast(t_s, white_var, amps, rates):
@@ -93,16 +118,71 @@ def dense_covariance(t_s, white_var, amps, rates):
 
     Returns
     -------
-    jax.Array, shape (N, N)
+    numpy.ndarray, shape (N, N)
         K.
     """
-    t = jnp.asarray(t_s)
-    tau = jnp.abs(t[:, None] - t[None, :])
-    k = jnp.exp(-tau[..., None] * jnp.asarray(rates)) @ jnp.asarray(amps)
-    return k + jnp.diag(jnp.broadcast_to(jnp.asarray(white_var), t.shape))
+    t = np.asarray(t_s, dtype=float)
+    tau = np.abs(t[:, None] - t[None, :])
+    k = np.exp(-tau[..., None] * np.asarray(rates)) @ np.asarray(amps)
+    return k + np.diag(np.broadcast_to(np.asarray(white_var, dtype=float), t.shape))
 
 
-def factor(t_s, white_var, amps, rates):
+@dataclass(frozen=True)
+class Factor:
+    """K = L diag(D) L^T of one series (numpy): the celerite2 driver's arrays.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Sorted sample times (s).
+    c : ndarray, shape (J,)
+        OU rates (1/s).
+    u : ndarray, shape (N, J)
+        The generator U_nj = a_j.
+    w : ndarray, shape (N, J)
+        W of the module docstring.
+    d : ndarray, shape (N,)
+        D of the module docstring.
+    """
+
+    t: np.ndarray
+    c: np.ndarray
+    u: np.ndarray
+    w: np.ndarray
+    d: np.ndarray
+
+    @property
+    def n_components(self) -> int:
+        """J, the OU components kept."""
+        return int(self.c.size)
+
+    def apply(self, y: np.ndarray, op: str) -> np.ndarray:
+        """One of the four products of :data:`TRANSPOSE` on y (N,) or (N, k), numpy.
+
+        Parameters
+        ----------
+        y : ndarray
+            Right-hand side(s), time order.
+        op : str
+            ``solve_lower`` (L^-1 y), ``solve_upper`` (L^-T y), ``matmul_lower``
+            (L y) or ``matmul_upper`` (L^T y).
+
+        Returns
+        -------
+        ndarray
+            The product, the shape of ``y``.
+        """
+        from celerite2 import driver
+
+        y = np.asarray(y, dtype=np.float64)
+        rhs = np.ascontiguousarray(y.reshape(y.shape[0], -1))
+        out = getattr(driver, op)(self.t, self.c, self.u, self.w, rhs, np.zeros_like(rhs))
+        if op.startswith("matmul"):  # the driver returns the strictly triangular part
+            out = out + rhs
+        return out.reshape(y.shape)
+
+
+def factor(t_s, white_var, amps, rates) -> Factor:
     """The semiseparable factorisation K = L diag(D) L^T (module docstring), O(N J^2).
 
     Parameters
@@ -116,122 +196,224 @@ def factor(t_s, white_var, amps, rates):
 
     Returns
     -------
-    tuple of jax.Array
-        ``(dt, w, d)``: dt (N,) = t_n - t_{n-1} (dt_1 = 0; phi_n = exp(-c dt_n) is
-        recomputed in each pass instead of stored), W (N, J) and D (N,).
+    Factor
+        The factor (numpy arrays).
+
+    Raises
+    ------
+    BeamInferError
+        The times are not sorted, or K is not positive definite to double precision.
     """
-    t = jnp.asarray(t_s)
-    a = jnp.asarray(amps)
-    c = jnp.asarray(rates)
-    dt = jnp.diff(t, prepend=t[:1])
-    diag = jnp.broadcast_to(jnp.asarray(white_var), t.shape) + jnp.sum(a)
-    n_j = a.shape[0]
+    from celerite2 import driver
 
-    def step(carry, inp):
-        s_prev, d_prev, w_prev = carry
-        dt_n, diag_n = inp
-        phi_n = jnp.exp(-c * dt_n)
-        s = jnp.outer(phi_n, phi_n) * (s_prev + d_prev * jnp.outer(w_prev, w_prev))
-        sa = s @ a
-        d = diag_n - a @ sa
-        w = (1.0 - sa) / d
-        return (s, d, w), (w, d)
-
-    init = (jnp.zeros((n_j, n_j)), jnp.zeros(()), jnp.zeros(n_j))
-    _, (w, d) = jax.lax.scan(step, init, (dt, diag))
-    return dt, w, d
+    t = np.ascontiguousarray(t_s, dtype=np.float64)
+    if np.any(np.diff(t) < 0):
+        raise BeamInferError("the celerite factorisation needs the samples in time order")
+    a = np.ascontiguousarray(amps, dtype=np.float64)
+    c = np.ascontiguousarray(rates, dtype=np.float64)
+    n, n_j = t.size, a.size
+    diag = np.broadcast_to(np.asarray(white_var, dtype=np.float64), (n,)) + a.sum()
+    u = np.ascontiguousarray(np.broadcast_to(a, (n, n_j)))
+    d, w = np.array(diag), np.ones((n, n_j))
+    try:
+        d, w = driver.factor(t, c, np.array(diag), u, np.ones((n, n_j)), d, w)
+    except Exception as exc:  # celerite2's LinAlgError: D_n <= 0 somewhere
+        raise BeamInferError(
+            f"the correlated noise covariance is not positive definite ({exc})"
+        ) from exc
+    return Factor(t=t, c=c, u=u, w=w, d=d)
 
 
-def solve_lower(dt, rates, w, amps, y):
-    """z = L^-1 y by forward substitution, O(N J) (module docstring).
+_REGISTRY: dict[int, Factor] = {}
+_KEYS = itertools.count(1)
+
+
+def register(fac: Factor) -> jax.Array:
+    """Hold ``fac`` under a new integer key; return the key as a scalar JAX array.
+
+    The factor is released when that key array is garbage collected (nothing that
+    could pass it to a program is left), so keep the returned array itself (in the
+    model's arrays), not a copy.
 
     Parameters
     ----------
-    dt, rates, w : array
-        dt (N,) and W (N, J) from :func:`factor`; rates (J,) the c_j.
-    amps : array, shape (J,)
-        a_j.
+    fac : Factor
+        The factor.
+
+    Returns
+    -------
+    jax.Array
+        The key (int32 scalar), the argument of :func:`solve_lower` and the others.
+    """
+    key = next(_KEYS)
+    _REGISTRY[key] = fac
+    token = jnp.asarray(key, dtype=jnp.int32)
+    weakref.finalize(token, _REGISTRY.pop, key, None)
+    return token
+
+
+def lookup(key) -> Factor:
+    """The factor registered under ``key`` (an int or the array of :func:`register`).
+
+    Parameters
+    ----------
+    key : int or array
+        The key.
+
+    Returns
+    -------
+    Factor
+        The factor.
+
+    Raises
+    ------
+    BeamInferError
+        No factor is held under that key (its model was released).
+    """
+    k = int(np.asarray(key).reshape(-1)[0])
+    try:
+        return _REGISTRY[k]
+    except KeyError:
+        raise BeamInferError(
+            f"no celerite factor is held under key {k} (its model was released)"
+        ) from None
+
+
+# -- the linear primitive ----------------------------------------------------------------
+
+series_linear_p = Primitive("beaminfer_series_linear")
+
+
+def _series_linear(key, y, *, op):
+    return lookup(key).apply(np.asarray(y), op)
+
+
+def _abstract(key, y, *, op):
+    return jax.core.ShapedArray(y.shape, y.dtype)
+
+
+def _lowering(key, y, *, op):
+    def host(k, v):
+        return _series_linear(k, v, op=op).astype(v.dtype)
+
+    return jax.pure_callback(host, jax.ShapeDtypeStruct(y.shape, y.dtype), key, y)
+
+
+def _jvp(primals, tangents, *, op):
+    key, y = primals
+    y_dot = ad.instantiate_zeros(tangents[1])
+    return series_linear_p.bind(key, y, op=op), series_linear_p.bind(key, y_dot, op=op)
+
+
+def _transpose(cotangent, key, y, *, op):
+    if ad.is_undefined_primal(key):
+        raise BeamInferError("the celerite product is not linear in its factor key")
+    if type(cotangent) is ad.Zero:
+        return None, ad.Zero(y.aval)
+    return None, series_linear_p.bind(key, cotangent, op=TRANSPOSE[op])
+
+
+def _batch(args, dims, *, op):
+    key, y = args
+    key_dim, y_dim = dims
+    if key_dim is not None:
+        raise BeamInferError("the celerite products batch over right-hand sides, not factors")
+    if y_dim is None:
+        return series_linear_p.bind(key, y, op=op), None
+    moved = jnp.moveaxis(y, y_dim, -1)  # (N, [k,] B): the batch as extra columns
+    out = series_linear_p.bind(key, moved.reshape(moved.shape[0], -1), op=op)
+    return out.reshape(moved.shape), moved.ndim - 1
+
+
+series_linear_p.def_impl(_series_linear)
+series_linear_p.def_abstract_eval(_abstract)
+mlir.register_lowering(series_linear_p, mlir.lower_fun(_lowering, multiple_results=False))
+ad.primitive_jvps[series_linear_p] = _jvp
+ad.primitive_transposes[series_linear_p] = _transpose
+batching.primitive_batchers[series_linear_p] = _batch
+
+
+def linear(key, y, op: str):
+    """One of the products of :data:`TRANSPOSE` as a differentiable JAX function.
+
+    Parameters
+    ----------
+    key : array
+        The factor's key (:func:`register`).
     y : array, shape (N,) or (N, k)
-        Right-hand side(s).
+        Right-hand side(s), time order.
+    op : str
+        ``solve_lower``, ``solve_upper``, ``matmul_lower`` or ``matmul_upper``.
+
+    Returns
+    -------
+    jax.Array
+        The product, the shape of ``y``.
+    """
+    if op not in TRANSPOSE:
+        raise BeamInferError(f"unknown celerite product {op!r} (one of {sorted(TRANSPOSE)})")
+    return series_linear_p.bind(jnp.asarray(key), jnp.asarray(y, dtype=jnp.float64), op=op)
+
+
+def solve_lower(key, y):
+    """z = L^-1 y, O(N J) (module docstring); linear in y.
+
+    Parameters
+    ----------
+    key : array
+        The factor's key (:func:`register`).
+    y : array, shape (N,) or (N, k)
+        Right-hand side(s), time order.
 
     Returns
     -------
     jax.Array
         z, the shape of ``y``.
     """
-    a, c = jnp.asarray(amps), jnp.asarray(rates)
-    y = jnp.asarray(y)
-    rhs = y if y.ndim == 2 else y[:, None]
-    n_j, k = a.shape[0], rhs.shape[1]
-
-    def step(carry, inp):
-        f_prev, z_prev, w_prev = carry
-        dt_n, w_n, y_n = inp
-        f = jnp.exp(-c * dt_n)[:, None] * (f_prev + w_prev[:, None] * z_prev[None, :])
-        z = y_n - a @ f
-        return (f, z, w_n), z
-
-    init = (jnp.zeros((n_j, k)), jnp.zeros(k), jnp.zeros(n_j))
-    _, z = jax.lax.scan(step, init, (dt, w, rhs))
-    return z if y.ndim == 2 else z[:, 0]
+    return linear(key, y, "solve_lower")
 
 
-def apply_lower(dt, rates, w, amps, e):
+def apply_lower(key, e):
     """y = L e, O(N J): with e = sqrt(D) xi, xi ~ N(0, 1), y ~ N(0, K).
 
     Parameters
     ----------
-    dt, rates, w : array
-        dt (N,) and W (N, J) from :func:`factor`; rates (J,) the c_j.
-    amps : array, shape (J,)
-        a_j.
+    key : array
+        The factor's key (:func:`register`).
     e : array, shape (N,) or (N, k)
-        The vector(s) multiplied.
+        The vector(s) multiplied, time order.
 
     Returns
     -------
     jax.Array
         L e, the shape of ``e``.
     """
-    a, c = jnp.asarray(amps), jnp.asarray(rates)
-    e = jnp.asarray(e)
-    rhs = e if e.ndim == 2 else e[:, None]
-    n_j, k = a.shape[0], rhs.shape[1]
-
-    def step(carry, inp):
-        g_prev, e_prev, w_prev = carry
-        dt_n, w_n, e_n = inp
-        g = jnp.exp(-c * dt_n)[:, None] * (g_prev + w_prev[:, None] * e_prev[None, :])
-        return (g, e_n, w_n), e_n + a @ g
-
-    init = (jnp.zeros((n_j, k)), jnp.zeros(k), jnp.zeros(n_j))
-    _, y = jax.lax.scan(step, init, (dt, w, rhs))
-    return y if e.ndim == 2 else y[:, 0]
+    return linear(key, e, "matmul_lower")
 
 
-def whiten(dt, rates, w, d, amps, y):
+def whiten(key, d, y):
     """Whitened residuals z_n / sqrt(D_n): unit variance and uncorrelated under K.
 
     Parameters
     ----------
-    dt, rates, w, d : array
-        dt, W, D from :func:`factor`; rates the c_j.
-    amps : array, shape (J,)
-        a_j.
+    key : array
+        The factor's key (:func:`register`).
+    d : array, shape (N,)
+        D of the factor.
     y : array, shape (N,) or (N, k)
-        Residuals.
+        Residuals, time order.
 
     Returns
     -------
     jax.Array
         The whitened residuals; their sum of squares is y^T K^-1 y.
     """
-    z = solve_lower(dt, rates, w, amps, y)
+    z = solve_lower(key, y)
     scale = jnp.sqrt(d)
     return z / (scale if z.ndim == 1 else scale[:, None])
 
 
-def loglike_terms(dt, rates, w, d, amps, y):
+def loglike_terms(key, d, y):
     """Per-sample terms of ln N(y | 0, K): -1/2 (z_n^2 / D_n + ln D_n + ln 2 pi).
 
     Their sum is the log-likelihood; a partial sum over the samples of one ring is
@@ -239,37 +421,37 @@ def loglike_terms(dt, rates, w, d, amps, y):
 
     Parameters
     ----------
-    dt, rates, w, d : array
-        dt, W, D from :func:`factor`; rates the c_j.
-    amps : array, shape (J,)
-        a_j.
+    key : array
+        The factor's key (:func:`register`).
+    d : array, shape (N,)
+        D of the factor.
     y : array, shape (N,)
-        Residuals.
+        Residuals, time order.
 
     Returns
     -------
     jax.Array, shape (N,)
         The terms.
     """
-    z = solve_lower(dt, rates, w, amps, y)
+    z = solve_lower(key, y)
     return -0.5 * (z * z / d + jnp.log(d) + math.log(2.0 * math.pi))
 
 
-def loglike(dt, rates, w, d, amps, y):
+def loglike(key, d, y):
     """ln N(y | 0, K) in O(N J) (module docstring).
 
     Parameters
     ----------
-    dt, rates, w, d : array
-        dt, W, D from :func:`factor`; rates the c_j.
-    amps : array, shape (J,)
-        a_j.
+    key : array
+        The factor's key (:func:`register`).
+    d : array, shape (N,)
+        D of the factor.
     y : array, shape (N,)
-        Residuals.
+        Residuals, time order.
 
     Returns
     -------
     jax.Array
         The log-likelihood (scalar).
     """
-    return jnp.sum(loglike_terms(dt, rates, w, d, amps, y))
+    return jnp.sum(loglike_terms(key, d, y))
