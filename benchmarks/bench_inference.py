@@ -1,6 +1,9 @@
 """Inference speed on the paper's Jupiter I case: MAP fit vs scipy curve_fit (the method
 existing in-flight beam fitters use), NUTS (numpyro) vs emcee (effective samples/s).
 
+Each figure is given as wall time and as the process's CPU time (all threads,
+``time.process_time``): on a shared machine the wall time also counts the waits for a core.
+
 Run: python benchmarks/bench_inference.py   (figures go to docs/benchmarks.md)
 """
 
@@ -41,16 +44,17 @@ def main() -> None:
         path = simulate(load(ROOT / "models/paper_jupiter1_elliptical.toml"), d, progress=False)[0]
         tr = load_transits([path])
         model = BeamModel("elliptical", tr)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fit = fit_map(model)
-        t_first = time.perf_counter() - t
-        t = time.perf_counter()
+        t_first, c_first = time.perf_counter() - t, time.process_time() - c
+        t, c = time.perf_counter(), time.process_time()
         for _ in range(5):
             fit = fit_map(model)
-        t_map = (time.perf_counter() - t) / 5
+        t_map, c_map = (time.perf_counter() - t) / 5, (time.process_time() - c) / 5
         print(
             f"MAP fit (beaminfer, LM + JAX Jacobian): first call {t_first:.2f} s "
-            f"(incl. compile), then {t_map:.3f} s; chi2/DOF {fit['chi2_dof']:.4f}"
+            f"(cpu {c_first:.2f} s; incl. compile), then {t_map:.3f} s (cpu {c_map:.3f} s); "
+            f"chi2/DOF {fit['chi2_dof']:.4f}"
         )
 
         # scipy curve_fit on the same data and model (numpy), as existing fitters do
@@ -65,7 +69,7 @@ def main() -> None:
             return np.asarray(transit_model(nat, arr, xs, ys, log_rk))
 
         p0 = model.initial_vector()
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         popt, pcov = curve_fit(
             f,
             np.stack([t0.x_t, t0.y_t]),
@@ -74,15 +78,16 @@ def main() -> None:
             sigma=np.full(t0.n, t0.sigma_mk),
             absolute_sigma=True,
         )
-        t_cf = time.perf_counter() - t
+        t_cf, c_cf = time.perf_counter() - t, time.process_time() - c
         err_cf = np.sqrt(np.diag(pcov))
         err_map = np.sqrt(np.diag(fit["_cov"]))
         print(
-            f"scipy curve_fit: {t_cf:.3f} s; max |error ratio - 1| vs beaminfer MAP "
-            f"{np.max(np.abs(err_cf / err_map - 1)):.3f}; ratio MAP/curve_fit time "
-            f"{t_map / t_cf:.2f}"
+            f"scipy curve_fit: {t_cf:.3f} s (cpu {c_cf:.3f} s); max |error ratio - 1| vs "
+            f"beaminfer MAP {np.max(np.abs(err_cf / err_map - 1)):.3f}; ratio MAP/curve_fit "
+            f"time {t_map / t_cf:.2f} (cpu {c_map / c_cf:.2f})"
         )
 
+        c = time.process_time()
         mcmc, info = run_nuts(
             model,
             chains=4,
@@ -92,6 +97,7 @@ def main() -> None:
             progress=False,
             map_result=fit,
         )
+        c_nuts = time.process_time() - c
         info.update(info["timing"])
         idata = to_inference_data(model, mcmc, info)
         df, diag = summarize(idata)
@@ -102,7 +108,8 @@ def main() -> None:
             f"NUTS 4 x (500 + 1000): warmup incl. compile {t_warm:.1f}"
             f" s, sampling {info['sampling_s']:.1f} s, min ESS_bulk {ess:.0f} "
             f"-> {nuts_rate:.0f} ESS/s (sampling), "
-            f"{ess / (info['sampling_s'] + info['warmup_s_including_compile']):.0f} ESS/s (all)"
+            f"{ess / (info['sampling_s'] + info['warmup_s_including_compile']):.0f} ESS/s (all); "
+            f"cpu {c_nuts:.1f} s in all -> {ess / c_nuts:.0f} ESS per cpu s"
         )
 
         mean, sd = model.prior_vectors()
@@ -114,18 +121,20 @@ def main() -> None:
         nw, nstep = 24, 1500
         start = fit["_vec"] + 1e-3 * np.random.default_rng(0).normal(size=(nw, p0.size)) * err_map
         sampler = emcee.EnsembleSampler(nw, p0.size, logp)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         sampler.run_mcmc(start, nstep, progress=False)
-        t_em = time.perf_counter() - t
+        t_em, c_em = time.perf_counter() - t, time.process_time() - c
         chain = sampler.get_chain(discard=500)
         ess_em = float(
             np.min(az.ess(az.convert_to_dataset(np.swapaxes(chain, 0, 1))).to_array().values)
         )
         em_rate = ess_em / t_em
         print(
-            f"emcee {nw} walkers x {nstep}: {t_em:.1f} s, min ESS {ess_em:.0f} -> "
-            f"{em_rate:.1f} ESS/s; NUTS/emcee ESS/s ratio {nuts_rate / em_rate:.1f} "
-            f"(sampling), {ess / (info['sampling_s'] + t_warm) / em_rate:.1f} (all)"
+            f"emcee {nw} walkers x {nstep}: {t_em:.1f} s (cpu {c_em:.1f} s), min ESS "
+            f"{ess_em:.0f} -> {em_rate:.1f} ESS/s; NUTS/emcee ESS/s ratio "
+            f"{nuts_rate / em_rate:.1f} (sampling), "
+            f"{ess / (info['sampling_s'] + t_warm) / em_rate:.1f} (all), "
+            f"{(ess / c_nuts) / (ess_em / c_em):.1f} (all, per cpu s)"
         )
 
 

@@ -11,6 +11,10 @@ Engines: ``scan`` (beaminfer's default: NumPyro's NUTS kernel in one compiled ``
 over warmup and draws) and ``mcmc`` (the same kernel through ``numpyro.infer.MCMC``,
 vectorized chains). Every run also reports R-hat, ESS and divergences.
 
+Each run reports its wall time and the process's CPU time (all threads,
+``time.process_time``); on a shared machine the wall time also counts the waits for a
+core, so compare the CPU times and the ratios of one script run.
+
 Run: python benchmarks/bench_nuts_wall.py   (figures go to docs/benchmarks.md)
 """
 
@@ -46,7 +50,7 @@ def child(tod: str, engine: str) -> None:
     t_map = time.perf_counter() - t
     runs = []
     for seed in (0, 1):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         res, info = run_nuts(
             model,
             chains=4,
@@ -58,9 +62,9 @@ def child(tod: str, engine: str) -> None:
             engine=engine,
             program_cache=program_cache,
         )
-        wall = time.perf_counter() - t
+        wall, cpu = time.perf_counter() - t, time.process_time() - c
         _, diag = summarize(to_inference_data(model, res, info))
-        runs.append({"nuts_wall_s": wall, **diag})
+        runs.append({"nuts_wall_s": wall, "nuts_cpu_s": cpu, **diag})
     print(json.dumps({"import_s": t_import, "map_s": t_map, "runs": runs}))
 
 
@@ -112,13 +116,24 @@ def main() -> None:
                 f"{min(x['min_ess_bulk'] for x in r):.0f} | "
                 f"{sum(x['divergences'] for x in r)} |"
             )
+        print("\nCPU time of the same runs (all threads of the process):")
+        print("| engine | cold | warm cache | in process |")
+        print("| --- | --- | --- | --- |")
+        for engine, cold, warm in rows:
+            r = warm["runs"]
+            print(
+                f"| {engine} | {cold['runs'][0]['nuts_cpu_s']:.2f} s | "
+                f"{r[0]['nuts_cpu_s']:.2f} s | {r[1]['nuts_cpu_s']:.2f} s |"
+            )
         (scan, c_s, w_s), (_, c_m, w_m) = rows
-        print(
-            "ratios mcmc/scan: cold "
-            f"{c_m['runs'][0]['nuts_wall_s'] / c_s['runs'][0]['nuts_wall_s']:.1f}x, warm cache "
-            f"{w_m['runs'][0]['nuts_wall_s'] / w_s['runs'][0]['nuts_wall_s']:.1f}x, in process "
-            f"{w_m['runs'][1]['nuts_wall_s'] / w_s['runs'][1]['nuts_wall_s']:.1f}x"
-        )
+        for key, what in (("nuts_wall_s", "wall"), ("nuts_cpu_s", "cpu")):
+            print(
+                f"ratios mcmc/scan ({what}): cold "
+                f"{c_m['runs'][0][key] / c_s['runs'][0][key]:.1f}x, warm cache "
+                f"{w_m['runs'][0][key] / w_s['runs'][0][key]:.1f}x, in process "
+                f"{w_m['runs'][1][key] / w_s['runs'][1][key]:.1f}x; scan cold/warm cache "
+                f"{c_s['runs'][0][key] / w_s['runs'][0][key]:.1f}x"
+            )
 
 
 if __name__ == "__main__":

@@ -1,6 +1,10 @@
 """Simulator speed and memory: one Jupiter transit (ring and every-circle modes) and a
 whole one-year simulation of all four transits.
 
+Each case runs in a fresh process and reports its wall time and its CPU time (all threads
+of the process, ``time.process_time``): on a shared machine the wall time also counts the
+waits for a core, the CPU time does not.
+
 Run: python benchmarks/bench_simulate.py   (prints a table; figures go to docs/benchmarks.md)
 """
 
@@ -25,13 +29,15 @@ mode = sys.argv[2]
 if mode == "circle":
     sc = with_overrides(sc, scanning={"sampling": "circle"})
 t = time.perf_counter()
+c = time.process_time()
 with tempfile.TemporaryDirectory() as d:
     paths = simulate(sc, d, force=True, progress=False)
     import xarray as xr
     n = sum(xr.open_dataset(p).sizes["sample"] for p in paths)
 dt = time.perf_counter() - t
+cpu = time.process_time() - c
 rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-print(f"{n} {dt:.2f} {rss:.0f}")
+print(f"{n} {dt:.3f} {cpu:.3f} {rss:.0f}")
 """
 
 
@@ -42,8 +48,8 @@ def run_case(scenario: str, mode: str):
         text=True,
         check=True,
     )
-    n, dt, rss = out.stdout.split()
-    return int(n), float(dt), float(rss)
+    n, dt, cpu, rss = out.stdout.split()
+    return int(n), float(dt), float(cpu), float(rss)
 
 
 def main() -> None:
@@ -51,15 +57,23 @@ def main() -> None:
         f"# {time.strftime('%Y-%m-%d %H:%M')} {platform.processor() or platform.machine()} "
         f"python {platform.python_version()}"
     )
-    print(f"{'case':<44}{'samples':>10}{'wall s':>9}{'Msamp/s':>9}{'peak MB':>9}")
+    print(
+        f"{'case':<44}{'samples':>10}{'wall s':>9}{'cpu s':>9}{'cpu/wall':>9}"
+        f"{'Msamp/cpu s':>12}{'peak MB':>9}{'cpu vs 1st':>11}"
+    )
+    first = None
     for scenario, mode, label in (
         ("paper_jupiter1_elliptical.toml", "ring", "Jupiter I, ring-averaged (paper)"),
         ("paper_jupiter1_elliptical.toml", "circle", "Jupiter I, every spin circle (72 Hz)"),
         ("paper_elliptical.toml", "ring", "one year, all four transits, ring mode"),
         ("paper_elliptical.toml", "circle", "one year, all four transits, every circle"),
     ):
-        n, dt, rss = run_case(scenario, mode)
-        print(f"{label:<44}{n:>10}{dt:>9.2f}{n / dt / 1e6:>9.3f}{rss:>9.0f}")
+        n, dt, cpu, rss = run_case(scenario, mode)
+        first = first or cpu
+        print(
+            f"{label:<44}{n:>10}{dt:>9.2f}{cpu:>9.2f}{cpu / dt:>9.2f}"
+            f"{n / cpu / 1e6:>12.3f}{rss:>9.0f}{cpu / first:>10.2f}x"
+        )
 
 
 if __name__ == "__main__":
