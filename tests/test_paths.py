@@ -149,3 +149,16 @@ def test_the_paper_grid_scenario_resolves_from_the_repository_root(monkeypatch):
     monkeypatch.chdir(MODELS.parent / "tests")
     found = resolve_grid_file(loads(sc.text, "<ensemble scenario>"))
     assert found == MODELS / "beams" / "realistic_30ghz.toml"
+
+
+def test_an_ensembles_scene_loads_the_grid_beam_from_another_cwd(tmp_path, monkeypatch):
+    """What validate's worker does first: build the scene from the text, load the grid."""
+    from beaminfer.instrument.realistic import load_grid_beam
+    from beaminfer.science.validate.simulation import build_scene
+
+    monkeypatch.chdir(MODELS.parent)
+    text = load("models/paper_realistic_alpha80.toml").text
+    monkeypatch.chdir(tmp_path)
+    scene = build_scene(EnsembleConfig(scenario_toml=text, mode="sbc", n_sims=1))
+    beam = load_grid_beam(scene.scenario)
+    assert beam.meta["source"] == str(MODELS / "beams" / "realistic_30ghz.toml")
