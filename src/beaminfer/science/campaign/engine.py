@@ -34,6 +34,20 @@ def _group_key(model) -> tuple:
     return tuple(key)
 
 
+def _length_key(model) -> tuple:
+    """The padded lengths (:func:`~beaminfer.infer.batched.bucket_length`) of each transit.
+
+    NUTS fits sampled together advance in lockstep and are padded to the longest; on a
+    CPU fits of different lengths cost more together than apart (docs/campaign.md), so a
+    batch holds fits of one bucket only.
+    """
+    try:
+        from beaminfer.infer.batched import bucket_length
+    except ImportError:  # pragma: no cover - an installation without the batched sampler
+        return ()
+    return tuple(bucket_length(int(a["obs"].shape[0])) for a in model.likelihood_arrays)
+
+
 def _batched():
     """The batched sampler, where this installation has it (None: one at a time)."""
     try:
@@ -92,7 +106,8 @@ def sample_batch(models, fits, seeds, settings: NutsSettings, program_cache=None
     """NUTS draws of each model, started from its MAP fit.
 
     Models of one structure (:func:`beaminfer.infer.programs.structure` apart from the
-    likelihood lengths) run together through
+    likelihood lengths) and of one padded length per transit (:func:`_length_key`) run
+    together through
     :func:`beaminfer.infer.batched.run_nuts_batched` (same posterior as one at a time);
     a model alone in its structure runs through :func:`~beaminfer.infer.sample.run_nuts`.
 
@@ -119,7 +134,7 @@ def sample_batch(models, fits, seeds, settings: NutsSettings, program_cache=None
     nuts = {"chains": settings.chains, "draws": settings.draws, "warmup": settings.warmup}
     groups: dict[tuple, list[int]] = {}
     for i, m in enumerate(models):
-        groups.setdefault(_group_key(m), []).append(i)
+        groups.setdefault((_group_key(m), _length_key(m)), []).append(i)
     batched = _batched()
     out: list = [None] * len(models)
     for members in groups.values():

@@ -32,6 +32,7 @@ def table_rows(results: list[dict]) -> list[dict]:
             "x_star_nominal": rec["x_star_nominal"],
             "y_star_nominal": rec["y_star_nominal"],
             "status": rec.get("status", "failed"),
+            "noise": rec.get("noise", ""),
             "converged": bool(rec.get("converged", False)),
             "max_r_hat": rec.get("max_r_hat", math.nan),
             "min_ess_bulk": rec.get("min_ess_bulk", math.nan),
@@ -77,6 +78,8 @@ def write_table(results: list[dict], out_dir, cfg: CampaignConfig) -> list[Path]
         focal_plane_toml=cfg.focal_plane_toml,
         nuts=str(cfg.nuts.to_dict()),
         model=cfg.model,
+        noise=cfg.noise,
+        tods=cfg.tod_dir or "simulated",
     )
     with atomic_path(out_dir / "results.nc") as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf")

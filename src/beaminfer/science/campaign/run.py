@@ -1,13 +1,17 @@
 """A campaign on Dask: one task per batch of detectors, one result file per detector.
 
+The tasks are planned by :func:`~beaminfer.science.campaign.plan.plan_tasks`: detectors
+of one channel together, at most ``batch_size`` per task, sized by estimated cost and
+submitted the costliest first (Dask priority), so that the long tasks start first.
+
 A worker plugin gives every worker its own
 :class:`~beaminfer.science.campaign.compute.DetectorRunner` (mission geometry and traced
 programs built once per worker). Results come back to this process, which writes each
 detector's ``detectors/<name>.json`` atomically as it arrives (workers need no shared
-file system). A rerun skips every detector whose file carries the same input hash
-(:meth:`CampaignConfig.input_hash`); a task whose worker dies is rescheduled by Dask and
-its detectors written once, when it finishes. The LocalCluster and the worker checks are
-those of :mod:`beaminfer.science.validate.ensemble`.
+file system, except to read imported TODs). A rerun skips every detector whose file
+carries the same input hash (:meth:`CampaignConfig.input_hash`); a task whose worker
+dies is rescheduled by Dask and its detectors written once, when it finishes. The
+LocalCluster and the worker checks are those of :mod:`beaminfer.science.validate.ensemble`.
 """
 
 from __future__ import annotations
@@ -71,10 +75,6 @@ def finished(cfg: CampaignConfig, out_dir) -> dict[str, dict]:
         if rec.get("input_hash") == cfg.input_hash(det):
             out[det.name] = rec
     return out
-
-
-def _batches(names: list[str], size: int) -> list[list[str]]:
-    return [names[i : i + size] for i in range(0, len(names), size)]
 
 
 def run_campaign(
@@ -152,7 +152,9 @@ def run_campaign(
         by_name, sc = {d.name: d for d in cfg.focal_plane.detectors}, cfg.scenario
         for n in todo:
             read_detector_tods(cfg.tod_dir, by_name[n], sc)
-    batches = _batches(todo, batch_size)
+    from beaminfer.science.campaign.plan import plan_tasks
+
+    batches = [b for _, b in plan_tasks(cfg, todo, batch_size)]  # the costliest first
     cluster = None
     if scheduler is None:
         cluster = local_cluster(
@@ -181,9 +183,15 @@ def run_campaign(
         client.register_plugin(CampaignPlugin(cfg, plugin), name=plugin)
         pending = {
             client.submit(
-                run_on_worker, plugin, b, key=f"{plugin}-{b[0]}", pure=False, retries=retries
+                run_on_worker,
+                plugin,
+                b,
+                key=f"{plugin}-{b[0]}",
+                pure=False,
+                retries=retries,
+                priority=len(batches) - rank,  # Dask runs higher priorities first
             )
-            for b in batches
+            for rank, b in enumerate(batches)
         }
         bar = tqdm(total=len(names), initial=len(done), desc="detectors", disable=not progress)
         lost, no_worker_since = [], None
