@@ -64,6 +64,9 @@ def test_loo_prefers_the_better_model_and_the_rule_keeps_the_simplest_equal_one(
     assert comp.table.loc["elliptical", "elpd_diff"] < 2 * comp.table.loc["elliptical", "dse"]
     assert comp.selected == "elliptical"
     assert select_model(comp.table) == "elliptical"
+    # these posteriors have no beam draws: no derived products, parsimony decides
+    assert "needs the coefficients" in comp.agreement["models"]["hermite4"]["unavailable"]
+    assert comp.agreement["interchangeable"] == ["elliptical"]
 
 
 def test_compare_refuses_different_data_and_a_single_posterior():

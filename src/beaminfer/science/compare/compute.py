@@ -181,23 +181,19 @@ def choose(table, products_of=None) -> tuple[str, dict]:
     reference = str(richest.index[0])
     record = {"reference": reference, "interchangeable": [reference], "models": {}}
     ref = products_of(reference)
-    if isinstance(ref, str):
+    if isinstance(ref, str):  # nothing to check against: parsimony
         record["models"][reference] = {"unavailable": ref}
+        record["interchangeable"] = names[:1]
         return names[0], record
-    kept = None
     for name in names:
         if name == reference:
             continue
         own = products_of(name)
-        if isinstance(own, str):
-            record["models"][name] = {"unavailable": own}
-            kept = kept or name
-            continue
-        record["models"][name] = agreement(own, ref)
-        if record["models"][name]["agrees"]:
+        rec = {"unavailable": own} if isinstance(own, str) else agreement(own, ref)
+        record["models"][name] = rec
+        if rec.get("agrees", True):  # agrees, or has no products (parsimony)
             record["interchangeable"].insert(-1, name)
-            kept = kept or name
-    return kept or reference, record
+    return record["interchangeable"][0], record
 
 
 def select_model(comparison) -> str:
