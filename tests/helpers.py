@@ -32,3 +32,56 @@ def simulate_one(scenario_path, out_dir, **overrides):
     if overrides:
         sc = with_overrides(sc, **overrides)
     return simulate(sc, out_dir, force=True, progress=False)
+
+
+#: The shared simulated transits (folder under the session's ``sim_dir``, scenario file):
+#: paper Jupiter I with its Gaussian beam, and the physical-optics beam of Table 2.
+SHARED_TRANSITS = {
+    "gaussian": ("paper_jupiter1_elliptical", "paper_jupiter1_elliptical.toml"),
+    "realistic": ("realistic_alpha80", "paper_realistic_alpha80.toml"),
+}
+
+
+def shared_transit(sim_dir, which: str) -> Path:
+    """The Jupiter I TOD of a shared scenario, simulated once per session into ``sim_dir``.
+
+    Parameters
+    ----------
+    sim_dir : Path
+        The session's folder of shared simulations (the ``sim_dir`` fixture).
+    which : {"gaussian", "realistic"}
+        A key of :data:`SHARED_TRANSITS`.
+
+    Returns
+    -------
+    Path
+        ``sim_dir/<folder>/jupiter_1.nc``.
+    """
+    folder, scenario = SHARED_TRANSITS[which]
+    path = Path(sim_dir) / folder / "jupiter_1.nc"
+    if not path.exists():
+        simulate_one(MODELS / scenario, path.parent)
+    return path
+
+
+def map_fit(tod, kind: str):
+    """The beam model ``kind`` of one TOD and its MAP fit (not strict: no convergence error).
+
+    Parameters
+    ----------
+    tod : path-like
+        A TOD file.
+    kind : str
+        Beam model: "elliptical", "circular", "hermite<n>".
+
+    Returns
+    -------
+    tuple
+        ``(model, fit)``: the :class:`~beaminfer.infer.models.BeamModel` and
+        :func:`~beaminfer.infer.fit.fit_map`'s result.
+    """
+    from beaminfer.infer.fit import fit_map
+    from beaminfer.infer.products import build_model
+
+    model = build_model([str(tod)], kind)
+    return model, fit_map(model, strict=False)

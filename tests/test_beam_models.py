@@ -7,7 +7,7 @@ import math
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import MODELS, simulate_one
+from helpers import map_fit, shared_transit
 from numpy.polynomial import hermite as nph
 
 from beaminfer.infer import shapelets
@@ -96,51 +96,29 @@ def test_hermite_model_at_zero_coefficients_is_the_elliptical_model(tods):
     assert sd[names.index("a40")] == pytest.approx(shapelets.TAU_3 * shapelets.TAU_RATIO)
 
 
-@pytest.fixture(scope="module")
-def gaussian_tod(sim_dir):
-    path = sim_dir / "paper_jupiter1_elliptical" / "jupiter_1.nc"
-    if not path.exists():
-        simulate_one(MODELS / "paper_jupiter1_elliptical.toml", path.parent)
-    return path
-
-
-@pytest.fixture(scope="module")
-def realistic_tod(sim_dir):
-    path = sim_dir / "realistic_alpha80" / "jupiter_1.nc"
-    if not path.exists():
-        simulate_one(MODELS / "paper_realistic_alpha80.toml", path.parent)
-    return path
-
-
-def _fit(tod, kind):
-    from beaminfer.infer.fit import fit_map
-    from beaminfer.infer.products import build_model
-
-    model = build_model([tod], kind)
-    return model, fit_map(model, strict=False)
-
-
 def _coefficient_z(model, fit):
     names = [n for n, _ in model.layout()]
     err = np.sqrt(np.diag(fit["_cov"]))
     return {n: fit["_vec"][i] / err[i] for i, n in enumerate(names) if n.startswith("a")}
 
 
-def test_gaussian_input_hermite_coefficients_consistent_with_zero(gaussian_tod):
-    model, fit = _fit(gaussian_tod, "hermite4")
+def test_gaussian_input_hermite_coefficients_consistent_with_zero(sim_dir):
+    gaussian_tod = shared_transit(sim_dir, "gaussian")
+    model, fit = map_fit(gaussian_tod, "hermite4")
     z = _coefficient_z(model, fit)
     assert len(z) == 9
     assert max(abs(v) for v in z.values()) < 3.0
-    _, ell = _fit(gaussian_tod, "elliptical")
+    _, ell = map_fit(gaussian_tod, "elliptical")
     # the Gaussian part is the same beam: sigma and r within 0.2 of their errors
     for name in ("sigma_arcmin", "r"):
         a, b = fit["params"][name], ell["params"][name]
         assert abs(a["value"] - b["value"]) < 0.2 * b["error"]
 
 
-def test_physical_optics_beam_needs_the_hermite_terms(realistic_tod):
-    model, fit = _fit(realistic_tod, "hermite4")
-    _, ell = _fit(realistic_tod, "elliptical")
+def test_physical_optics_beam_needs_the_hermite_terms(sim_dir):
+    realistic_tod = shared_transit(sim_dir, "realistic")
+    model, fit = map_fit(realistic_tod, "hermite4")
+    _, ell = map_fit(realistic_tod, "elliptical")
     assert ell["chi2_dof"] > 1.3
     assert abs(fit["chi2_dof"] - 1.0) < 0.01
     assert max(abs(v) for v in _coefficient_z(model, fit).values()) > 10.0
