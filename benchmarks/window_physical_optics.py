@@ -69,18 +69,9 @@ def _windows(draws, lmax: int, centre: str) -> np.ndarray:
     )
 
 
-def _ranges(idx) -> list[list[int]]:
-    """Consecutive runs [first, last] of sorted multipoles."""
-    runs = []
-    for x in (int(v) for v in idx):
-        if runs and x == runs[-1][1] + 1:
-            runs[-1][1] = x
-        else:
-            runs.append([x, x])
-    return runs
-
-
 def _check(bl: np.ndarray, truth_bl: np.ndarray, l_check: int) -> dict:
+    from beaminfer.science.compare.agreement import multipole_runs
+
     q = np.quantile(bl**2, [0.025, 0.15865525393145707, 0.5, 0.8413447460685429, 0.975], axis=0)
     t2 = truth_bl**2
     upto = slice(0, l_check + 1)
@@ -90,7 +81,7 @@ def _check(bl: np.ndarray, truth_bl: np.ndarray, l_check: int) -> dict:
         "outside95_count": int(out95.size),
         "outside68_count": int(out68.size),
         "outside95_first": [int(x) for x in out95[:5]],
-        "outside95_ranges": _ranges(out95),
+        "outside95_ranges": multipole_runs(out95),
         "grid_over_median_minus_1": {str(ell): float(t2[ell] / q[2][ell] - 1) for ell in CHECK_L},
         "band95_half_rel": {
             str(ell): float((q[4][ell] - q[0][ell]) / (2 * q[2][ell])) for ell in CHECK_L

@@ -125,6 +125,28 @@ def derived_products(idata, label: str = "posterior") -> Products:
     return Products(bl2, flux, lmax if floor is None else int(floor))
 
 
+def multipole_runs(ells) -> list[list[int]]:
+    """Consecutive runs [first, last] of sorted multipoles.
+
+    Parameters
+    ----------
+    ells : sequence of int
+        Increasing multipoles.
+
+    Returns
+    -------
+    list of [int, int]
+        ``[1, 2, 3, 7]`` gives ``[[1, 3], [7, 7]]``.
+    """
+    runs: list[list[int]] = []
+    for x in (int(v) for v in ells):
+        if runs and x == runs[-1][1] + 1:
+            runs[-1][1] = x
+        else:
+            runs.append([x, x])
+    return runs
+
+
 def agreement(simple: Products, reference: Products) -> dict:
     """Whether a simpler model's products lie inside a reference model's 95 % intervals.
 
@@ -147,12 +169,6 @@ def agreement(simple: Products, reference: Products) -> dict:
     lo, mid, hi = reference.bl2[:, ell]
     m = simple.bl2[1, ell]
     out = np.nonzero((m < lo) | (m > hi))[0] + 1
-    runs: list[list[int]] = []
-    for x in (int(v) for v in out):
-        if runs and x == runs[-1][1] + 1:
-            runs[-1][1] = x
-        else:
-            runs.append([x, x])
     f_lo, f_mid, f_hi = reference.flux
     f = simple.flux[1]
     flux_out = bool(np.any((f < f_lo) | (f > f_hi)))
@@ -160,7 +176,7 @@ def agreement(simple: Products, reference: Products) -> dict:
         "agrees": bool(out.size == 0 and not flux_out),
         "l_checked": [1, int(top)],
         "bl2_outside": int(out.size),
-        "bl2_outside_ranges": runs,
+        "bl2_outside_ranges": multipole_runs(out),
         "bl2_max_rel_diff": float(np.max(np.abs(m / mid - 1.0))),
         "flux_rel_diff": [float(x) for x in f / f_mid - 1.0],
         "flux_outside": flux_out,
