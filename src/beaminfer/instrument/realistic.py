@@ -3,7 +3,10 @@
 ``beam.grid_file`` names either a GRASP grid file (``.grd``, read by
 `GridBeam.from_grasp`) or a physical-optics TOML file (``.toml``, computed by
 `physical_optics_beam`). A relative path is resolved against the folder of the
-scenario file. The scenario's ``beam.x_star``, ``beam.y_star`` are the beam centre:
+scenario file: reading the file makes it absolute in the scenario's text
+(:func:`beaminfer.config.paths.anchor_paths`), so copies of that text resolve it alike;
+only text never read from a file (``loads(text, "<...>")``) resolves against the
+working directory. The scenario's ``beam.x_star``, ``beam.y_star`` are the beam centre:
 the grid's offsets (u, v) are taken from that point, whatever centre the file names.
 """
 
