@@ -2,7 +2,7 @@
 
 ``python benchmarks/window_physical_optics.py [--models auto | elliptical hermite4 ...]
 [--order-cap 8] [--chains 2 --warmup 300 --draws 500] [--lmax 800] [--l-check 600]
-[--figure PNG] [--out JSON]``
+[--scenario TOML] [--figure PNG] [--out JSON]``
 
 Simulates ``models/paper_realistic_alpha80.toml`` (Jupiter I seen through the
 physical-optics stand-in of the GRASP8 30 GHz beam) and samples beam models with NUTS:
@@ -29,7 +29,9 @@ convention only), and the product path's own truth check (``stacked_product``); 
 window ``run --model auto`` reports, the stacked mixture of the models the rule found
 interchangeable (``run_window``; the kept model's alone when it is the only one).
 The JSON's ``selection`` block names the kept model, the parsimony-only choice, the rule's
-agreement record and each one's misses.
+agreement record and each one's misses. ``--scenario`` takes another scenario: a Gaussian
+input (``models/paper_jupiter1_elliptical.toml``) is checked against its closed-form window,
+centroid convention only.
 
 Writes a figure (B_l^2 / B_l^2(grid) - 1 with the 95 % bands) and a JSON of the numbers;
 docs/window.md quotes them.
@@ -203,6 +205,12 @@ def main(argv=None) -> int:
     ap.add_argument("--lmax", type=int, default=800)
     ap.add_argument("--l-check", type=int, default=600)
     ap.add_argument("--seed", type=int, default=None, help="simulation seed (the scenario's)")
+    ap.add_argument(
+        "--scenario",
+        default=str(SCENARIO),
+        help="a grid-beam scenario (both conventions) or a Gaussian one (its closed form, "
+        "centroid convention only): e.g. models/paper_jupiter1_elliptical.toml",
+    )
     figures = ROOT / "docs" / "figures"
     ap.add_argument("--figure", default=str(figures / "window_physical_optics.png"))
     ap.add_argument("--out", default=str(figures / "window_physical_optics.json"))
@@ -212,22 +220,23 @@ def main(argv=None) -> int:
     from beaminfer.config.scenario import load
     from beaminfer.formats.posterior import write_posterior
     from beaminfer.formats.provenance import version_record
-    from beaminfer.instrument.realistic import load_grid_beam
     from beaminfer.runtime import configure
-    from beaminfer.science.window.compute import grid_centre_offset, grid_window
+    from beaminfer.science.window.compute import beam_window, grid_centre_offset, grid_window
     from beaminfer.science.window.read import read_window_draws
+    from beaminfer.simulate.run import make_beam
     from beaminfer.workflow.select import select_sequence
 
     configure()
     t0 = time.perf_counter()
-    beam = load_grid_beam(load(SCENARIO))
-    truth_centroid = grid_window(beam, args.lmax)
-    cu, cv = grid_centre_offset(beam, "centroid")
-    pu, pv = grid_centre_offset(beam, "peak")
+    scenario = Path(args.scenario).resolve()
+    beam = make_beam(load(scenario))
+    is_grid = hasattr(beam, "power")
+    truth_centroid = beam_window(beam, args.lmax)
+    cu, cv = grid_centre_offset(beam, "centroid") if is_grid else (0.0, 0.0)
     results, truths, timing, paths = {}, {"centroid": {}, "fitted_centre": {}}, {}, {}
     bls = {}
     with tempfile.TemporaryDirectory() as tmp:
-        (ds,) = beaminfer.simulate_scenario(SCENARIO, seed=args.seed)
+        (ds,) = beaminfer.simulate_scenario(scenario, seed=args.seed)
 
         def posterior_of(model):
             t = time.perf_counter()
@@ -237,24 +246,23 @@ def main(argv=None) -> int:
             timing[f"sample_{model}_s"] = round(time.perf_counter() - t, 1)
             paths[model] = write_posterior(idata, Path(tmp) / f"posterior_{model}.nc", force=True)
             draws = read_window_draws([paths[model]])
-            off = (np.median(draws.x_star) - beam.x_star, np.median(draws.y_star) - beam.y_star)
             truths["centroid"][model] = truth_centroid
-            truths["fitted_centre"][model] = grid_window(beam, args.lmax, centre=off)
             t = time.perf_counter()
             bls[model] = _windows(draws, args.lmax, "centroid")
-            res = {
-                "centroid": _check(bls[model], truth_centroid, args.l_check),
-                "fitted_centre": _check(
+            res = {"centroid": _check(bls[model], truth_centroid, args.l_check)}
+            if is_grid:  # the grid's window about the model's fitted centre
+                off = (np.median(draws.x_star) - beam.x_star, np.median(draws.y_star) - beam.y_star)
+                truths["fitted_centre"][model] = grid_window(beam, args.lmax, centre=off)
+                res["fitted_centre"] = _check(
                     _windows(draws, args.lmax, "gaussian"),
                     truths["fitted_centre"][model],
                     args.l_check,
-                ),
-            }
+                )
+                res["fitted_centre_offset_from_grid_centroid_arcmin"] = [
+                    float((off[0] - cu) / 2.908882086657216e-4),
+                    float((off[1] - cv) / 2.908882086657216e-4),
+                ]
             timing[f"windows_{model}_s"] = round(time.perf_counter() - t, 2)
-            res["fitted_centre_offset_from_grid_centroid_arcmin"] = [
-                float((off[0] - cu) / 2.908882086657216e-4),
-                float((off[1] - cv) / 2.908882086657216e-4),
-            ]
             results[model] = res
             print(model, json.dumps({k: v for k, v in res["centroid"].items() if k != "_q"}))
             return idata
@@ -285,21 +293,25 @@ def main(argv=None) -> int:
             truths["centroid"]["stacked"] = truth_centroid
             print("stacked", json.dumps(_jsonable(results["stacked"])))
     _figure(Path(args.figure), results, truths, args.l_check)
-    truth_peak = grid_window(beam, args.lmax, centre="peak")
     summary = {
         "version": version_record(),
         "date": time.strftime("%Y-%m-%d"),
-        "scenario": str(SCENARIO.relative_to(ROOT)),
+        "scenario": str(scenario.relative_to(ROOT) if scenario.is_relative_to(ROOT) else scenario),
         "nuts": f"{args.chains} x ({args.warmup} + {args.draws})",
         "lmax": args.lmax,
         "l_check": args.l_check,
-        "grid_peak_from_centroid_arcmin": [
+    }
+    if is_grid:
+        pu, pv = grid_centre_offset(beam, "peak")
+        truth_peak = grid_window(beam, args.lmax, centre="peak")
+        summary["grid_peak_from_centroid_arcmin"] = [
             (pu - cu) / 2.908882086657216e-4,
             (pv - cv) / 2.908882086657216e-4,
-        ],
-        "grid_bl2_peak_over_centroid_minus_1": {
+        ]
+        summary["grid_bl2_peak_over_centroid_minus_1"] = {
             str(ell): float(truth_peak[ell] ** 2 / truth_centroid[ell] ** 2 - 1) for ell in CHECK_L
-        },
+        }
+    summary |= {
         "compare": comparison,
         "models": {m: _jsonable(res) for m, res in results.items()},
         "timing": timing,

@@ -502,4 +502,4 @@ def test_report_section_shows_model_order_loo_table_and_beam_difference(tmp_path
     assert "elliptical" in html_text and "reached the order cap (6)" in html_text
     assert 'data-value="1.04"' in html_text  # the elliptical's max Pareto k
     assert "0.0054" in html_text and figs["beam_difference"][:4] == b"\x89PNG"
-    assert "hermite6 vs hermite8" in html_text and "at l = 1–241" in html_text
+    assert "hermite6 vs hermite8" in html_text and "at l = 1-241" in html_text

@@ -94,17 +94,11 @@ def agreement_pairs(agreement: dict) -> list[tuple[str, str]]:
     ref = agreement.get("reference")
     if not ref:
         return []
+    from beaminfer.science.compare.agreement import describe
+
     rows = [("reference (richest model within 2 dse)", ref)]
     for name, rec in agreement.get("models", {}).items():
-        if "unavailable" in rec:
-            how = f"no derived products: {rec['unavailable']}"
-        elif rec["agrees"]:
-            how = "window and r_k Ω inside its 95 % intervals: interchangeable"
-        else:
-            runs = ", ".join(f"{a}–{b}" for a, b in rec["bl2_outside_ranges"][:4]) or "none"
-            flux = "outside" if rec["flux_outside"] else "inside"
-            how = f"median B_l² outside its 95 % band at l = {runs}; r_k Ω {flux}"
-        rows.append((f"{name} vs {ref}", how))
+        rows.append((f"{name} vs {ref}", describe(rec)))
     return rows
 
 

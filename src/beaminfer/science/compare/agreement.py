@@ -181,3 +181,26 @@ def agreement(simple: Products, reference: Products) -> dict:
         "flux_rel_diff": [float(x) for x in f / f_mid - 1.0],
         "flux_outside": flux_out,
     }
+
+
+def describe(record: dict) -> str:
+    """One line for a simpler model's entry of the selection's ``agreement`` record.
+
+    Parameters
+    ----------
+    record : dict
+        :func:`agreement`'s result, or ``{"unavailable": why}``.
+
+    Returns
+    -------
+    str
+        "agrees ...", "differs: ..." (where its median B_l^2 leaves the reference's band,
+        whether its r_k Omega does) or "no derived products (...)".
+    """
+    if "unavailable" in record:
+        return f"no derived products ({record['unavailable']})"
+    if record["agrees"]:
+        return "agrees: window and r_k Omega inside the reference's 95 % intervals"
+    runs = ", ".join(f"{a}-{b}" for a, b in record["bl2_outside_ranges"][:4]) or "none"
+    flux = "outside" if record["flux_outside"] else "inside"
+    return f"differs: median B_l^2 outside its 95 % band at l = {runs}; r_k Omega {flux}"

@@ -253,15 +253,9 @@ def format_table(comparison: Comparison) -> str:
             f"{r['max_pareto_k']:>7.2f}{int(r['n_pareto_k_bad']):>6}  {bool(r['warning'])}"
         )
     lines.append(f"selected: {comparison.selected} ({comparison.rule})")
+    from beaminfer.science.compare.agreement import describe
+
     ref = comparison.agreement.get("reference")
     for name, rec in comparison.agreement.get("models", {}).items():
-        if "unavailable" in rec:
-            how = f"no derived products ({rec['unavailable']})"
-        elif rec["agrees"]:
-            how = "agrees"
-        else:
-            runs = ", ".join(f"{a}-{b}" for a, b in rec["bl2_outside_ranges"][:4]) or "none"
-            flux = "outside" if rec["flux_outside"] else "inside"
-            how = f"differs: median B_l^2 outside at l = {runs}; r_k Omega {flux}"
-        lines.append(f"  {name} vs {ref} (reference): {how}")
+        lines.append(f"  {name} vs {ref} (reference): {describe(rec)}")
     return "\n".join(lines) + "\n"
