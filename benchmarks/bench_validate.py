@@ -42,6 +42,8 @@ def run_mode(cfg, out, workers: int, batch: int, nuts_batch) -> dict:
     )
     wall = time.perf_counter() - t0
     summary = write_report(cfg, res, out)
+    if batch > 1:
+        print_timeline(Path(out) / "timeline.json")
     return {
         "batch": batch,
         "nuts_batch": nuts_batch if batch > 1 else 1,
@@ -61,6 +63,31 @@ def run_mode(cfg, out, workers: int, batch: int, nuts_batch) -> dict:
             for p, s in summary["params"].items()
         },
     }
+
+
+def print_timeline(path: Path) -> None:
+    """One line per block (to stderr): worker, start/end/arrival (s since the run began),
+    CPU time, phases and the programs it added; then per worker its first start and
+    last end."""
+    import sys
+
+    tl = json.loads(path.read_text())
+    say = lambda text: print(text, file=sys.stderr)  # noqa: E731
+    marks = {k: round(v, 1) for k, v in tl.items() if k.endswith("_s") and k != "wall_s"}
+    say(f"timeline {path}: {marks}")
+    say("first size   pid  start    end arrive   cpu  setup   sim   map  nuts   rec  new")
+    workers = {}
+    for b in tl["blocks"]:
+        say(
+            f"{b['first']:5d} {b['size']:4d} {b['pid']:5d} {b['start_s']:6.1f} {b['end_s']:6.1f} "
+            f"{b['arrived_s']:6.1f} {b['cpu_s']:5.1f} {b.get('setup_s', 0):6.1f} "
+            + " ".join(f"{b.get(k, 0):5.1f}" for k in ("simulate_s", "map_s", "nuts_s", "record_s"))
+            + f" {b['new_programs']:4d}"
+        )
+        w = workers.setdefault(b["pid"], [b["start_s"], b["end_s"], 0.0])
+        w[0], w[1], w[2] = min(w[0], b["start_s"]), max(w[1], b["end_s"]), w[2] + b["cpu_s"]
+    for pid, (first, last, cpu) in workers.items():
+        say(f"worker {pid}: first block at {first:.1f} s, last done at {last:.1f} s, cpu {cpu:.1f} s")
 
 
 def main() -> None:

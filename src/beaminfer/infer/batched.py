@@ -30,13 +30,15 @@ import dataclasses
 import math
 import time
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from beaminfer.constants import NUTS_CHAINS, NUTS_DRAWS, NUTS_WARMUP
 from beaminfer.errors import BeamInferError
+from beaminfer.infer.first_use import FirstUse, program_name
 from beaminfer.infer.models import PAD_TO, BeamModel
-from beaminfer.infer.programs import ProgramCache, run_batched_chains, structure
+from beaminfer.infer.programs import ProgramCache, Programs, run_batched_chains, structure
 from beaminfer.infer.sample import NutsDraws, _initial_params
 
 #: how :func:`run_nuts_batched` makes the fits' likelihood lengths equal
@@ -55,6 +57,45 @@ STRUCTURE_FIELDS = (
 )
 #: where the likelihood sample counts sit in the structure (padded to a common length)
 LENGTHS = 8
+
+
+class JittedPrograms(dict):
+    """A :class:`~beaminfer.infer.programs.ProgramCache`'s programs, called through ``jax.jit``.
+
+    A program loaded from disk (or just exported) is an ``Exported.call``: called as
+    it is, every call traces the exported function again (about 4 to 8 ms of Python,
+    17 calls per fit: 5 to 10 % of a validation simulation); ``jax.jit`` keeps that
+    trace. The computation is the same (the draws are the same to the bit:
+    tests/test_batched_nuts.py). Entries that are not NUTS programs are kept as they are.
+    """
+
+    def __init__(self, entries=()):
+        super().__init__()
+        for key, value in dict(entries).items():
+            self[key] = value
+
+    def __setitem__(self, key, value):
+        if isinstance(value, Programs):
+            value = Programs(jax.jit(value.init), jax.jit(value.chunk), value.chunk_length)
+        super().__setitem__(key, value)
+
+
+def use_jitted_programs(cache: ProgramCache | None) -> ProgramCache | None:
+    """Make ``cache`` keep its NUTS programs as :class:`JittedPrograms` (in place; idempotent).
+
+    Parameters
+    ----------
+    cache : ProgramCache or None
+        The cache (None: nothing to do).
+
+    Returns
+    -------
+    ProgramCache or None
+        ``cache``.
+    """
+    if cache is not None and not isinstance(cache.programs, JittedPrograms):
+        cache.programs = JittedPrograms(cache.programs)
+    return cache
 
 
 def default_batch_size(n_fits: int) -> int:
@@ -286,6 +327,7 @@ def run_nuts_batched(
         raise BeamInferError(f"{len(models)} models but {len(map_results)} MAP results")
     if batch_size is not None and batch_size < 1:
         raise BeamInferError(f"batch_size must be >= 1, got {batch_size}")
+    use_jitted_programs(program_cache)
     correlated = any(m.noise != "white" for m in models)
     # A correlated model's likelihood is per-ring blocks whose shapes differ between fits;
     # padding its sample axis would break them: one fit per program, unpadded.
@@ -296,15 +338,18 @@ def run_nuts_batched(
     size = batch_size or len(models)
     if correlated:
         size, padding = 1, "exact"
-    out = []
-    for start in range(0, len(models), size):
-        group = list(range(start, min(start + size, len(models))))
-        fill = group + [group[-1]] * (size - len(group))
-        out += _run_group(
-            [whitened[i] for i in fill],
-            [seeds[i] for i in fill],
-            [map_results[i] for i in fill],
-            len(group),
+    groups = [list(range(s, min(s + size, len(models)))) for s in range(0, len(models), size)]
+    fills = [g + [g[-1]] * (size - len(g)) for g in groups]
+    settings = (chains, draws, warmup, float(target_accept), size)
+    names = [_program_name([whitened[i] for i in f], padding, settings) for f in fills]
+    out = [None] * len(groups)
+    # a program no worker has yet is compiled by one of them; the others run other fits
+    for k in FirstUse.of(program_cache).order(names):
+        out[k] = _run_group(
+            [whitened[i] for i in fills[k]],
+            [seeds[i] for i in fills[k]],
+            [map_results[i] for i in fills[k]],
+            len(groups[k]),
             chains,
             draws,
             warmup,
@@ -313,7 +358,14 @@ def run_nuts_batched(
             program_cache,
             progress,
         )
-    return out
+    return [r for group in out for r in group]
+
+
+def _program_name(whitened: list[BeamModel], padding: str, settings: tuple) -> str:
+    """:func:`~beaminfer.infer.first_use.program_name` of the program a batch runs."""
+    key = list(structure(whitened[0]))
+    key[LENGTHS] = tuple(common_lengths(whitened, padding))
+    return program_name(*key, *settings)
 
 
 def _run_group(whitened, seeds, fits, n_real, chains, draws, warmup, accept, padding, cache, bar):

@@ -24,6 +24,7 @@ from pathlib import Path
 from distributed import WorkerPlugin
 
 from beaminfer.errors import BeamInferError
+from beaminfer.science.dask_tasks import collect
 from beaminfer.science.validate.config import EnsembleConfig
 from beaminfer.science.validate.simulation import SimulationRunner
 
@@ -127,6 +128,67 @@ def blocks(n_sims: int, batch: int, todo) -> list[list[int]]:
     return [list(range(k, min(k + batch, n_sims))) for k in starts]
 
 
+#: the ensemble's timeline of blocks, beside ``ensemble.json``
+TIMELINE = "timeline.json"
+
+
+class Timeline:
+    """When each block ran, where, and where its time went, for ``timeline.json``.
+
+    Times are seconds since :func:`run_ensemble` was called (``t_start``): the
+    cluster's start, and per block (one task) the worker's process id, its start,
+    end and arrival here, its CPU time, its phases and the programs it added (the
+    ``block`` entry of its results, :class:`~beaminfer.science.validate.simulation.BlockClock`).
+
+    Parameters
+    ----------
+    cfg : EnsembleConfig
+        The ensemble.
+    t_start : float
+        Unix time at which the run started.
+    """
+
+    def __init__(self, cfg: EnsembleConfig, t_start: float):
+        self.cfg = cfg
+        self.t_start = t_start
+        self.marks: dict[str, float] = {}
+        self.blocks: list[dict] = []
+
+    def mark(self, event: str) -> None:
+        """Note that ``event`` (``cluster_ready``, ``submitted``) happened now."""
+        self.marks[event] = time.time() - self.t_start
+
+    def arrived(self, key: str, recs: list[dict]) -> None:
+        """Note the results of task ``key`` arriving now."""
+        entry = {"key": str(key), "arrived_s": time.time() - self.t_start}
+        info = dict(recs[0].get("block") or {}) if recs else {}
+        for k in ("start_unix", "end_unix"):
+            if k in info:
+                entry[k[: -len("_unix")] + "_s"] = info.pop(k) - self.t_start
+        entry.update(info)
+        self.blocks.append(entry)
+
+    def to_dict(self) -> dict:
+        """The timeline, JSON-able, with the version stamp and the ensemble's digest."""
+        from beaminfer.formats.provenance import version_record
+
+        return {
+            **version_record(),
+            "config_digest": self.cfg.digest(),
+            "seed": self.cfg.seed,
+            "t_start_unix": self.t_start,
+            "wall_s": time.time() - self.t_start,
+            **self.marks,
+            "blocks": sorted(self.blocks, key=lambda b: b.get("start_s", b["arrived_s"])),
+        }
+
+    def write(self, path: Path) -> None:
+        """Write the timeline atomically to ``path``."""
+        from beaminfer.formats.files import write_json_atomic
+
+        write_json_atomic(path, self.to_dict())
+
+
 def result_path(out_dir: Path, index: int) -> Path:
     """Where simulation ``index``'s result is kept: ``out_dir/sims/sim_NNNNN.json``."""
     return Path(out_dir) / "sims" / f"sim_{index:05d}.json"
@@ -218,11 +280,6 @@ def local_cluster(n_workers: int, *, dashboard_address: str | None = DASHBOARD_A
             ),
         },
     )
-
-
-def _n_workers(client) -> int:
-    """Workers the scheduler knows now (asks it; a cached count could be stale)."""
-    return len(client.nthreads())
 
 
 def wait_for_a_worker(client, timeout_s: float, where: str) -> None:
@@ -354,11 +411,12 @@ def run_ensemble(
     """
     import os
 
-    from distributed import Client, wait
+    from distributed import Client
     from tqdm.auto import tqdm
 
     from beaminfer.formats.files import write_json_atomic
 
+    t_start = time.time()
     if n_workers is not None and n_workers < 0:
         raise BeamInferError(f"--workers must be >= 0, got {n_workers}")
     if scheduler is not None and not scheduler.startswith(("tcp://", "tls://")):
@@ -374,6 +432,7 @@ def run_ensemble(
     if not todo:
         return [done[i] for i in range(cfg.n_sims)]
     tasks = [[i] for i in todo] if batch == 1 else blocks(cfg.n_sims, batch, todo)
+    timeline = Timeline(cfg, t_start)
     cluster = None
     if scheduler is None:
         cluster = local_cluster(
@@ -392,6 +451,7 @@ def run_ensemble(
     try:
         where = scheduler or cluster.scheduler_address
         wait_for_a_worker(client, worker_timeout_s, where)
+        timeline.mark("cluster_ready_s")
         client.register_plugin(RunnerPlugin(cfg), name=name)
         kw = dict(pure=False, retries=retries)
         if batch == 1:
@@ -412,44 +472,39 @@ def run_ensemble(
                 for t in tasks
             }
         wanted = set(todo)
+        timeline.mark("submitted_s")
         bar = tqdm(total=cfg.n_sims, initial=len(done), desc="simulations", disable=not progress)
-        lost = []
-        no_worker_since = None
-        while pending:
-            try:
-                finished_now, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
-            except TimeoutError:
-                finished_now = ()
-            for fut in finished_now:
-                try:
-                    recs = fut.result()
-                except Exception as exc:  # KilledWorker after repeated deaths, or a bug
-                    lost.append(f"{fut.key}: {type(exc).__name__}: {exc}")
+
+        def on_result(fut, recs) -> None:
+            nonlocal claimed
+            if not claimed:
+                _claim_out_dir(cfg, out_dir, discard)
+                claimed = True
+            recs = [recs] if isinstance(recs, dict) else recs
+            timeline.arrived(fut.key, recs)
+            for rec in recs:
+                if rec["index"] not in wanted:  # a finished member of a rerun block
                     continue
-                if not claimed:
-                    _claim_out_dir(cfg, out_dir, discard)
-                    claimed = True
-                for rec in [recs] if isinstance(recs, dict) else recs:
-                    if rec["index"] not in wanted:  # a finished member of a rerun block
-                        continue
-                    wanted.discard(rec["index"])
-                    write_json_atomic(result_path(out_dir, rec["index"]), rec)
-                    done[rec["index"]] = rec
-                    bar.update(1)
-            n_alive = _n_workers(client) if pending else 1
-            bar.set_postfix(workers=n_alive, refresh=False)
-            if n_alive:
-                no_worker_since = None
-                continue
-            no_worker_since = no_worker_since or time.monotonic()
-            if time.monotonic() - no_worker_since > worker_timeout_s:
-                bar.close()
-                raise BeamInferError(
-                    f"no Dask worker left on {where} for {worker_timeout_s:g} s; "
-                    f"{len(wanted)} simulation(s) unfinished ({len(done)} saved in {out_dir}; "
-                    "rerun to finish)"
-                )
+                wanted.discard(rec["index"])
+                write_json_atomic(result_path(out_dir, rec["index"]), rec)
+                done[rec["index"]] = rec
+                bar.update(1)
+
+        lost = collect(
+            client,
+            pending,
+            on_result,
+            where=where,
+            worker_timeout_s=worker_timeout_s,
+            unfinished=lambda: (
+                f"{len(wanted)} simulation(s) unfinished ({len(done)} saved in {out_dir}; "
+                "rerun to finish)"
+            ),
+            bar=bar,
+        )
         bar.close()
+        if claimed:
+            timeline.write(out_dir / TIMELINE)
         if lost:
             raise BeamInferError(
                 f"{len(wanted)} simulation(s) lost (the others are saved in {out_dir}; "

@@ -351,12 +351,16 @@ class SimulationRunner:
             :meth:`run`'s result per index; ``wall_s`` is the simulation's own
             simulation time plus its share of the block's MAP and NUTS time.
         """
+        clock = BlockClock(self)
         program_cache = self._prepare()
         from beaminfer.infer.batched import default_batch_size, run_nuts_batched
         from beaminfer.infer.batched_fit import fit_map_batched
         from beaminfer.infer.models import BeamModel
 
         cfg = self.cfg
+        if self._scene is None:  # the first block of this runner: the mission geometry
+            _ = self.scene
+            clock.lap("setup_s")
         recs, sims = [], []
         for index in indices:
             t0 = time.perf_counter()
@@ -370,8 +374,9 @@ class SimulationRunner:
             except _FAILURES as exc:
                 rec.update(_failed(exc))
             rec["wall_s"] = time.perf_counter() - t0
+        clock.lap("simulate_s")
         if not sims:
-            return recs
+            return clock.stamp(recs)
         t0 = time.perf_counter()
         fits = fit_map_batched(
             [s[3] for _, s in sims],
@@ -388,8 +393,9 @@ class SimulationRunner:
         share = (time.perf_counter() - t0) / len(sims)
         for rec, _ in sims:
             rec["wall_s"] += share
+        clock.lap("map_s")
         if not ready:
-            return recs
+            return clock.stamp(recs)
         kw = dict(
             chains=cfg.chains,
             draws=cfg.draws,
@@ -414,6 +420,7 @@ class SimulationRunner:
                     rec.update(_failed(exc))
                     results.append(None)
         share = (time.perf_counter() - t0) / len(ready)
+        clock.lap("nuts_s")
         for (rec, (truth, td, sim_seed, model, _, fit)), res in zip(ready, results, strict=True):
             rec["wall_s"] += share
             if res is None:
@@ -423,7 +430,8 @@ class SimulationRunner:
             except _FAILURES as exc:
                 rec.update(_failed(exc))
             rec["batch"] = res[1]["batch_size"]
-        return recs
+        clock.lap("record_s")
+        return clock.stamp(recs)
 
     def _record(self, truth, td, sim_seed, model, fit, mcmc) -> dict:
         """The result fields of a sampled simulation: ranks, R-hat, ESS, convergence."""
@@ -464,6 +472,52 @@ class SimulationRunner:
             chi2_dof_map=float(fit["chi2_dof"]),
             params=params,
         )
+
+
+class BlockClock:
+    """Where a block's time went: wall time per phase, CPU time, programs built.
+
+    Its :meth:`stamp` gives every result of the block a ``block`` entry (the same
+    for all): the worker's process id, the block's first index and size, its start
+    and end (Unix time), its CPU time, the wall seconds of each phase (``setup_s``:
+    the runner's scene and beam prior, first block only; ``simulate_s``, ``map_s``,
+    ``nuts_s``, ``record_s``) and ``new_programs``, the compiled programs the block
+    added to the runner's cache (a new padded length: loaded from disk or traced).
+    The ensemble's timeline (``timeline.json``) is made of these.
+    """
+
+    def __init__(self, runner: SimulationRunner):
+        import os
+
+        self.runner = runner
+        self.start_unix = time.time()
+        self._t = time.perf_counter()
+        self._cpu = time.process_time()
+        self._programs = self._n_programs()
+        self.entry = {"pid": os.getpid(), "start_unix": self.start_unix}
+
+    def _n_programs(self) -> int:
+        cache = self.runner._program_cache
+        return 0 if cache is None else len(cache.programs)
+
+    def lap(self, phase: str) -> None:
+        """Charge the wall time since the last lap to ``phase``."""
+        now = time.perf_counter()
+        self.entry[phase] = self.entry.get(phase, 0.0) + now - self._t
+        self._t = now
+
+    def stamp(self, recs: list[dict]) -> list[dict]:
+        """Give each of ``recs`` the block's entry; returns ``recs``."""
+        self.entry.update(
+            first=int(recs[0]["index"]),
+            size=len(recs),
+            end_unix=time.time(),
+            cpu_s=time.process_time() - self._cpu,
+            new_programs=self._n_programs() - self._programs,
+        )
+        for rec in recs:
+            rec["block"] = dict(self.entry)
+        return recs
 
 
 #: what a simulation records as its failure instead of raising
