@@ -87,7 +87,7 @@ def print_timeline(path: Path) -> None:
         w = workers.setdefault(b["pid"], [b["start_s"], b["end_s"], 0.0])
         w[0], w[1], w[2] = min(w[0], b["start_s"]), max(w[1], b["end_s"]), w[2] + b["cpu_s"]
     for pid, (first, last, cpu) in workers.items():
-        say(f"worker {pid}: first block at {first:.1f} s, last done at {last:.1f} s, cpu {cpu:.1f} s")
+        say(f"worker {pid}: first block {first:.1f} s, last done {last:.1f} s, cpu {cpu:.1f} s")
 
 
 def main() -> None:
