@@ -8,7 +8,8 @@
    (|mean - truth| / sd) and its R-hat, ESS and divergences are printed.
 2. Every-circle mode, Jupiter I with the same 1/f noise (``--circle-patch-deg``, default
    the scenario's 4.15 deg; ``--circle-step-arcmin`` default 5): the model build (the
-   O(N J^2) celerite factorisation) and the MAP fit (O(N J) per pass), timed apart.
+   O(N J^2) celerite factorisation) and the MAP fit (O(N J) per pass), timed apart
+   (benchmarks/bench_every_circle.py times these with CPU time too, and NUTS).
 
 Run: python benchmarks/bench_noise_likelihood.py [--f-knee 0.1] [--draws 1000 --warmup 500]
      [--circle-patch-deg 4.15] [--skip-ring] [--skip-circle]
@@ -106,6 +107,7 @@ def ring_bench(args, tmp) -> dict:
 
 def circle_bench(args, tmp) -> dict:
     from beaminfer.formats.tod import load_transits
+    from beaminfer.infer import noise_cov
     from beaminfer.infer.fit import fit_map, truth_vector
     from beaminfer.infer.models import BeamModel
 
@@ -133,7 +135,7 @@ def circle_bench(args, tmp) -> dict:
         "patch_half_width_deg": args.circle_patch_deg,
         "sample_step_arcmin": args.circle_step_arcmin,
         "n_samples": model.n_data,
-        "ou_components_kept": int(model.arrays[0]["q_amps"].shape[0]),
+        "ou_components_kept": noise_cov.series_components(model.arrays[0]),
         "simulate_s": t_sim,
         "build_factor_s": t_build,
         "map_first_s_including_compile": t_map,

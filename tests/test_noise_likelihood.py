@@ -166,11 +166,31 @@ def test_series_draws_have_the_series_covariance():
     shuffled = rng.permutation(t.size)  # the data need not be in time order
     factors = nc.series_factor(spec, t[shuffled])
     draws = nc.series_draws(factors, np.random.default_rng(2), 4000)
-    white, amps, rates = qs.fold_fast(t, spec.sigma_mk**2, spec.variances, spec.rates)
+    white, amps, rates, _ = nc.series_kernel(spec, t)
     cov = qs.dense_covariance(t[shuffled], white, amps, rates)
     emp = np.cov(draws.T)
     se = np.sqrt((np.outer(np.diag(cov), np.diag(cov)) + cov**2) / 4000)
     assert np.max(np.abs(emp - cov) / se) < 5.0
+
+
+@pytest.mark.parametrize("slope", [0.5, 1.0, 1.5, 1.9])
+def test_coarse_ou_grid_matches_the_simulators_kernel(slope):
+    """The likelihood's 2-per-decade grid: PSD within 1 % of the simulator's 6 per decade
+    over 1/span .. Nyquist, and its covariance at every lag from 0 to the span within 1 %."""
+    from beaminfer.instrument.noise_psd import LIKELIHOOD_PER_DECADE, PER_DECADE, ou_rates
+
+    fs, span = 72.0, 9.5 * 86400.0  # every-circle Jupiter I: 5' steps, 9.5 days
+    spec = nc.NoiseSpec(0.17, 0.1, slope, fs, 1.0 / span, 1, 60.0, "circle")
+    t = np.concatenate([[0.0], np.geomspace(1.0 / fs, span, 300)])  # lags from t_0
+    white, amps, rates, err = nc.series_kernel(spec, t)
+    assert LIKELIHOOD_PER_DECADE < PER_DECADE and err < 0.01
+    assert rates.size < ou_rates(fs, 1.0 / span).size / 2
+    fine_white, fine_amps, fine_rates, fine_err = nc.series_kernel(spec, t, PER_DECADE)
+    assert fine_err == 0.0
+    lags = t - t[0]
+    fine = np.exp(-np.outer(lags, fine_rates)) @ fine_amps + fine_white * (lags == 0)
+    coarse = np.exp(-np.outer(lags, rates)) @ amps + white * (lags == 0)
+    assert np.max(np.abs(coarse / fine - 1.0)) < 0.01
 
 
 def test_ring_blocks_offset_and_conditioning():
@@ -283,9 +303,21 @@ def test_every_circle_correlated_map(tmp_path):
     model = _model(load_transit(path), None)
     assert model.noise == "correlated" and "q_key" in model.arrays[0]
     fit = fit_map(model, strict=False)
-    pulls = (fit["_vec"] - truth_vector(model)) / np.sqrt(np.diag(fit["_cov"]))
+    sd = np.sqrt(np.diag(fit["_cov"]))
+    pulls = (fit["_vec"] - truth_vector(model)) / sd
     assert np.all(np.abs(pulls) < 3.0), pulls
     assert abs(fit["chi2_dof"] - 1.0) < 5 * math.sqrt(2.0 / fit["dof"])
+    # the likelihood's coarse OU grid against the simulator's own: the same posterior
+    from beaminfer.infer.models import BeamModel
+    from beaminfer.instrument.noise_psd import PER_DECADE
+
+    t = model.transits[0]
+    fine = nc.series_factor(model.noise_specs[0], t.time_s, per_decade=PER_DECADE)
+    assert nc.series_components(fine) > 2 * nc.series_components(model.arrays[0])
+    ref = fit_map(BeamModel("elliptical", [t], noise="correlated", noise_factors=(fine,)))
+    assert np.max(np.abs(fit["_vec"] - ref["_vec"]) / sd) < 0.01
+    np.testing.assert_allclose(np.sqrt(np.diag(ref["_cov"])), sd, rtol=1e-3)
+    assert abs(fit["chi2"] - ref["chi2"]) < 0.05 * math.sqrt(2.0 * fit["dof"])
 
 
 def test_fit_command_records_the_noise_model(ring_tods, tmp_path):

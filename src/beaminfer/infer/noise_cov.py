@@ -51,7 +51,14 @@ from scipy.linalg import cho_factor, cho_solve
 from scipy.linalg import solve_triangular as solve_triangular_np
 
 from beaminfer.errors import BeamInferError
-from beaminfer.instrument.noise_psd import noise_covariance, ou_rates, ou_variances
+from beaminfer.instrument.noise_psd import (
+    LIKELIHOOD_PER_DECADE,
+    PER_DECADE,
+    noise_covariance,
+    ou_rates,
+    ou_variances,
+    refit_variances,
+)
 
 #: the likelihood's noise models (``--noise``)
 NOISE_MODELS = ("white", "correlated")
@@ -71,6 +78,7 @@ __all__ = [
     "log_det",
     "gaussian_loglike",
     "offset_marginal_loglike",
+    "series_kernel",
     "series_factor",
     "series_components",
     "series_whiten",
@@ -497,13 +505,47 @@ def block_loglike(blocks: dict, resid):
     )
 
 
-def series_factor(spec: NoiseSpec, time_s) -> dict:
+def series_kernel(spec: NoiseSpec, t_sorted, per_decade: int = LIKELIHOOD_PER_DECADE):
+    """The every-circle likelihood's kernel: white variance, OU variances and rates.
+
+    The OU grid has ``per_decade`` components per decade, their variances refitted to
+    the simulator's 6-per-decade PSD (:func:`beaminfer.instrument.noise_psd.refit_variances`,
+    ``per_decade`` = :data:`PER_DECADE`: the
+    simulator's own); then the components that correlate no two samples are folded
+    into the white part (:func:`beaminfer.infer.quasisep.fold_fast`).
+
+    Parameters
+    ----------
+    spec : NoiseSpec
+        The noise parameters (every-circle mode: N = 1).
+    t_sorted : array, shape (n,)
+        The samples' times (s), sorted.
+    per_decade : int
+        Components per decade of the likelihood's grid.
+
+    Returns
+    -------
+    tuple
+        ``(white_var, amps, rates, psd_rel_err)``: psd_rel_err is the largest relative
+        error of the 1/f PSD against the simulator's in that band (0 on its own grid).
+    """
+    from beaminfer.infer import quasisep
+
+    rates, amps, err = spec.rates, spec.variances, 0.0
+    if per_decade != PER_DECADE:
+        coarse = ou_rates(spec.sample_rate_hz, spec.f_min_hz, per_decade=per_decade)
+        amps, err = refit_variances(rates, amps, coarse, spec.f_min_hz, spec.sample_rate_hz)
+        rates = coarse
+    white, amps, rates = quasisep.fold_fast(t_sorted, spec.sigma_mk**2, amps, rates)
+    return white, amps, rates, err
+
+
+def series_factor(spec: NoiseSpec, time_s, per_decade: int = LIKELIHOOD_PER_DECADE) -> dict:
     """The O(N) factorisation of a raw-rate (every-circle) series' noise, once.
 
-    The samples are taken in time order; the components that correlate no two
-    samples are folded into the white part (:func:`beaminfer.infer.quasisep.fold_fast`);
-    :func:`beaminfer.infer.quasisep.factor` (celerite2's compiled recursion) factors the
-    rest, and the factor is held by :func:`beaminfer.infer.quasisep.register`.
+    The samples are taken in time order; :func:`series_kernel` gives the kernel and
+    :func:`beaminfer.infer.quasisep.factor` (celerite2's compiled recursion) factors
+    it; the factor is held by :func:`beaminfer.infer.quasisep.register`.
 
     Parameters
     ----------
@@ -511,6 +553,8 @@ def series_factor(spec: NoiseSpec, time_s) -> dict:
         The noise parameters (every-circle mode: N = 1).
     time_s : array, shape (n,)
         The samples' times (s).
+    per_decade : int
+        Components per decade of the likelihood's OU grid.
 
     Returns
     -------
@@ -523,7 +567,7 @@ def series_factor(spec: NoiseSpec, time_s) -> dict:
 
     t = np.asarray(time_s, dtype=float)
     order = np.argsort(t, kind="stable")
-    white, amps, rates = quasisep.fold_fast(t[order], spec.sigma_mk**2, spec.variances, spec.rates)
+    white, amps, rates, _ = series_kernel(spec, t[order], per_decade)
     fac = quasisep.factor(t[order], white, amps, rates)
     return {"q_order": order.astype(np.int32), "q_d": fac.d, "q_key": quasisep.register(fac)}
 

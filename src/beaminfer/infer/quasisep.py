@@ -294,7 +294,7 @@ def _abstract(key, y, *, op):
 
 def _lowering(key, y, *, op):
     def host(k, v):
-        return _series_linear(k, v, op=op).astype(v.dtype)
+        return _series_linear(k, v, op=op).astype(np.float64, copy=False)
 
     return jax.pure_callback(host, jax.ShapeDtypeStruct(y.shape, y.dtype), key, y)
 

@@ -29,6 +29,14 @@ ones). The white part averages to sigma_raw^2 / N. N = 1 gives the raw process.
 
 The functions take an array namespace ``xp`` (numpy by default, ``jax.numpy``
 for the likelihood) so that the simulator and the likelihood share one formula.
+
+The every-circle likelihood's cost grows with the number of components J (O(N J^2)
+to factor, O(N J) per pass), and the 1/f power law does not need 6 per decade: a
+log-spaced sum of Lorentzians ripples with a relative amplitude ~ 4 exp(-pi^2 /
+Delta ln lambda), so :data:`LIKELIHOOD_PER_DECADE` = 2 components per decade, with
+their variances refitted by non-negative least squares to the simulator's PSD
+(:func:`refit_variances`), match it to 0.5 % over the frequencies the data resolve.
+The simulator's draw keeps :data:`PER_DECADE`.
 """
 
 from __future__ import annotations
@@ -39,6 +47,8 @@ import numpy as np
 
 #: OU components per decade of damping rate.
 PER_DECADE = 6
+#: components per decade of the every-circle likelihood's coarser grid (:func:`refit_variances`)
+LIKELIHOOD_PER_DECADE = 2
 
 
 def ou_rates(sample_rate_hz: float, f_min_hz: float, per_decade: int = PER_DECADE) -> np.ndarray:
@@ -180,3 +190,66 @@ def noise_covariance(delta_s, lam, v, white_var_mk2, n_circles: int, period_s: f
     delta_s = xp.asarray(delta_s)
     k = ring_kernel(delta_s, lam, n_circles, period_s, xp=xp) @ v
     return k + white_var_mk2 * (delta_s == 0)
+
+
+def lorentzian_psd(lam, f_hz, xp=np):
+    """One-sided PSD of unit-variance OU processes, 4 lambda / (lambda^2 + (2 pi f)^2).
+
+    Parameters
+    ----------
+    lam : array, shape (J,)
+        Rates (1/s).
+    f_hz : array, shape (F,)
+        Frequencies (Hz).
+    xp : module
+        ``numpy`` or ``jax.numpy``.
+
+    Returns
+    -------
+    array, shape (F, J)
+        The PSD (1/Hz) of each component at each frequency.
+    """
+    lam = xp.asarray(lam)[None, :]
+    w = 2.0 * math.pi * xp.asarray(f_hz)[:, None]
+    return 4.0 * lam / (lam**2 + w**2)
+
+
+def refit_variances(lam_fine, v_fine, lam_coarse, f_lo_hz, sample_rate_hz, n_freq: int = 4000):
+    """Variances on a coarser rate grid whose PSD best matches the fine grid's.
+
+    Non-negative least squares of the relative difference at ``n_freq`` log-spaced
+    frequencies from f_lo / 30 to 100 f_s: the band below f_lo pins the slowest
+    components, and the band far above the Nyquist frequency pins the fastest, whose
+    power the sampled data see aliased (the variance at lag 0 is the integral of the
+    PSD: fitted up to f_s / 2 only, it came out 0.9 % of sigma^2 off, which moved
+    chi2/DOF by 0.009). Non-negative variances keep the covariance positive definite.
+
+    Parameters
+    ----------
+    lam_fine, v_fine : array
+        The fine grid's rates (1/s) and variances (the simulator's,
+        :func:`ou_rates` and :func:`ou_variances`).
+    lam_coarse : array
+        The coarse grid's rates (1/s).
+    f_lo_hz : float
+        The lowest frequency the data resolve (1 / span), Hz.
+    sample_rate_hz : float
+        The raw sample rate f_s (Hz).
+    n_freq : int
+        Frequencies fitted.
+
+    Returns
+    -------
+    tuple
+        ``(v_coarse, max_rel_err)``: the variances and the largest relative PSD error
+        of the 1/f part between f_lo and the Nyquist frequency f_s / 2.
+    """
+    from scipy.optimize import nnls
+
+    f = np.geomspace(f_lo_hz / 30.0, 100.0 * sample_rate_hz, n_freq)
+    target = lorentzian_psd(lam_fine, f) @ np.asarray(v_fine, dtype=float)
+    design = lorentzian_psd(lam_coarse, f) / target[:, None]
+    v_coarse, _ = nnls(design, np.ones(f.size), maxiter=50 * design.shape[1])
+    band = (f >= f_lo_hz) & (f <= 0.5 * sample_rate_hz)
+    err = float(np.max(np.abs(design[band] @ v_coarse - 1.0)))
+    return v_coarse, err
