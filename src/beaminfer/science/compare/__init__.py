@@ -9,6 +9,8 @@ diagnostics of the importance weights.
 - `beaminfer.science.compare.read`: posteriors to (name, InferenceData) with one
   pointwise variable (``rings``) over every transit's rings;
 - `beaminfer.science.compare.compute`: the comparison table and :func:`select_model`;
+- `beaminfer.science.compare.agreement`: the derived products (window B_l^2, r_k Omega)
+  whose agreement the selection rule checks;
 - `beaminfer.science.compare.output`: compare.csv and compare.json.
 """
 
