@@ -2,7 +2,7 @@
 
 ``python benchmarks/window_physical_optics.py [--models auto | elliptical hermite4 ...]
 [--order-cap 8] [--chains 2 --warmup 300 --draws 500] [--lmax 800] [--l-check 600]
-[--scenario TOML] [--figure PNG] [--out JSON]``
+[--scenario TOML] [--seed N] [--laplace] [--figure PNG] [--out JSON]``
 
 Simulates ``models/paper_realistic_alpha80.toml`` (Jupiter I seen through the
 physical-optics stand-in of the GRASP8 30 GHz beam) and samples beam models with NUTS:
@@ -199,6 +199,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--models", nargs="+", default=["auto"])
     ap.add_argument("--order-cap", type=int, default=8)
+    ap.add_argument(
+        "--laplace",
+        action="store_true",
+        help="MAP fits with Laplace draws (workflow.select.laplace_posterior) instead of NUTS: "
+        "a quick look, e.g. at other simulation seeds",
+    )
     ap.add_argument("--chains", type=int, default=2)
     ap.add_argument("--warmup", type=int, default=300)
     ap.add_argument("--draws", type=int, default=500)
@@ -220,11 +226,13 @@ def main(argv=None) -> int:
     from beaminfer.config.scenario import load
     from beaminfer.formats.posterior import write_posterior
     from beaminfer.formats.provenance import version_record
+    from beaminfer.infer.fit import fit_map
+    from beaminfer.infer.products import build_model
     from beaminfer.runtime import configure
     from beaminfer.science.window.compute import beam_window, grid_centre_offset, grid_window
     from beaminfer.science.window.read import read_window_draws
     from beaminfer.simulate.run import make_beam
-    from beaminfer.workflow.select import select_sequence
+    from beaminfer.workflow.select import laplace_posterior, select_sequence
 
     configure()
     t0 = time.perf_counter()
@@ -240,9 +248,14 @@ def main(argv=None) -> int:
 
         def posterior_of(model):
             t = time.perf_counter()
-            idata = beaminfer.sample(
-                [ds], model, chains=args.chains, draws=args.draws, warmup=args.warmup, seed=0
-            )
+            if args.laplace:
+                bm = build_model([ds], model)
+                fit = fit_map(bm, strict=False)
+                idata = laplace_posterior(bm, fit, chains=args.chains, draws=args.draws, seed=0)
+            else:
+                idata = beaminfer.sample(
+                    [ds], model, chains=args.chains, draws=args.draws, warmup=args.warmup, seed=0
+                )
             timing[f"sample_{model}_s"] = round(time.perf_counter() - t, 1)
             paths[model] = write_posterior(idata, Path(tmp) / f"posterior_{model}.nc", force=True)
             draws = read_window_draws([paths[model]])
@@ -297,7 +310,8 @@ def main(argv=None) -> int:
         "version": version_record(),
         "date": time.strftime("%Y-%m-%d"),
         "scenario": str(scenario.relative_to(ROOT) if scenario.is_relative_to(ROOT) else scenario),
-        "nuts": f"{args.chains} x ({args.warmup} + {args.draws})",
+        "nuts": "laplace" if args.laplace else f"{args.chains} x ({args.warmup} + {args.draws})",
+        "seed": args.seed,
         "lmax": args.lmax,
         "l_check": args.l_check,
     }
