@@ -107,8 +107,58 @@ def run_block_on_worker(
 DEFAULT_BATCH = 8
 
 
-def blocks(n_sims: int, batch: int, todo) -> list[list[int]]:
-    """The blocks of ``batch`` consecutive simulations that hold one of ``todo``.
+def tail_sizes(batch: int) -> list[int]:
+    """Sizes of the small blocks that end an ensemble of blocks of ``batch``.
+
+    Half and quarter blocks, two of each (``[4, 4, 2, 2]`` for 8): the last tasks are
+    short, so that no worker is left running a whole block while the others idle.
+
+    Parameters
+    ----------
+    batch : int
+        The block size.
+
+    Returns
+    -------
+    list of int
+        The sizes, in order.
+    """
+    return [k for k in (batch // 2, batch // 2, batch // 4, batch // 4) if k >= 1]
+
+
+def block_layout(n_sims: int, batch: int, tail: bool = False) -> list[range]:
+    """Every block of an ensemble of ``n_sims`` simulations, in order.
+
+    Blocks of ``batch`` consecutive simulations (the last one shorter); with
+    ``tail``, the last simulations are in the :func:`tail_sizes` blocks instead (as
+    many of them as fit, from the end). Membership depends only on ``n_sims``,
+    ``batch`` and ``tail``, so a rerun runs the same blocks.
+
+    Parameters
+    ----------
+    n_sims : int
+        Simulations in the ensemble.
+    batch : int
+        Block size.
+    tail : bool
+        End with smaller blocks.
+
+    Returns
+    -------
+    list of range
+        The blocks' indices.
+    """
+    end, last = n_sims, []
+    for size in reversed(tail_sizes(batch) if tail else []):
+        if end - size < batch:  # keep at least one whole block in front of the tail
+            break
+        last.insert(0, range(end - size, end))
+        end -= size
+    return [range(k, min(k + batch, end)) for k in range(0, end, batch)] + last
+
+
+def blocks(n_sims: int, batch: int, todo, tail: bool = False) -> list[list[int]]:
+    """The blocks of :func:`block_layout` that hold one of ``todo``.
 
     Parameters
     ----------
@@ -118,14 +168,50 @@ def blocks(n_sims: int, batch: int, todo) -> list[list[int]]:
         Block size.
     todo : iterable of int
         Simulations without a result.
+    tail : bool
+        End with smaller blocks (:func:`block_layout`).
 
     Returns
     -------
     list of list of int
         Each block's indices (all of them, finished ones too: a block is run whole).
     """
-    starts = sorted({(i // batch) * batch for i in todo})
-    return [list(range(k, min(k + batch, n_sims))) for k in starts]
+    todo = set(todo)
+    return [list(b) for b in block_layout(n_sims, batch, tail) if todo.intersection(b)]
+
+
+def worker_backend() -> str:
+    """JAX's default backend in this process (run on each worker by :func:`one_fit_per_program`)."""
+    import jax
+
+    return jax.default_backend()
+
+
+def one_fit_per_program(client, nuts_batch: int | None) -> bool:
+    """Whether the workers run one NUTS fit per compiled program (so that a simulation's
+    result does not depend on the other members of its block, and the ensemble can end
+    with smaller blocks, :func:`block_layout`).
+
+    Parameters
+    ----------
+    client : distributed.Client
+        Connected to the workers.
+    nuts_batch : int or None
+        Fits per program asked for; None: each worker's device decides
+        (:func:`~beaminfer.infer.batched.default_batch_size`: one on a CPU).
+
+    Returns
+    -------
+    bool
+        True for ``nuts_batch == 1``, or None with every worker on a CPU.
+    """
+    if nuts_batch is not None:
+        return nuts_batch == 1
+    try:
+        backends = client.run(worker_backend)
+    except Exception:  # noqa: BLE001 - a worker lost meanwhile: keep whole blocks
+        return False
+    return bool(backends) and set(backends.values()) == {"cpu"}
 
 
 #: the ensemble's timeline of blocks, beside ``ensemble.json``
@@ -435,9 +521,15 @@ def run_ensemble(
     timeline = Timeline(cfg, t_start)
     cluster = None
     if scheduler is None:
-        cluster = local_cluster(
-            n_workers or min(len(tasks), os.cpu_count() or 1), dashboard_address=dashboard_address
-        )
+        import dask
+
+        # one block per worker at a time: a block queued behind a slow one (a new program
+        # compiled) would wait there while another worker idles at the end
+        with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+            cluster = local_cluster(
+                n_workers or min(len(tasks), os.cpu_count() or 1),
+                dashboard_address=dashboard_address,
+            )
     try:
         client = Client(
             cluster if cluster is not None else scheduler, timeout=f"{connect_timeout_s}s"
@@ -452,6 +544,8 @@ def run_ensemble(
         where = scheduler or cluster.scheduler_address
         wait_for_a_worker(client, worker_timeout_s, where)
         timeline.mark("cluster_ready_s")
+        if batch > 1 and one_fit_per_program(client, nuts_batch):
+            tasks = blocks(cfg.n_sims, batch, todo, tail=True)
         client.register_plugin(RunnerPlugin(cfg), name=name)
         kw = dict(pure=False, retries=retries)
         if batch == 1:
