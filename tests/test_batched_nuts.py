@@ -112,6 +112,10 @@ def test_batched_ensemble_has_every_simulation_once_and_resumes(tmp_path):
     files = sorted((tmp_path / "sims").glob("sim_*.json"))
     assert [p.name for p in files] == [f"sim_{i:05d}.json" for i in range(3)]
     assert [json.loads(p.read_text())["index"] for p in files] == [0, 1, 2]
+    timeline = json.loads((tmp_path / "timeline.json").read_text())  # per-block timings
+    assert [(b["first"], b["size"]) for b in timeline["blocks"]] == [(0, 2), (2, 1)]
+    assert timeline["config_digest"] == cfg.digest() and "beaminfer_version" in timeline
+    assert all(0 <= b["start_s"] <= b["end_s"] <= b["arrived_s"] for b in timeline["blocks"])
     kept = files[0].stat().st_mtime_ns
     files[1].unlink()
     again = run_ensemble(cfg, tmp_path, n_workers=1, progress=False, batch=2, nuts_batch=2)
