@@ -12,7 +12,12 @@ per-parameter verdicts as JSON. Run from the repository root:
 
     PYTHONPATH=src python benchmarks/bench_validate.py --n-sims 100 --workers 2 --out /tmp/sbc
 
-``--modes batched`` runs one of them only.
+``--modes batched`` runs one of them only. The wall time includes compilation: NUTS
+programs are compiled once per model structure and padded likelihood length and kept
+in the user cache (~/.cache/beaminfer), keyed by the sources of the density, so the
+first run after a change to those sources compiles them all (seconds each);
+``--warm-up`` runs the batched ensemble once before measuring. The per-block timeline
+(worker, start, end, CPU time, phases, programs added) is printed to stderr.
 """
 
 from __future__ import annotations
@@ -103,6 +108,12 @@ def main() -> None:
     ap.add_argument("--scenario", default="models/paper_jupiter1_elliptical.toml")
     ap.add_argument("--mode", default="sbc")
     ap.add_argument("--out", required=True)
+    ap.add_argument(
+        "--warm-up",
+        action="store_true",
+        help="first run the batched ensemble once, untimed (compiles the programs of the "
+        "present sources into the user cache), then measure",
+    )
     a = ap.parse_args()
 
     from beaminfer.config.scenario import load
@@ -126,6 +137,10 @@ def main() -> None:
         "workers": a.workers,
         "n_sims": a.n_sims,
     }
+    if a.warm_up:
+        t0 = time.perf_counter()
+        run_mode(cfg, Path(a.out) / "warm-up", a.workers, a.batch, a.nuts_batch)
+        out["warm_up_wall_s"] = time.perf_counter() - t0
     for mode in a.modes.split(","):
         batch = 1 if mode == "unbatched" else a.batch
         out[mode] = run_mode(cfg, Path(a.out) / mode, a.workers, batch, a.nuts_batch)
