@@ -1,18 +1,21 @@
 """A validation ensemble on Dask: schedule the simulations, keep their results on disk.
 
 The simulations (:mod:`beaminfer.science.validate.simulation`) run in Dask worker
-processes, in blocks: block k holds simulations ``k*batch .. (k+1)*batch - 1``, and
-one task simulates them, runs their MAP fits in one compiled, vectorized program
-(:func:`~beaminfer.infer.batched_fit.fit_map_batched`) and their NUTS fits batched
+processes, in blocks of ``batch`` consecutive simulations (:func:`block_layout`; where
+NUTS runs one fit per program, on a CPU, the ensemble ends with smaller blocks), and
+one task simulates a block, runs its MAP fits in one compiled, vectorized program
+(:func:`~beaminfer.infer.batched_fit.fit_map_batched`) and its NUTS fits batched
 (:func:`~beaminfer.infer.batched.run_nuts_batched`). A block's
-membership depends only on the index, so a rerun or a retried task reproduces every
-result exactly; a rerun runs the blocks that miss a result and writes only the missing
+membership depends only on the index, the ensemble's size and ``batch``, so a rerun or a
+retried task reproduces every result exactly; a rerun runs the blocks that miss a
+result and writes only the missing
 ones. ``batch=1`` runs each simulation on its own, one task each. A worker plugin gives
 every worker its own
 :class:`~beaminfer.science.validate.simulation.SimulationRunner`, so each worker
 builds the mission geometry, the beam prior and the traced NUTS programs once per
 ensemble; a worker that joins or restarts gets one too. Results come back to this
-process, which writes them (workers need no shared file system).
+process, which writes them (workers need no shared file system), and the blocks'
+timings to ``timeline.json`` (:class:`Timeline`).
 """
 
 from __future__ import annotations
