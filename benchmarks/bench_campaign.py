@@ -11,11 +11,15 @@ a synthetic 1000-detector plane (``beaminfer focalplane synth``); ``--subset`` d
 are run, fits per minute per core and the peak memory per worker measured, and the
 projection to a 100-core Dask cluster printed (the plane's detectors / (fits/min/core x 100)).
 
-Both run white noise by default (``--noise white``, the campaign the acceptance and the
+``python benchmarks/bench_campaign.py engine --out DIR --draws 250 --warmup 250``: the
+NUTS of six 70 GHz radiometers in one batched program against one per program, CPU time
+in one process (the campaign's engine on a CPU takes one per program).
+
+The campaigns run white noise by default (``--noise white``, the campaign the acceptance and the
 3-minute target were measured on); ``--noise auto`` simulates each detector's 1/f noise
 and fits it with the correlated likelihood (one program per detector, no batching).
 
-Both print one JSON record (and write it to OUT/bench.json).
+Each prints one JSON record (and write it to OUT/bench.json).
 """
 
 from __future__ import annotations
@@ -161,10 +165,64 @@ def synthetic(args) -> dict:
     }
 
 
+def engine(args) -> dict:
+    """NUTS of a task's detectors in one batched program against one per program (CPU s).
+
+    In one process: simulate and MAP-fit ``--detectors`` (default six 70 GHz radiometers),
+    then sample them with ``run_nuts_batched(batch_size=None)`` (all in one program) and
+    ``batch_size=1``, each twice; the second, compiled, time is the figure.
+    """
+    import resource
+
+    from beaminfer.formats.tod import load_transit
+    from beaminfer.infer.batched import run_nuts_batched
+    from beaminfer.infer.models import BeamModel
+    from beaminfer.infer.products import enable_compile_cache
+    from beaminfer.science.campaign.compute import DetectorRunner
+    from beaminfer.science.campaign.engine import fit_batch
+    from beaminfer.workflow.campaign import make_config
+
+    names = tuple(args.detectors) or ("LFI18S", "LFI18M", "LFI23S", "LFI23M", "LFI19S", "LFI19M")
+    cfg = make_config(
+        ROOT / "models" / "focalplanes" / "lfi.toml",
+        ROOT / "models" / "lfi_campaign.toml",
+        detectors=names,
+        seed=args.seed,
+        noise="white",
+    )
+    runner, cache = DetectorRunner(cfg), enable_compile_cache()
+    models = []
+    for n in names:
+        sc, dss = runner.simulate(runner.detectors[n])
+        tr = [load_transit(d) for d in dss]
+        models.append(BeamModel("elliptical", tr, priors=sc.priors, noise="white"))
+    fits = fit_batch(models, cache)
+    seeds = [cfg.detector_seed(n, 1) for n in names]
+
+    def cpu_s():
+        r = resource.getrusage(resource.RUSAGE_SELF)
+        return r.ru_utime + r.ru_stime
+
+    rec = {"case": "engine", "detectors": list(names), "nuts": {}}
+    nuts = {"chains": args.chains, "draws": args.draws, "warmup": args.warmup}
+    for label, size in (("one_program", None), ("one_per_program", 1)):
+        for rep in ("first", "compiled"):
+            c0, w0 = cpu_s(), time.perf_counter()
+            run_nuts_batched(
+                models, seeds=seeds, map_results=fits, program_cache=cache, batch_size=size, **nuts
+            )
+            rec["nuts"][f"{label}_{rep}"] = {
+                "cpu_s": cpu_s() - c0,
+                "wall_s": time.perf_counter() - w0,
+            }
+    rec["nuts_settings"] = nuts
+    return rec
+
+
 def main(argv=None) -> int:
     """Run one benchmark case and print its JSON record."""
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("case", choices=("lfi", "synthetic"))
+    p.add_argument("case", choices=("lfi", "synthetic", "engine"))
     p.add_argument("--out", required=True)
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--batch", type=int, default=11, help="detectors per Dask task")
@@ -185,7 +243,7 @@ def main(argv=None) -> int:
     from beaminfer.runtime import enable_float64
 
     enable_float64()
-    rec = lfi(args) if args.case == "lfi" else synthetic(args)
+    rec = {"lfi": lfi, "synthetic": synthetic, "engine": engine}[args.case](args)
     rec["machine"] = f"{os.cpu_count()} cores"
     rec["date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     Path(args.out).mkdir(parents=True, exist_ok=True)

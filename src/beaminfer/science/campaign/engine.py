@@ -1,11 +1,13 @@
 """The campaign's posterior engine: the one place that runs NUTS for a batch of detectors.
 
 :func:`sample_batch` takes the beam models of several detectors (each with its MAP fit)
-and returns one set of NUTS draws per model. Models that share a compiled
-program's structure advance together through the batched sampler
-(:func:`beaminfer.infer.batched.run_nuts_batched`); the others one at a time through
-:func:`beaminfer.infer.sample.run_nuts`. Nothing else in the campaign knows which.
-"""
+and returns one set of NUTS draws per model. Models that share a compiled program's
+structure and padded lengths go through the batched sampler
+(:func:`beaminfer.infer.batched.run_nuts_batched`), all in one vectorized program on a
+GPU and one per program on a CPU (:func:`~beaminfer.infer.batched.default_batch_size`);
+a correlated-noise model alone through :func:`beaminfer.infer.sample.run_nuts`.
+:func:`fit_batch` fits the MAP of models of one structure in one vectorized program.
+Nothing else in the campaign knows which."""
 
 from __future__ import annotations
 
@@ -49,12 +51,12 @@ def _length_key(model) -> tuple:
 
 
 def _batched():
-    """The batched sampler, where this installation has it (None: one at a time)."""
+    """(batched sampler, its batch size per device), where the installation has it."""
     try:
-        from beaminfer.infer.batched import run_nuts_batched
+        from beaminfer.infer.batched import default_batch_size, run_nuts_batched
     except ImportError:  # pragma: no cover - an installation without the batched sampler
-        return None
-    return run_nuts_batched
+        return None, None
+    return run_nuts_batched, default_batch_size
 
 
 def fit_batch(models, program_cache=None) -> list:
@@ -106,10 +108,15 @@ def sample_batch(models, fits, seeds, settings: NutsSettings, program_cache=None
     """NUTS draws of each model, started from its MAP fit.
 
     Models of one structure (:func:`beaminfer.infer.programs.structure` apart from the
-    likelihood lengths) and of one padded length per transit (:func:`_length_key`) run
-    together through
-    :func:`beaminfer.infer.batched.run_nuts_batched` (same posterior as one at a time);
-    a model alone in its structure runs through :func:`~beaminfer.infer.sample.run_nuts`.
+    likelihood lengths) and of one padded length per transit (:func:`_length_key`) go
+    together through :func:`beaminfer.infer.batched.run_nuts_batched` (same posterior as
+    one at a time), in programs of
+    :func:`~beaminfer.infer.batched.default_batch_size` fits: all of them on a GPU, one on
+    a CPU, where NUTS's lockstep trees make a batch cost more than the dispatch it saves
+    (6 LFI 70 GHz radiometers: 20.6 s of CPU in one program, 10.2 s one per program,
+    docs/campaign.md). A white-noise model is padded to its length bucket either way, so
+    that detectors of similar length share compiled programs. A correlated-noise model
+    alone in its structure runs through :func:`~beaminfer.infer.sample.run_nuts`.
 
     Parameters
     ----------
@@ -135,15 +142,17 @@ def sample_batch(models, fits, seeds, settings: NutsSettings, program_cache=None
     groups: dict[tuple, list[int]] = {}
     for i, m in enumerate(models):
         groups.setdefault((_group_key(m), _length_key(m)), []).append(i)
-    batched = _batched()
+    batched, batch_size = _batched()
     out: list = [None] * len(models)
     for members in groups.values():
-        if batched is not None and len(members) > 1:
+        white = all(models[i].noise == "white" for i in members)
+        if batched is not None and (len(members) > 1 or white):
             res = batched(
                 [models[i] for i in members],
                 seeds=[int(seeds[i]) for i in members],
                 map_results=[fits[i] for i in members],
                 program_cache=program_cache,
+                batch_size=batch_size(len(members)),
                 **nuts,
             )
             for i, r in zip(members, res, strict=True):
