@@ -152,6 +152,8 @@ def test_quasisep_factor_lives_as_long_as_its_key():
     token = qs.register(qs.factor(t, white, amps, rates))
     k = int(token)
     assert qs.lookup(k).n_components == amps.size
+    with pytest.raises(BeamInferError, match="5 samples with a factor of 40"):
+        qs.lookup(k).apply(np.zeros(5), "solve_lower")
     del token
     gc.collect()
     with pytest.raises(BeamInferError, match="no celerite factor"):

@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import secrets
 import weakref
 from dataclasses import dataclass
 
@@ -175,6 +176,10 @@ class Factor:
         from celerite2 import driver
 
         y = np.asarray(y, dtype=np.float64)
+        if y.shape[0] != self.t.size:
+            raise BeamInferError(
+                f"celerite product of {y.shape[0]} samples with a factor of {self.t.size}"
+            )
         rhs = np.ascontiguousarray(y.reshape(y.shape[0], -1))
         out = getattr(driver, op)(self.t, self.c, self.u, self.w, rhs, np.zeros_like(rhs))
         if op.startswith("matmul"):  # the driver returns the strictly triangular part
@@ -225,7 +230,9 @@ def factor(t_s, white_var, amps, rates) -> Factor:
 
 
 _REGISTRY: dict[int, Factor] = {}
-_KEYS = itertools.count(1)
+# a random start per process: a key carried into another process (a pickled model) finds
+# no factor there rather than another model's
+_KEYS = itertools.count(1 + secrets.randbelow(2**30))
 
 
 def register(fac: Factor) -> jax.Array:
