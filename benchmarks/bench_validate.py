@@ -32,9 +32,18 @@ from pathlib import Path
 
 def run_mode(cfg, out, workers: int, batch: int, nuts_batch) -> dict:
     """One ensemble: its throughput and verdicts."""
+    import resource
+
     from beaminfer.report.validation import write_report
     from beaminfer.science.validate.ensemble import run_ensemble
 
+    def cpu_s() -> float:  # this process and its finished children (the cluster's processes)
+        own, kids = (
+            resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
+        )
+        return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+    c0 = cpu_s()
     t0 = time.perf_counter()
     res = run_ensemble(
         cfg,
@@ -46,14 +55,19 @@ def run_mode(cfg, out, workers: int, batch: int, nuts_batch) -> dict:
         nuts_batch=nuts_batch,
     )
     wall = time.perf_counter() - t0
+    cpu = cpu_s() - c0
     summary = write_report(cfg, res, out)
-    if batch > 1:
+    if (Path(out) / "timeline.json").exists():
         print_timeline(Path(out) / "timeline.json")
     return {
         "batch": batch,
         "nuts_batch": nuts_batch if batch > 1 else 1,
         "wall_s": wall,
         "sims_per_minute": 60.0 * cfg.n_sims / wall,
+        # CPU seconds of the whole run (client, scheduler, workers): what a busy machine
+        # inflates least; 2 cores at 100 simulations per minute give 1.2 s per simulation
+        "cpu_s": cpu,
+        "cpu_s_per_sim": cpu / cfg.n_sims,
         "mean_s_per_sim_per_worker": summary["mean_wall_s_per_sim"],
         "load_avg_1min_at_end": os.getloadavg()[0],
         "n_unconverged": summary["n_unconverged"],
