@@ -79,6 +79,11 @@ def test_imported_tods_give_the_in_memory_posterior(simulated_tods):
             assert abs(pb["mean"] - pa["mean"]) < 0.01 * pa["sd"], name
             assert pb["sd"] == pytest.approx(pa["sd"], rel=0.01), name
         assert a["max_abs_z"] < 4.0
+        # the engine's NUTS programs on a CPU: one fit each (lockstep batches cost more)
+        import jax
+
+        if jax.default_backend() == "cpu":
+            assert a["nuts_batch_size"] == b["nuts_batch_size"] == 1
 
 
 def test_imported_tods_are_checked_before_anything_runs(simulated_tods, tmp_path):

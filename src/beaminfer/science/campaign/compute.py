@@ -329,6 +329,7 @@ class DetectorRunner:
                     )
                 else:
                     rec.update(summarise(model, fit, out[0], sc))
+                    rec["nuts_batch_size"] = int(out[1].get("batch_size", 1))
                 rec["wall_s"] = sum(rec["timing_s"].values())
         return [recs[n] for n in names]
 
