@@ -174,7 +174,8 @@ def run_campaign(
     plugin = (
         "beaminfer-campaign-"
         + hashlib.sha256(
-            json.dumps(cfg.settings(), sort_keys=True).encode() + cfg.focal_plane_toml.encode()
+            json.dumps({**cfg.settings(), "tod_dir": cfg.tod_dir}, sort_keys=True).encode()
+            + cfg.focal_plane_toml.encode()
         ).hexdigest()[:16]
     )
     try:
