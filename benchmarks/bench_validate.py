@@ -30,7 +30,7 @@ import time
 from pathlib import Path
 
 
-def run_mode(cfg, out, workers: int, batch: int, nuts_batch) -> dict:
+def run_mode(cfg, out, workers: int, batch: int, nuts_batch, threads: int = 1) -> dict:
     """One ensemble: its throughput and verdicts."""
     import resource
 
@@ -53,6 +53,7 @@ def run_mode(cfg, out, workers: int, batch: int, nuts_batch) -> dict:
         force=True,
         batch=batch,
         nuts_batch=nuts_batch,
+        threads_per_worker=threads,
     )
     wall = time.perf_counter() - t0
     cpu = cpu_s() - c0
@@ -119,6 +120,7 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=8, help="simulations per task (batched)")
     ap.add_argument("--nuts-batch", type=int, default=None, help="NUTS fits per program")
     ap.add_argument("--modes", default="unbatched,batched")
+    ap.add_argument("--threads-per-worker", type=int, default=1, help="task threads per worker")
     ap.add_argument("--scenario", default="models/paper_jupiter1_elliptical.toml")
     ap.add_argument("--mode", default="sbc")
     ap.add_argument("--out", required=True)
@@ -149,15 +151,20 @@ def main() -> None:
         "cpus": os.cpu_count(),
         "load_avg_1min_at_start": os.getloadavg()[0],
         "workers": a.workers,
+        "threads_per_worker": a.threads_per_worker,
         "n_sims": a.n_sims,
     }
     if a.warm_up:
         t0 = time.perf_counter()
-        run_mode(cfg, Path(a.out) / "warm-up", a.workers, a.batch, a.nuts_batch)
+        run_mode(
+            cfg, Path(a.out) / "warm-up", a.workers, a.batch, a.nuts_batch, a.threads_per_worker
+        )
         out["warm_up_wall_s"] = time.perf_counter() - t0
     for mode in a.modes.split(","):
         batch = 1 if mode == "unbatched" else a.batch
-        out[mode] = run_mode(cfg, Path(a.out) / mode, a.workers, batch, a.nuts_batch)
+        out[mode] = run_mode(
+            cfg, Path(a.out) / mode, a.workers, batch, a.nuts_batch, a.threads_per_worker
+        )
     if "unbatched" in out and "batched" in out:
         out["speedup_batched_over_unbatched"] = (
             out["batched"]["sims_per_minute"] / out["unbatched"]["sims_per_minute"]

@@ -328,8 +328,13 @@ DASHBOARD_ADDRESS = f"{LOCAL_HOST}:0"
 WORKER_TIMEOUT_S = 60.0
 
 
-def local_cluster(n_workers: int, *, dashboard_address: str | None = DASHBOARD_ADDRESS):
-    """A LocalCluster of single-threaded worker processes listening on 127.0.0.1 only.
+def local_cluster(
+    n_workers: int,
+    *,
+    dashboard_address: str | None = DASHBOARD_ADDRESS,
+    threads_per_worker: int = 1,
+):
+    """A LocalCluster of worker processes (single-threaded by default) on 127.0.0.1 only.
 
     The scheduler, the workers, their nannies and the dashboard bind the loopback
     interface, so nothing is reachable from another machine.
@@ -341,6 +346,8 @@ def local_cluster(n_workers: int, *, dashboard_address: str | None = DASHBOARD_A
     dashboard_address : str or None
         ``HOST:PORT`` of the scheduler's dashboard (``127.0.0.1:0``: loopback, a
         free port); None switches it off. Only this address is the user's to widen.
+    threads_per_worker : int
+        Task threads per worker process (they share its compiled programs).
 
     Returns
     -------
@@ -354,7 +361,7 @@ def local_cluster(n_workers: int, *, dashboard_address: str | None = DASHBOARD_A
     # off: Dask still serves its HTTP endpoints (health, metrics), on loopback and a free port
     return LocalCluster(
         n_workers=n_workers,
-        threads_per_worker=1,
+        threads_per_worker=threads_per_worker,
         processes=True,
         host=LOCAL_HOST,
         dashboard_address=dashboard_address or DASHBOARD_ADDRESS,
@@ -439,6 +446,7 @@ def run_ensemble(
     connect_timeout_s: float = 30.0,
     batch: int = DEFAULT_BATCH,
     nuts_batch: int | None = None,
+    threads_per_worker: int = 1,
 ) -> list[dict]:
     """Run (or finish) the ensemble in ``out_dir``; returns every simulation's result.
 
@@ -485,6 +493,10 @@ def run_ensemble(
         decides (:func:`~beaminfer.infer.batched.default_batch_size`: the whole
         block on a GPU, one at a time on a CPU, where lockstep trees cost more than
         batching saves).
+    threads_per_worker : int
+        LocalCluster task threads per worker process (unused with ``scheduler``):
+        threads of one process share its compiled programs, which each process
+        otherwise loads for itself.
 
     Returns
     -------
@@ -532,6 +544,7 @@ def run_ensemble(
             cluster = local_cluster(
                 n_workers or min(len(tasks), os.cpu_count() or 1),
                 dashboard_address=dashboard_address,
+                threads_per_worker=threads_per_worker,
             )
     try:
         client = Client(

@@ -124,10 +124,14 @@ class SimulationRunner:
     """
 
     def __init__(self, cfg: EnsembleConfig):
+        import threading
+
         self.cfg = cfg
         self._scene: Scene | None = None
         self._beam_prior = None
         self._program_cache = None
+        # a worker with several task threads shares one runner: build its state once
+        self._building = threading.RLock()
 
     def __getstate__(self):
         return {"cfg": self.cfg}
@@ -138,17 +142,20 @@ class SimulationRunner:
     @property
     def scene(self) -> Scene:
         """The ensemble's :class:`Scene`, built on first use."""
-        if self._scene is None:
-            self._scene = build_scene(self.cfg)
+        with self._building:
+            if self._scene is None:
+                self._scene = build_scene(self.cfg)
         return self._scene
 
     @property
     def program_cache(self):
         """The traced NUTS programs (user cache folder), made on first use."""
-        if self._program_cache is None:
-            from beaminfer.infer.products import enable_compile_cache
+        with self._building:
+            if self._program_cache is None:
+                from beaminfer.infer.batched import use_jitted_programs
+                from beaminfer.infer.products import enable_compile_cache
 
-            self._program_cache = enable_compile_cache()
+                self._program_cache = use_jitted_programs(enable_compile_cache())
         return self._program_cache
 
     def _transit_data(self, ds, noise_scale: float):
@@ -187,12 +194,13 @@ class SimulationRunner:
         PriorSpec
             Means and standard deviations of the natural parameters.
         """
-        if self._beam_prior is None:
-            from beaminfer.simulate.run import simulate_transit
+        with self._building:
+            if self._beam_prior is None:
+                from beaminfer.simulate.run import simulate_transit
 
-            s = self.scene
-            ds = simulate_transit(s.scenario, s.geometry, s.planet, s.number, s.ring_ids, 0)
-            self._beam_prior = self._prior(self._transit_data(ds, 1.0))
+                s = self.scene
+                ds = simulate_transit(s.scenario, s.geometry, s.planet, s.number, s.ring_ids, 0)
+                self._beam_prior = self._prior(self._transit_data(ds, 1.0))
         return self._beam_prior
 
     def simulate(self, index: int):
@@ -492,7 +500,7 @@ class BlockClock:
         self.runner = runner
         self.start_unix = time.time()
         self._t = time.perf_counter()
-        self._cpu = time.process_time()
+        self._cpu = time.process_time()  # the process's: all its task threads
         self._programs = self._n_programs()
         self.entry = {"pid": os.getpid(), "start_unix": self.start_unix}
 
