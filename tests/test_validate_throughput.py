@@ -111,3 +111,20 @@ def test_collect_keeps_failures_and_waits_for_follow_ups():
 def test_tail_blocks_cover_small_ensembles(n):
     lay = block_layout(n, 8, tail=True)
     assert [i for b in lay for i in b] == list(range(n))
+
+
+def test_two_task_threads_in_one_worker_give_the_recorded_ranks(tmp_path):
+    """One worker process, two task threads sharing its runner and programs: every
+    simulation once, with the ranks recorded before (blocks of 2, then the tail of 1, 1)."""
+    from beaminfer.science.validate.ensemble import run_ensemble
+
+    cfg = tiny_config(n_sims=4)
+    res = run_ensemble(cfg, tmp_path, n_workers=1, threads_per_worker=2, progress=False, batch=2)
+    assert [r["index"] for r in res] == [0, 1, 2, 3]
+    got = {
+        r["index"]: tuple((r["params"][p]["rank"], round(r["params"][p]["u"], 6)) for p in PARAMS)
+        for r in res
+    }
+    assert got == REFERENCE_RANKS
+    timeline = json.loads((tmp_path / "timeline.json").read_text())
+    assert sorted((b["first"], b["size"]) for b in timeline["blocks"]) == [(0, 2), (2, 1), (3, 1)]
