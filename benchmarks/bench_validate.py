@@ -13,7 +13,8 @@ per-parameter verdicts as JSON. Run from the repository root:
     PYTHONPATH=src python benchmarks/bench_validate.py --n-sims 100 --workers 2 --out /tmp/sbc
 
 ``--modes batched`` runs one of them only; ``--workers 1 --threads-per-worker 2``
-runs one worker process with two task threads that share its compiled programs. The wall time includes compilation: NUTS
+runs one worker process with two task threads that share its compiled programs. The
+wall time includes compilation: NUTS
 programs are compiled once per model structure and padded likelihood length and kept
 in the user cache (~/.cache/beaminfer), keyed by the sources of the density, so the
 first run after a change to those sources compiles them all (seconds each);
