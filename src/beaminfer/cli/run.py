@@ -38,8 +38,9 @@ def add_parser(sub) -> None:
         metavar="MODEL",
         help="beam model: elliptical, circular, hermite3 ... hermite8, or auto (fit "
         "elliptical, hermite3, ... up to --order-cap, stop after two orders without a PSIS-LOO "
-        "gain of 2 dse, keep the one LOO prefers; every candidate's posterior and "
-        "compare.csv/json are kept; see docs/beams.md)",
+        "gain of 2 dse, keep the simplest LOO-equivalent model whose window and flux agree "
+        "with the richest one's; every candidate's posterior and compare.csv/json are kept; "
+        "see docs/beams.md)",
     )
     p.add_argument(
         "--order-cap", type=int, default=8, help="--model auto: highest Gauss-Hermite order"
