@@ -13,12 +13,10 @@ def add_parser(sub) -> None:
     p = sub.add_parser(
         "validate",
         help="SBC or coverage ensemble of simulate + NUTS, on a local or remote Dask cluster",
-        description="For each simulation draw the true beam from the prior (--mode sbc) or keep "
-        "the scenario's (--mode coverage), simulate the transit, run NUTS and keep the rank of "
-        "each true value among thinned draws, the 50/68/95%% interval coverage, R-hat and ESS. "
-        "Results are written to OUT/sims/ one file per simulation as they finish (a rerun "
-        "skips finished ones), and summarised in OUT/validation.nc, .png and .md. Without "
-        "--scheduler a dask.distributed LocalCluster with one worker per core is started.",
+        description="Per simulation: the true beam from the prior (--mode sbc) or the scenario's "
+        "(--mode coverage), a simulated transit, NUTS, the ranks of the true values among thinned "
+        "draws, 50/68/95%% coverage, R-hat, ESS: OUT/sims/ (a rerun skips finished ones), then "
+        "OUT/validation.nc, .png and .md. Without --scheduler a LocalCluster is started.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("scenario", help="scenario TOML file")
@@ -47,6 +45,7 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--batch", type=int, default=8, help="simulations per task (1: unbatched)")
     p.add_argument("--nuts-batch", type=int, default=0, help="NUTS fits per program (0: auto)")
+    p.add_argument("--threads-per-worker", type=int, default=1, help="LocalCluster task threads")
     p.add_argument("--worker-timeout", type=float, default=60.0, help="s without any worker")
     p.add_argument("--force", action="store_true", help="discard another ensemble's results")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -83,6 +82,7 @@ def run(args) -> int:
         nuts_batch=args.nuts_batch or None,
         dashboard_address=None if args.dashboard.lower() == "none" else args.dashboard,
         worker_timeout_s=args.worker_timeout,
+        threads_per_worker=args.threads_per_worker,
     )
     print(summary_text(summary, args.out))
     return 0

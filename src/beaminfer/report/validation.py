@@ -273,7 +273,8 @@ def validate(
     scheduler, n_workers, progress, force
         As :func:`~beaminfer.science.validate.ensemble.run_ensemble` takes them.
     **cluster
-        ``dashboard_address``, ``worker_timeout_s``, ``retries``: passed on to
+        ``dashboard_address``, ``worker_timeout_s``, ``retries``, ``threads_per_worker``:
+        passed on to
         :func:`~beaminfer.science.validate.ensemble.run_ensemble`.
 
     Returns
