@@ -11,19 +11,20 @@ detector's ``detectors/<name>.json`` atomically as it arrives (workers need no s
 file system, except to read imported TODs). A rerun skips every detector whose file
 carries the same input hash (:meth:`CampaignConfig.input_hash`); a task whose worker
 dies is rescheduled by Dask and its detectors written once, when it finishes. The
-LocalCluster and the worker checks are those of :mod:`beaminfer.science.validate.ensemble`.
+LocalCluster and the worker checks are those of :mod:`beaminfer.science.validate.ensemble`,
+the wait-and-collect loop :func:`beaminfer.science.dask_tasks.collect`.
 """
 
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 from distributed import WorkerPlugin
 
 from beaminfer.errors import BeamInferError
 from beaminfer.science.campaign.compute import CampaignConfig, DetectorRunner
+from beaminfer.science.dask_tasks import collect
 from beaminfer.science.validate.ensemble import (
     DASHBOARD_ADDRESS,
     WORKER_TIMEOUT_S,
@@ -129,7 +130,7 @@ def run_campaign(
     """
     import os
 
-    from distributed import Client, wait
+    from distributed import Client
     from tqdm.auto import tqdm
 
     from beaminfer.formats.files import write_json_atomic
@@ -195,38 +196,28 @@ def run_campaign(
             for rank, b in enumerate(batches)
         }
         bar = tqdm(total=len(names), initial=len(done), desc="detectors", disable=not progress)
-        lost, no_worker_since = [], None
-        while pending:
-            try:
-                now, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
-            except TimeoutError:
-                now = ()
-            for fut in now:
-                try:
-                    recs = fut.result()
-                except Exception as exc:  # KilledWorker after repeated deaths, or a bug
-                    lost.append(f"{fut.key}: {type(exc).__name__}: {exc}")
+
+        def write(_fut, recs) -> None:
+            for rec in recs:
+                if rec["name"] in done:  # pragma: no cover - one key per batch
                     continue
-                for rec in recs:
-                    if rec["name"] in done:  # pragma: no cover - one key per batch
-                        continue
-                    result_path(out_dir, rec["name"]).parent.mkdir(parents=True, exist_ok=True)
-                    write_json_atomic(result_path(out_dir, rec["name"]), rec)
-                    done[rec["name"]] = rec
-                    bar.update(1)
-            n_alive = len(client.nthreads()) if pending else 1
-            bar.set_postfix(workers=n_alive, refresh=False)
-            if n_alive:
-                no_worker_since = None
-                continue
-            no_worker_since = no_worker_since or time.monotonic()
-            if time.monotonic() - no_worker_since > worker_timeout_s:
-                bar.close()
-                raise BeamInferError(
-                    f"no Dask worker left on {where} for {worker_timeout_s:g} s; "
-                    f"{len(names) - len(done)} detector(s) unfinished ({len(done)} saved in "
-                    f"{out_dir}; rerun to finish)"
-                )
+                result_path(out_dir, rec["name"]).parent.mkdir(parents=True, exist_ok=True)
+                write_json_atomic(result_path(out_dir, rec["name"]), rec)
+                done[rec["name"]] = rec
+                bar.update(1)
+
+        lost = collect(
+            client,
+            pending,
+            write,
+            where=where,
+            worker_timeout_s=worker_timeout_s,
+            unfinished=lambda: (
+                f"{len(names) - len(done)} detector(s) unfinished ({len(done)} saved in "
+                f"{out_dir}; rerun to finish)"
+            ),
+            bar=bar,
+        )
         bar.close()
         if lost:
             raise BeamInferError(
