@@ -163,12 +163,11 @@ def test_sequence_goes_past_one_idle_order_stops_after_two_and_keeps_loos_choice
 # -- MAP + Laplace on simulated transits ------------------------------------------------------
 def _laplace(tod, kind):
     """(model, MAP fit, Laplace posterior) of one beam model."""
-    from beaminfer.infer.fit import fit_map
-    from beaminfer.infer.products import build_model
+    from helpers import map_fit
+
     from beaminfer.workflow.select import laplace_posterior
 
-    model = build_model([str(tod)], kind)
-    fit = fit_map(model, strict=False)
+    model, fit = map_fit(tod, kind)
     return model, fit, laplace_posterior(model, fit, chains=2, draws=250, seed=1)
 
 
@@ -189,22 +188,16 @@ def _laplace_sequence(tod, cap, cache=None):
 
 @pytest.fixture(scope="module")
 def gaussian_tod(sim_dir):
-    from helpers import MODELS, simulate_one
+    from helpers import shared_transit
 
-    path = sim_dir / "paper_jupiter1_elliptical" / "jupiter_1.nc"
-    if not path.exists():
-        simulate_one(MODELS / "paper_jupiter1_elliptical.toml", path.parent)
-    return path
+    return shared_transit(sim_dir, "gaussian")
 
 
 @pytest.fixture(scope="module")
 def realistic_tod(sim_dir):
-    from helpers import MODELS, simulate_one
+    from helpers import shared_transit
 
-    path = sim_dir / "realistic_alpha80" / "jupiter_1.nc"
-    if not path.exists():
-        simulate_one(MODELS / "paper_realistic_alpha80.toml", path.parent)
-    return path
+    return shared_transit(sim_dir, "realistic")
 
 
 @pytest.fixture(scope="module")

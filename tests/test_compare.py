@@ -9,7 +9,7 @@ import time
 import arviz as az
 import numpy as np
 import pytest
-from helpers import MODELS, simulate_one
+from helpers import map_fit, shared_transit
 
 from beaminfer.errors import BeamInferError
 from beaminfer.science.compare import compare_posteriors, select_model
@@ -109,12 +109,9 @@ def test_compare_command_prints_the_table_and_writes_csv_and_json(tmp_path, caps
 
 # -- NUTS on simulated transits (short chains: 2 x (150 + 200)) ------------------------------
 def _nuts(tod, kind):
-    from beaminfer.infer.fit import fit_map
-    from beaminfer.infer.products import build_model
     from beaminfer.infer.sample import run_nuts, to_inference_data
 
-    model = build_model([tod], kind)
-    fit = fit_map(model, strict=False)
+    model, fit = map_fit(tod, kind)
     t0 = time.perf_counter()
     res, info = run_nuts(
         model, chains=2, warmup=150, draws=200, seed=3, progress=False, map_result=fit
@@ -125,18 +122,12 @@ def _nuts(tod, kind):
 
 @pytest.fixture(scope="module")
 def gaussian_tod(sim_dir):
-    path = sim_dir / "paper_jupiter1_elliptical" / "jupiter_1.nc"
-    if not path.exists():
-        simulate_one(MODELS / "paper_jupiter1_elliptical.toml", path.parent)
-    return path
+    return shared_transit(sim_dir, "gaussian")
 
 
 @pytest.fixture(scope="module")
 def realistic_tod(sim_dir):
-    path = sim_dir / "realistic_alpha80" / "jupiter_1.nc"
-    if not path.exists():
-        simulate_one(MODELS / "paper_realistic_alpha80.toml", path.parent)
-    return path
+    return shared_transit(sim_dir, "realistic")
 
 
 @pytest.mark.slow
