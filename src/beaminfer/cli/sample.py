@@ -12,7 +12,7 @@ from beaminfer.constants import NUTS_CHAINS, NUTS_DRAWS, NUTS_WARMUP
 
 def add_nuts_options(p, seed_help: str) -> None:
     """Add ``--chains``, ``--draws``, ``--warmup``, ``--seed`` (the library's defaults)."""
-    p.add_argument("--chains", type=int, default=NUTS_CHAINS, help="NUTS chains (vectorized)")
+    p.add_argument("--chains", type=int, default=NUTS_CHAINS, help="NUTS chains")
     p.add_argument("--draws", type=int, default=NUTS_DRAWS, help="draws per chain")
     p.add_argument("--warmup", type=int, default=NUTS_WARMUP, help="warmup iterations per chain")
     p.add_argument("--seed", type=int, default=0, help=seed_help)

@@ -160,6 +160,23 @@ def _kernel(model: BeamModel, warmup: int, target_accept: float):
     return init, sample_kernel
 
 
+def _over_chains(kernel):
+    """``kernel`` applied to each chain of a state: vectorized on a GPU, in turn on a CPU.
+
+    A vectorized NUTS step builds every chain's tree in lockstep, so each step costs the
+    deepest tree of any chain (7-22 % more leapfrog steps for two chains of the paper's
+    transits); a CPU core gains nothing from the vector width it buys, so there the
+    chains take their steps one after the other (``lax.map``), each to its own depth
+    (paper Jupiter I SBC: 0.75 instead of 1.21 CPU s per simulation). Each chain keeps its
+    own key and adaptation; the draws differ from the vectorized program's only by the
+    order of floating-point operations, which the trajectories amplify (4 x (500 + 1000)
+    on paper Jupiter I: posterior means within 0.02 sd, sd within 2.6 %, MC error).
+    """
+    if jax.default_backend() != "cpu":
+        return jax.vmap(kernel)
+    return lambda state: jax.lax.map(kernel, state)
+
+
 def _trace(
     model: BeamModel,
     chains: int,
@@ -180,7 +197,7 @@ def _trace(
         seed = jax.ShapeDtypeStruct((), jnp.uint32)
         treedef = jax.tree.structure(jax.eval_shape(init, seed, z0, arrays, whitening))
         state = jax.tree.unflatten(treedef, leaves)
-        step = jax.vmap(lambda s: sample_kernel(s, model_args=(arrays, whitening)))
+        step = _over_chains(lambda s: sample_kernel(s, model_args=(arrays, whitening)))
 
         def body(state, _):
             state = step(state)
