@@ -129,3 +129,15 @@ def test_nuts_pointing_model_recovers_r(tods):
     assert idata.posterior["offset_0"].shape[2:] == (m.transits[0].n_rings, 2)
     r = _values(idata, "r")
     assert abs(r.mean() - 1.3) < 2 * r.std()
+
+
+def test_one_chain_without_r_hat_is_not_converged():
+    """One chain has no split R-hat (None or NaN in the summary): never "converged", no crash."""
+    from beaminfer.infer.sample import converged
+
+    ok = {"max_r_hat": 1.001, "min_ess_bulk": 900.0, "min_ess_tail": 800.0, "divergences": 0}
+    assert converged(ok)
+    assert not converged({**ok, "max_r_hat": None})
+    assert not converged({**ok, "max_r_hat": float("nan")})
+    assert not converged({**ok, "min_ess_tail": None})
+    assert not converged({**ok, "divergences": 1})

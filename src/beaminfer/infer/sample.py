@@ -453,8 +453,12 @@ def converged(diag: dict, r_hat: float = R_HAT_MAX, ess: float = ESS_MIN) -> boo
     Returns
     -------
     bool
-        Whether the chains meet the bar (a NaN R-hat does not).
+        Whether the chains meet the bar (a NaN or missing R-hat, as one chain gives,
+        does not).
     """
+    values = [diag.get(k) for k in ("max_r_hat", "min_ess_bulk", "min_ess_tail")]
+    if any(v is None or not np.isfinite(v) for v in values):
+        return False
     return bool(
         diag["max_r_hat"] <= r_hat
         and diag["min_ess_bulk"] >= ess
