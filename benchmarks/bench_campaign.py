@@ -227,7 +227,7 @@ def main(argv=None) -> int:
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--batch", type=int, default=11, help="detectors per Dask task")
     p.add_argument("--chains", type=int, default=4)
-    p.add_argument("--draws", type=int, default=500)
+    p.add_argument("--draws", type=int, default=1000)
     p.add_argument("--warmup", type=int, default=300)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(

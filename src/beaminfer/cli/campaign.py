@@ -45,7 +45,7 @@ def add_parser(sub) -> None:
         "simulate) and stop",
     )
     p.add_argument("--chains", type=int, default=4)
-    p.add_argument("--draws", type=int, default=500, help="draws per chain")
+    p.add_argument("--draws", type=int, default=1000, help="draws per chain")
     p.add_argument("--warmup", type=int, default=300)
     p.add_argument("--seed", type=int, default=0, help="campaign seed")
     p.add_argument("--calibration", type=float, default=0.01, help="channel calibration error")

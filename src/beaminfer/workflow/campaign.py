@@ -30,7 +30,7 @@ def make_config(
     *,
     detectors=(),
     chains: int = 4,
-    draws: int = 500,
+    draws: int = 1000,
     warmup: int = 300,
     model: str = "elliptical",
     seed: int = 0,

@@ -19,7 +19,7 @@ class NutsSettings:
     """Chains, draws per chain, warmup iterations per chain of every detector's NUTS run."""
 
     chains: int = 4
-    draws: int = 500
+    draws: int = 1000
     warmup: int = 300
 
     def to_dict(self) -> dict:
