@@ -195,7 +195,7 @@ def test_rings_budget_recovers_the_disc_temperature(saturn_rings_fit):
     lo, hi = with_rings["t_b_k"]["ci68"]
     assert lo <= t_in <= hi
     ring_row = next(r for r in with_rings["rows"] if r["source"] == "rings")
-    assert ring_row["share"] > 0.1  # 5 K on the rings: a few % of T_disc
+    assert ring_row["share"] > 0.1  # ring T_b error (Maris 2021 + 20 %): >10 % of the variance
     # ignoring the rings: T_eff = T_disc (A - H)/A + T_ring R/A, biased low here
     without = tb_budget([draws], rings=False, **kw)["targets"][0]
     a = attrs["disc_area_km2"]
