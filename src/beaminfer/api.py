@@ -24,8 +24,14 @@ import tempfile
 from pathlib import Path
 
 #: the beam models :func:`fit`, :func:`sample` and :func:`numpyro_model` take
-#: (``hermite<n>``: the elliptical Gaussian times a Gauss-Hermite series of order n)
-MODELS = ("elliptical", "circular", *(f"hermite{n}" for n in range(3, 9)))
+#: (``hermite<n>``: the elliptical Gaussian times a Gauss-Hermite series of order n;
+#: ``hermite<n>w``: plus a free radial wing profile)
+MODELS = (
+    "elliptical",
+    "circular",
+    *(f"hermite{n}" for n in range(3, 9)),
+    *(f"hermite{n}w" for n in range(3, 9)),
+)
 
 
 def _scenario(scenario):

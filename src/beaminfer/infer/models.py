@@ -9,6 +9,8 @@ All priors are Gaussian in the natural coordinates of :mod:`.params`:
 - ``g1, g2 ~ N(0, ln_r_sd)`` (elliptical and hermite models);
 - ``a<i><j> ~ N(0, tau_{i+j})`` (``hermite<n>`` models: the Gauss-Hermite coefficients
   of :mod:`.shapelets`, tau shrinking with the order);
+- ``wing<k> ~ N(0, 1)`` (``hermite<n>w`` models: the wing amplitudes of :mod:`.wings`,
+  standardised: c_k = WING_SD wing<k>, WING_SD the -25 dB level);
 - ``log_r_k[t] ~ N(ln r_k_design[t], r_k_log_sd)``, r_k_design from the planet's
   reference T_b, the TOD's disc area and mean distance, and 2 pi sigma_median^2;
 - pointing model: ``offset[t] (n_rings, 2) ~ N(0, pointing_scale_arcmin)`` per
@@ -40,7 +42,7 @@ from beaminfer.config.scenario import Priors
 from beaminfer.constants import PLANETS, RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.tod import TransitData
-from beaminfer.infer import noise_cov, shapelets
+from beaminfer.infer import noise_cov, shapelets, wings
 from beaminfer.infer.params import BEAM_NAMES, GAUSSIAN_NAMES, reported
 from beaminfer.infer.physics import transit_model
 
@@ -66,7 +68,8 @@ class BeamModel:
     Parameters
     ----------
     kind : str
-        ``"elliptical"``, ``"circular"`` or ``"hermite<n>"`` (see :data:`MODELS`).
+        ``"elliptical"``, ``"circular"``, ``"hermite<n>"`` or ``"hermite<n>w"`` (see
+        :data:`MODELS`).
     transits : list of TransitData
         The transits fitted jointly (one beam, one planet).
     priors : Priors
@@ -418,6 +421,9 @@ class BeamModel:
         for name in shapelets.coefficient_names(self.order):
             mean[name] = 0.0
             sd[name] = shapelets.prior_sd(name)
+        for name in wings.names_in(self.beam_names):  # the standardised wing amplitudes
+            mean[name] = 0.0
+            sd[name] = 1.0
         omega = 2.0 * math.pi * (p.sigma_median_arcmin * RAD_PER_ARCMIN) ** 2
         rk = []
         for t in self.transits:

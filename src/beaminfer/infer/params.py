@@ -5,7 +5,9 @@ Natural coordinates, all O(1) and unconstrained:
 ``log_sigma`` (ln of sigma in arcmin), ``g1``, ``g2`` (ln r times cos 2 eps,
 sin 2 eps: no wall at r = 1 and epsilon's 180 deg period built in), and
 ``log_r_k`` (ln of r_k in mK, one per transit); the ``hermite<n>`` models add the
-Gauss-Hermite coefficients ``a<i><j>`` (:mod:`beaminfer.infer.shapelets`).
+Gauss-Hermite coefficients ``a<i><j>`` (:mod:`beaminfer.infer.shapelets`), the
+``hermite<n>w`` models also the standardised wing amplitudes ``wing<k>``
+(:mod:`beaminfer.infer.wings`).
 Reported (paper convention): sigma_arcmin, r = exp(sqrt(g1^2 + g2^2)) >= 1,
 eps_deg = 1/2 atan2(g2, g1) in (-90, 90], x_star, y_star, r_k_mk.
 
@@ -27,13 +29,14 @@ from beaminfer.infer import shapelets
 #: The Gaussian part's natural parameters of the elliptical beam.
 GAUSSIAN_NAMES = ("dx_arcmin", "dy_arcmin", "log_sigma", "g1", "g2")
 #: model kind -> its natural beam parameters (``hermite<n>``: the elliptical Gaussian's
-#: and the Gauss-Hermite coefficients ``a<i><j>``, 3 <= i + j <= n).
+#: and the Gauss-Hermite coefficients ``a<i><j>``, 3 <= i + j <= n; ``hermite<n>w``: those
+#: and the wing amplitudes ``wing<k>``).
 BEAM_NAMES = {
     "elliptical": GAUSSIAN_NAMES,
     "circular": ("dx_arcmin", "dy_arcmin", "log_sigma"),
     **{
-        kind: GAUSSIAN_NAMES + shapelets.coefficient_names(shapelets.order_of(kind))
-        for kind in shapelets.KINDS
+        kind: GAUSSIAN_NAMES + shapelets.shape_names(kind)
+        for kind in shapelets.KINDS + shapelets.WING_KINDS
     },
 }
 REPORTED = ("sigma_arcmin", "r", "eps_deg", "x_star", "y_star", "r_k_mk")

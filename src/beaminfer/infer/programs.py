@@ -49,6 +49,7 @@ _SOURCES = (
     "physics.py",
     "params.py",
     "shapelets.py",
+    "wings.py",
     "noise_cov.py",
     "quasisep.py",
     "programs.py",

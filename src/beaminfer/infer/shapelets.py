@@ -24,12 +24,19 @@ Gaussian (all a_ij = 0).
 
 Prior: ``a_ij ~ N(0, tau_k)``, ``tau_k = TAU_3 * TAU_RATIO^(k - 3)`` for k = i + j:
 a regularising prior that shrinks the higher modes.
+
+The ``hermite<n>w`` models (:data:`WING_KINDS`) add a free radial wing profile
+``sum c_k g_k(|w|)`` to the same beam (:mod:`beaminfer.infer.wings`); their parameters
+are the coefficients and ``wing<k>``, and every function here that takes ``coeffs``
+adds the wing term when the mapping holds the ``wing<k>`` names.
 """
 
 from __future__ import annotations
 
 import math
 import re
+
+from beaminfer.infer import wings
 
 #: Prior standard deviation of the order-3 coefficients.
 TAU_3 = 0.1
@@ -41,6 +48,8 @@ MAX_ORDER = 8
 MIN_ORDER = 3
 #: The model kinds: ``hermite3`` ... ``hermite8``.
 KINDS = tuple(f"hermite{n}" for n in range(MIN_ORDER, MAX_ORDER + 1))
+#: The models with a free radial wing profile: ``hermite3w`` ... ``hermite8w``.
+WING_KINDS = tuple(f"{kind}w" for kind in KINDS)
 
 
 def order_of(kind: str) -> int:
@@ -49,15 +58,56 @@ def order_of(kind: str) -> int:
     Parameters
     ----------
     kind : str
-        A model name (``"elliptical"``, ``"circular"``, ``"hermite4"`` ...).
+        A model name (``"elliptical"``, ``"circular"``, ``"hermite4"``, ``"hermite6w"`` ...).
 
     Returns
     -------
     int
-        n of ``hermite<n>``, else 0.
+        n of ``hermite<n>`` or ``hermite<n>w``, else 0.
     """
-    m = re.fullmatch(r"hermite(\d+)", kind)
+    m = re.fullmatch(r"hermite(\d+)w?", kind)
     return int(m.group(1)) if m else 0
+
+
+def has_wings(kind: str) -> bool:
+    """Whether a model kind carries the radial wing profile (``hermite<n>w``)."""
+    return bool(re.fullmatch(r"hermite\d+w", kind))
+
+
+def shape_names(kind: str) -> tuple[str, ...]:
+    """The shape parameters beyond the Gaussian of a model kind: ``a<i><j>`` and ``wing<k>``.
+
+    Parameters
+    ----------
+    kind : str
+        A model name.
+
+    Returns
+    -------
+    tuple of str
+        :func:`coefficient_names` of its order, then :data:`beaminfer.infer.wings.NAMES`
+        for a ``hermite<n>w`` kind (empty for a Gaussian model).
+    """
+    return coefficient_names(order_of(kind)) + (wings.NAMES if has_wings(kind) else ())
+
+
+def shape_coefficients(source, order: int) -> dict:
+    """The ``a<i><j>`` of an order and any ``wing<k>`` of a mapping, as a new dict.
+
+    Parameters
+    ----------
+    source : mapping
+        Draws or values by name.
+    order : int
+        The Gauss-Hermite order.
+
+    Returns
+    -------
+    dict
+        What the functions taking ``coeffs`` read.
+    """
+    names = coefficient_names(order) + wings.names_in(source)
+    return {k: source[k] for k in names}
 
 
 def modes(order: int) -> list[tuple[int, int]]:
@@ -184,7 +234,9 @@ def plane_integral_factor(coeffs: dict, order: int) -> float:
     Returns
     -------
     float
-        ``1 + sum a_ij m_i m_j`` with ``m_k`` the line integral above over sqrt(2 pi).
+        ``1 + sum a_ij m_i m_j`` with ``m_k`` the line integral above over sqrt(2 pi),
+        plus the wing term's ``sum c_k I_k`` (:func:`beaminfer.infer.wings.plane_mass`)
+        where ``coeffs`` has ``wing<k>``.
     """
 
     def m(k):
@@ -192,7 +244,10 @@ def plane_integral_factor(coeffs: dict, order: int) -> float:
             return 0.0
         return math.factorial(k) / math.factorial(k // 2) / math.sqrt(2.0**k * math.factorial(k))
 
-    return 1.0 + sum(float(coeffs[f"a{i}{j}"]) * m(i) * m(j) for i, j in modes(order))
+    total = 1.0 + sum(float(coeffs[f"a{i}{j}"]) * m(i) * m(j) for i, j in modes(order))
+    if wings.names_in(coeffs):
+        total = total + float(wings.plane_mass(coeffs))
+    return total
 
 
 #: Gauss-Hermite nodes per axis of :func:`sphere_solid_angle_sr` (exact for the plane
@@ -240,7 +295,9 @@ def sphere_solid_angle_sr(sigma_rad, g1, g2, x_star, y_star, coeffs: dict, order
     vectorised over draws. The plane integral (z = 1) is exact with this rule:
     ``2 pi sigma^2 plane_integral_factor``. ``J`` is the model's response as the
     likelihood uses it (its peak is not 1 unless all a_ij = 0), so r_k Omega is the
-    planet's flux term.
+    planet's flux term. A wing profile (``wing<k>`` in ``coeffs``) adds
+    ``sigma^2 sum c_k integral g_k(|w|) / z dw`` by the polar rule of
+    :func:`beaminfer.infer.wings.polar_rule` (exact in the plane: 2 pi sigma^2 sum c_k I_k).
 
     Parameters
     ----------
@@ -264,15 +321,23 @@ def sphere_solid_angle_sr(sigma_rad, g1, g2, x_star, y_star, coeffs: dict, order
     w1, w2 = (a.ravel() for a in np.meshgrid(nodes, nodes, indexing="ij"))
     wt = np.outer(weights, weights).ravel()
     params = [np.asarray(v, float) for v in (sigma_rad, g1, g2, x_star, y_star)]
-    params += [np.asarray(coeffs[k], float) for k in coefficient_names(order)]
+    names = coefficient_names(order) + wings.names_in(coeffs)
+    params += [np.asarray(coeffs[k], float) for k in names]
     shape = np.broadcast_shapes(*(p.shape for p in params))
     flat = [np.broadcast_to(p, shape).reshape(-1, 1) for p in params]
     sig, gg1, gg2, xs, ys = flat[:5]
-    a = dict(zip(coefficient_names(order), flat[5:], strict=True))
+    a = dict(zip(names, flat[5:], strict=True))
     u1, u2 = unwhitened(w1, w2, sig, gg1, gg2)
     j = series(w1, w2, a, order) * wt
     j = np.broadcast_to(j, u1.shape)
     z = np.sqrt(1.0 - (xs + u1) ** 2 - (ys + u2) ** 2)
     sphere = sig[:, 0] ** 2 * np.sum(j / z, axis=1)
     plane = sig[:, 0] ** 2 * np.sum(j, axis=1)
+    if wings.names_in(a):
+        v1, v2, vw = wings.polar_rule()
+        g = wings.profile(v1, v2, a, np) * vw
+        u1, u2 = unwhitened(v1, v2, sig, gg1, gg2)
+        z = np.sqrt(1.0 - (xs + u1) ** 2 - (ys + u2) ** 2)
+        sphere = sphere + sig[:, 0] ** 2 * np.sum(g / z, axis=1)
+        plane = plane + 2.0 * math.pi * sig[:, 0] ** 2 * wings.plane_mass(a)[:, 0]
     return sphere.reshape(shape), plane.reshape(shape)

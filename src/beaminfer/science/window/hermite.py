@@ -29,6 +29,15 @@ with m_k and mu_k the zeroth and first moments of ``h_k(x) exp(-x^2 / 2)``
 (:func:`line_moments`). The grid-beam window (``grid_window(centre="centroid")``) uses
 the same convention, so a tabulated beam and its Gauss-Hermite fit are compared
 about the same point.
+
+Wings
+-----
+A ``hermite<n>w`` draw (``wing<k>`` among its coefficients) adds the radial wing
+profile of :mod:`beaminfer.infer.wings`, sum c_k g_k(|w|), to the beam on the polar
+grid (|w|^2 = 2 (alpha + beta rho + gamma rho^2) along each ray), and its plane
+integral sum c_k I_k to the centroid's normalisation (the profile is radial about
+(x*, y*): no first moment of its own). The grid reaches past the wings' outer end
+(|w| = W_OUT = 8 < 10 sigma_+).
 """
 
 from __future__ import annotations
@@ -37,7 +46,7 @@ import math
 
 import numpy as np
 
-from beaminfer.infer import shapelets
+from beaminfer.infer import shapelets, wings
 from beaminfer.science.cmb.beam_alm import beam_frame_basis
 from beaminfer.science.window.compute import WindowError
 
@@ -197,7 +206,7 @@ def lagrange_matrix(nodes: np.ndarray, x: np.ndarray) -> np.ndarray:
     return out
 
 
-def whitened_centroid(a: np.ndarray, order: int) -> np.ndarray:
+def whitened_centroid(a: np.ndarray, order: int, wing_mass=None) -> np.ndarray:
     """The beam's centroid in the whitened coordinates w of :mod:`beaminfer.infer.shapelets`.
 
     Parameters
@@ -206,6 +215,9 @@ def whitened_centroid(a: np.ndarray, order: int) -> np.ndarray:
         Coefficients (:func:`coefficient_matrix`).
     order : int
         The highest order.
+    wing_mass : numpy.ndarray, shape (n,), optional
+        A radial wing profile's ``sum c_k I_k`` (:func:`beaminfer.infer.wings.plane_mass`):
+        radial about the Gaussian's centre, it adds to the beam's integral only.
 
     Returns
     -------
@@ -216,7 +228,33 @@ def whitened_centroid(a: np.ndarray, order: int) -> np.ndarray:
     ij = shapelets.modes(order)
     zero = np.array([m[i] * m[j] for i, j in ij])
     first = np.array([[mu[i] * m[j] for i, j in ij], [m[i] * mu[j] for i, j in ij]])
-    return (a @ first.T) / (1.0 + a @ zero)[:, None]
+    norm = 1.0 + a @ zero
+    if wing_mass is not None:
+        norm = norm + wing_mass
+    return (a @ first.T) / norm[:, None]
+
+
+def wing_amplitudes(coeffs: dict, n: int):
+    """The standardised wing amplitudes of n draws as an (n, N_WINGS) array, or None.
+
+    Parameters
+    ----------
+    coeffs : dict
+        The draws' coefficients; ``wing<k>`` -> draws for a ``hermite<n>w`` beam.
+    n : int
+        Number of draws.
+
+    Returns
+    -------
+    numpy.ndarray or None
+        None when ``coeffs`` has no wing amplitudes.
+    """
+    if not wings.names_in(coeffs):
+        return None
+    return np.stack(
+        [np.broadcast_to(np.asarray(coeffs[k], dtype=np.float64), (n,)) for k in wings.NAMES],
+        axis=1,
+    )
 
 
 def centroid_offsets(sigma_arcmin, g1, g2, coeffs: dict, order: int) -> np.ndarray:
@@ -238,7 +276,9 @@ def centroid_offsets(sigma_arcmin, g1, g2, coeffs: dict, order: int) -> np.ndarr
     """
     sig, g1, g2, a = draw_arrays(sigma_arcmin, g1, g2, coeffs, order)
     a_inv = np.linalg.inv(whitening_matrices(sig, g1, g2))
-    return np.einsum("nij,nj->ni", a_inv, whitened_centroid(a, order))
+    b = wing_amplitudes(coeffs, sig.size)
+    mass = None if b is None else wings.plane_mass(dict(zip(wings.NAMES, b.T, strict=True)))
+    return np.einsum("nij,nj->ni", a_inv, whitened_centroid(a, order, mass))
 
 
 def draw_arrays(sigma_arcmin, g1, g2, coeffs: dict, order: int) -> tuple:
@@ -411,7 +451,9 @@ def hermite_windows(
     t_inv = np.linalg.inv(t)
     if centre not in CENTRES:
         raise WindowError(f"centre must be one of {CENTRES}, got {centre!r}")
-    c_s = np.einsum("nij,nj->ni", t_inv, whitened_centroid(a, order))
+    b = wing_amplitudes(coeffs, n)  # hermite<n>w: the radial wing profile's amplitudes
+    mass = None if b is None else wings.plane_mass(dict(zip(wings.NAMES, b.T, strict=True)))
+    c_s = np.einsum("nij,nj->ni", t_inv, whitened_centroid(a, order, mass))
     if centre == "gaussian":
         c_s = np.zeros_like(c_s)
     # sky dispersions: 1 / the singular values of T (largest: 1 / the smallest)
@@ -419,7 +461,9 @@ def hermite_windows(
     s_plus = 1.0 / sv[:, -1]
     if n_phi is None:
         n_phi = azimuths_needed(float(np.max(sv[:, 0] / sv[:, -1])), order)
-    rho_max = RHO_MAX_SIGMAS * float(np.max(s_plus)) + float(np.max(np.hypot(*c_s.T)))
+    # the wings end at |w| = W_OUT, i.e. within W_OUT sky sigma_+ of the Gaussian's centre
+    rho_max = max(RHO_MAX_SIGMAS, wings.W_OUT) * float(np.max(s_plus))
+    rho_max = rho_max + float(np.max(np.hypot(*c_s.T)))
     if n_rho is None:
         n_rho = radii_needed(math.sqrt(lmax * (lmax + 1.0)) * rho_max)
     x, wx = np.polynomial.legendre.leggauss(int(n_rho))
@@ -446,6 +490,10 @@ def hermite_windows(
         w2 = wc[sl, 1, None, None] + v[sl, 1, :, None] * cheb[None, None, :]
         series = whitened_series(w1, w2, amat[sl], order) @ interp  # (k, n_phi, n_rho)
         expo = alpha[sl, None, None] + rho * (beta[sl, :, None] + rho * gamma[sl, :, None])
-        prof = np.mean(np.exp(-expo) * series, axis=1) * w_rho  # (k, n_rho)
+        beam = np.exp(-expo) * series
+        if b is not None:  # |w|^2 = 2 expo
+            amp = {k: b[sl, i, None, None] for i, k in enumerate(wings.NAMES)}
+            beam = beam + wings.radial(2.0 * expo, amp, np)
+        prof = np.mean(beam, axis=1) * w_rho  # (k, n_rho)
         out[sl] = (prof @ kern) / prof.sum(axis=1)[:, None]
     return out

@@ -32,7 +32,9 @@ class WindowDraws:
     order : int
         The Gauss-Hermite order n of a ``hermite<n>`` posterior, 0 for a Gaussian one.
     coeffs : dict
-        ``a<i><j>`` -> draws, shape (n,), of a ``hermite<n>`` posterior (else empty).
+        ``a<i><j>`` -> draws, shape (n,), of a ``hermite<n>`` posterior (else empty); a
+        ``hermite<n>w`` posterior's also ``wing<k>`` -> draws (the standardised wing
+        amplitudes of :mod:`beaminfer.infer.wings`).
     """
 
     sigma_arcmin: np.ndarray
@@ -103,7 +105,7 @@ def _beam_draws(post, label) -> tuple[dict, int]:
         ):
             centre = float(post.attrs.get(nominal, design))
             d[k] = _flat(post, k) if k in post else np.full_like(d["sigma_arcmin"], centre)
-        for name in shapelets.coefficient_names(order):
+        for name in shapelets.coefficient_names(order) + _wing_names(label, post, model):
             d[name] = _flat(post, name)
     except PosteriorError as exc:
         raise PosteriorError(f"{label}: {exc}") from None
@@ -158,6 +160,28 @@ def _hermite_order(path, post, model: str) -> int:
     return order
 
 
+def _wing_names(path, post, model: str) -> tuple[str, ...]:
+    """The wing parameters of a posterior: all of them for a ``hermite<n>w`` model, else none."""
+    from beaminfer.infer import wings
+
+    found = tuple(str(k) for k in post.data_vars if re.fullmatch(r"wing\d+", str(k)))
+    if shapelets.has_wings(model):
+        missing = [k for k in wings.NAMES if k not in found]
+        extra = sorted(set(found) - set(wings.NAMES))
+        if missing or extra:
+            raise PosteriorError(
+                f"{path}: a {model} posterior needs the wing amplitudes "
+                f"{', '.join(wings.NAMES)}: missing or extra {missing or extra}"
+            )
+        return wings.NAMES
+    if found:
+        raise PosteriorError(
+            f"{path}: a {model or 'unknown'!r} posterior with wing amplitudes {sorted(found)}: "
+            "only the hermite<n>w models have them"
+        )
+    return ()
+
+
 def read_window_draws(paths) -> WindowDraws:
     """The beam draws of one or more posterior files, pooled.
 
@@ -194,7 +218,9 @@ def read_window_draws(paths) -> WindowDraws:
         )
     cat = {k: np.concatenate([d[k] for d, _ in parts]) for k in parts[0][0]}
     order = parts[0][1]["order"]
-    coeffs = {k: cat.pop(k) for k in shapelets.coefficient_names(order)} if order else {}
+    coeffs = shapelets.shape_coefficients(cat, order) if order else {}
+    for k in coeffs:
+        cat.pop(k)
     return WindowDraws(
         **cat,
         inputs=tuple(info["record"] for _, info in parts),
@@ -226,7 +252,9 @@ def posterior_draws(idata, label: str = "posterior") -> WindowDraws:
     """
     post = idata.posterior
     d, order = _beam_draws(post, label)
-    coeffs = {k: d.pop(k) for k in shapelets.coefficient_names(order)} if order else {}
+    coeffs = shapelets.shape_coefficients(d, order) if order else {}
+    for k in coeffs:
+        d.pop(k)
     record = {"path": label, "model": str(post.attrs.get("model", "")), "n_draws": d["r"].size}
     return WindowDraws(**d, inputs=(record,), attrs=dict(post.attrs), order=order, coeffs=coeffs)
 
