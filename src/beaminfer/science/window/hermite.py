@@ -411,6 +411,7 @@ def hermite_windows(
     n_rho: int | None = None,
     n_phi: int | None = None,
     chunk: int = 128,
+    rho_cut_rad: float | None = None,
 ) -> np.ndarray:
     """Azimuthally symmetrised windows of Gauss-Hermite beams, in the flat-sky approximation.
 
@@ -436,6 +437,10 @@ def hermite_windows(
         Azimuths of the polar grid; default :func:`azimuths_needed`.
     chunk : int
         Draws evaluated together.
+    rho_cut_rad : float, optional
+        Truncate each beam at this sky radius about its centre (the main-beam boundary of
+        :mod:`beaminfer.science.window.sidelobes`): the radial quadrature is Gauss-Legendre
+        over [0, min(rho_cut_rad, the grid's radius)], B_0 = 1 over the truncated beam.
 
     Returns
     -------
@@ -464,6 +469,10 @@ def hermite_windows(
     # the wings end at |w| = W_OUT, i.e. within W_OUT sky sigma_+ of the Gaussian's centre
     rho_max = max(RHO_MAX_SIGMAS, wings.W_OUT) * float(np.max(s_plus))
     rho_max = rho_max + float(np.max(np.hypot(*c_s.T)))
+    if rho_cut_rad is not None:  # the truncated (main) beam
+        if not (math.isfinite(rho_cut_rad) and rho_cut_rad > 0):
+            raise WindowError(f"rho_cut_rad must be > 0, got {rho_cut_rad!r}")
+        rho_max = min(rho_max, float(rho_cut_rad))
     if n_rho is None:
         n_rho = radii_needed(math.sqrt(lmax * (lmax + 1.0)) * rho_max)
     x, wx = np.polynomial.legendre.leggauss(int(n_rho))
