@@ -1,0 +1,67 @@
+"""The statistics of benchmarks/window_calibration.py (the window SBC of issue 17)."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "window_calibration.py"
+
+
+@pytest.fixture(scope="module")
+def bench():
+    spec = importlib.util.spec_from_file_location("window_calibration", BENCH)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_stacking_weights_are_the_fractions_of_points_each_model_alone_predicts(bench):
+    """Models that each predict a disjoint set of points (density 1 there, e^-60 elsewhere):
+    the stacking optimum sum_i log sum_k w_k p_ki is w_k = n_k / n (Lagrange)."""
+    n_k = (5, 12, 3)
+    loo = np.full((3, sum(n_k)), -60.0)
+    start = 0
+    for k, n in enumerate(n_k):
+        loo[k, start : start + n] = 0.0
+        start += n
+    w = bench.stacking_weights(loo)
+    assert w == pytest.approx(np.array(n_k) / sum(n_k), abs=1e-5)
+    assert bench.stacking_weights(loo[:1]) == pytest.approx([1.0])
+
+
+def test_stacking_weights_match_arviz_compare(bench):
+    """The weights re-fitted on a subset of models are ArviZ's stacking weights."""
+    import arviz as az
+
+    rng = np.random.default_rng(3)
+    loos = {}
+    for name, shift in (("a", 0.0), ("b", 0.4), ("c", -0.3)):
+        ll = rng.normal(-1.0 + shift * rng.standard_normal(40), 0.3, size=(2, 200, 40))
+        idata = az.from_dict(log_likelihood={"y": ll}, posterior={"mu": rng.normal(size=(2, 200))})
+        loos[name] = az.loo(idata, pointwise=True)
+    table = az.compare(loos, ic="loo", method="stacking", scale="log")
+    loo_i = np.array([np.asarray(loos[n].loo_i) for n in "abc"])
+    w = bench.stacking_weights(loo_i)
+    assert w == pytest.approx([table.loc[n, "weight"] for n in "abc"], abs=2e-3)
+
+
+def test_band_check_and_z_of_a_known_posterior(bench):
+    """z and coverage of normal draws around a known truth; the misses' runs and widths."""
+    rng = np.random.default_rng(0)
+    ell = np.arange(601)
+    truth = np.exp(-ell * (ell + 1) * 1e-5)
+    sd = 0.01 * truth
+    shift = np.where((ell >= 100) & (ell <= 150), 3.0, 0.5)  # truth - mean in sd units
+    draws = truth - shift * sd + sd * rng.standard_normal((20000, ell.size))
+    rec = bench.model_record(draws, truth)
+    assert rec["z"]["100"] == pytest.approx(3.0, abs=0.05)
+    assert rec["z"]["300"] == pytest.approx(0.5, abs=0.05)
+    assert rec["in95"] == {str(x): x != 100 for x in bench.CHECK_L}
+    assert rec["in68"]["300"] and not rec["in68"]["100"]
+    assert rec["band95"]["outside_ranges"] == [[100, 150]]
+    assert rec["band95"]["outside"] == 51
+    assert rec["band95"]["mean_half_width_rel"] == pytest.approx(0.0196, rel=0.02)
