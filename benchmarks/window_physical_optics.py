@@ -109,6 +109,8 @@ def _figure(path: Path, results: dict, truths: dict, l_check: int) -> None:
     # the orders 3, 5 (and others) are in the JSON, not drawn
     colours = {"elliptical": "C3", "hermite4": "C1", "hermite6": "C2", "hermite7": "C4"}
     colours["hermite8"] = "C0"
+    # the wing models (hermite<n>w, infer/wings.py): dashed, in their core order's colour
+    colours |= {f"{k}w": c for k, c in colours.items() if k.startswith("hermite")}
     colours["stacked"] = "k"
     for ax, conv, title in (
         (axes[0], "centroid", "about each beam's centroid (the product's convention)"),
@@ -125,7 +127,8 @@ def _figure(path: Path, results: dict, truths: dict, l_check: int) -> None:
             ax.fill_between(
                 ell[keep], (q[0] / t2 - 1)[keep], (q[4] / t2 - 1)[keep], color=c, alpha=0.3
             )
-            ax.plot(ell[keep], (q[2] / t2 - 1)[keep], color=c, lw=1, label=model)
+            ls = "--" if model.endswith("w") else "-"
+            ax.plot(ell[keep], (q[2] / t2 - 1)[keep], color=c, lw=1, ls=ls, label=model)
         ax.axhline(0.0, color="k", lw=0.8)
         ax.axvline(l_check, color="k", ls=":", lw=0.8)
         ax.set_ylim(-0.05, 0.05)

@@ -6,10 +6,12 @@ tied to the core, and a sidelobe ring at |w| ~ 3-6 (the physical-optics beam's, 
 the same whitened coordinates w (:func:`beaminfer.infer.shapelets.whitened`)::
 
     J(u) = exp(-|w|^2/2) (1 + sum a_ij h_i(w1) h_j(w2)) + sum_k c_k g_k(|w|),
-    c_k = WING_SD * b_k,   b_k ~ N(0, 1)   (natural parameters ``wing<k>``),
+    c_k = s_k b_k,   b_k ~ N(0, 1)   (natural parameters ``wing<k>``),
+    s_k = WING_SD (rho_0 / rho_k)^WING_POWER,
 
-g_k the uniform cubic B-splines of :data:`N_WINGS` functions on the knots
-t_j = W_IN + j H (j = 0 ... N_WINGS + 3, from W_IN = 2 to W_OUT = 8):
+g_k the uniform cubic B-splines of :data:`N_WINGS` = 5 functions on the knots
+t_j = W_IN + j H (j = 0 ... N_WINGS + 3, from W_IN = 2 to W_OUT = 6, H = 0.5), centred
+at rho_k = t_k + 2 H = 3, 3.5, 4, 4.5, 5:
 
     g_k(rho) = B((rho - t_k) / H),  B(t) = (4 - 6 s^2 + 3 s^3) / 6 for s = |t - 2| < 1,
                (2 - s)^3 / 6 for 1 <= s < 2, 0 otherwise.
@@ -17,9 +19,12 @@ t_j = W_IN + j H (j = 0 ... N_WINGS + 3, from W_IN = 2 to W_OUT = 8):
 Each g_k is C2, zero with zero first and second derivatives at both ends of its
 support [t_k, t_k + 4 H]: nothing inside |w| = 2 (the peak and the core the Gaussian
 part and the series describe are unchanged, exp(-2) = 13.5 % of the peak there) nor
-beyond |w| = 8. The profile is radial about the Gaussian part's centre, so it does not
-move the centroid's first moment, only the beam's plane integral; it is elliptical on
-the sky with the core's sigma_+, sigma_- and orientation.
+beyond |w| = 6 (84' for the physical-optics beam's sigma of 14': its shoulder and ring
+lie at 40-80', its power beyond 6 sigma is ~1e-5 of the peak and moves B_l^2 at l = 100
+by ~0.06 %; knots to 8 were tried and only widen the low-l band, docs/window.md).
+The profile is radial about the Gaussian part's centre, so it does not move the
+centroid's first moment, only the beam's plane integral; it is elliptical on the sky
+with the core's sigma_+, sigma_- and orientation.
 
 Exact integrals (u = sigma expm(G/2) w, du = sigma^2 dw):
 
@@ -28,11 +33,15 @@ Exact integrals (u = sigma expm(G/2) w, du = sigma^2 dw):
 since int B = 1 and int t B(t) dt = 2; the wing term adds 2 pi sigma_+ sigma_- sum c_k I_k
 to the plane integral (:func:`plane_mass`).
 
-Prior and parametrisation. c_k ~ N(0, WING_SD) with WING_SD = 10^(-25/10) = 3.2e-3 of
-the Gaussian part's peak, the -25 dB level: the physical-optics beam's ring carries
-~1 % of the power over ~13 000 arcmin^2, i.e. a mean level near -30 dB, so the prior
-allows a few times that, of either sign (the ring may lie above or below what the
-series puts there). The sampler sees the standardised b_k = c_k / WING_SD (non-centred):
+Prior and parametrisation. c_k ~ N(0, s_k): s_0 = WING_SD = 10^(-25/10) = 3.2e-3 of
+the Gaussian part's peak at rho_0 = 3, the -25 dB level (the physical-optics beam's
+shoulder carries ~1 % of the power over ~13 000 arcmin^2, a mean level near -30 dB,
+3e-3 at 3.5 sigma: the prior allows that, of either sign: the ring may lie above or below
+what the series puts there), falling as rho_k^-3 (WING_POWER): a function's
+contribution to the second moment <rho^2>, which sets B_l^2 ~ 1 - l^2 <rho^2> / 2 at low
+l, is ~ c_k I_k rho_k^2 ~ c_k rho_k^3, so every function gets the same prior share of
+the low-l window, and the envelope falls like the sidelobes of a tapered aperture
+(theta^-3 or faster). The sampler sees the standardised b_k = c_k / s_k (non-centred):
 an O(1) coordinate like the other natural parameters, so the least-squares MAP fit is
 well scaled, the Laplace whitening of NUTS starts from a near-isotropic target, and
 since J is linear in c_k (given the Gaussian part) the posterior in b_k is close to
@@ -46,20 +55,33 @@ import math
 #: Inner end of the wing profile (whitened radius |w|).
 W_IN = 2.0
 #: Outer end of the wing profile.
-W_OUT = 8.0
+W_OUT = 6.0
 #: Number of radial functions.
 N_WINGS = 5
 #: Knot spacing.
 H = (W_OUT - W_IN) / (N_WINGS + 3)
-#: Prior sd of the amplitudes c_k, relative to the Gaussian part's peak (-25 dB).
+#: Prior sd of the first function's amplitude c_0, relative to the Gaussian part's peak (-25 dB).
 WING_SD = 10.0 ** (-2.5)
-#: Natural parameter names (the standardised amplitudes b_k = c_k / WING_SD).
+#: The prior sd falls as (rho_0 / rho_k)^WING_POWER with the functions' centres rho_k.
+WING_POWER = 3.0
+#: Natural parameter names (the standardised amplitudes b_k = c_k / s_k).
 NAMES = tuple(f"wing{k}" for k in range(N_WINGS))
 
 
 def knots() -> list[float]:
     """Left ends t_k of the functions' supports [t_k, t_k + 4 H]."""
     return [W_IN + k * H for k in range(N_WINGS)]
+
+
+def centres() -> list[float]:
+    """Centres rho_k = t_k + 2 H of the functions (the splines are symmetric about them)."""
+    return [t + 2.0 * H for t in knots()]
+
+
+def prior_scales() -> list[float]:
+    """s_k = WING_SD (rho_0 / rho_k)^WING_POWER: c_k = s_k b_k, b_k ~ N(0, 1)."""
+    rho = centres()
+    return [WING_SD * (rho[0] / r) ** WING_POWER for r in rho]
 
 
 def radial_integrals() -> list[float]:
@@ -137,9 +159,9 @@ def radial(r2, params, xp):
     """
     rho = xp.sqrt(xp.where(r2 > W_IN**2, r2, W_IN**2))
     total = 0.0
-    for name, g in zip(NAMES, basis(rho, xp), strict=True):
-        total = total + params[name] * g
-    return WING_SD * total
+    for name, s_k, g in zip(NAMES, prior_scales(), basis(rho, xp), strict=True):
+        total = total + (s_k * params[name]) * g
+    return total
 
 
 def plane_mass(params) -> float:
@@ -158,7 +180,8 @@ def plane_mass(params) -> float:
     names = names_in(params)
     if not names:
         return 0.0
-    return WING_SD * sum(params[k] * i_k for k, i_k in zip(NAMES, radial_integrals(), strict=True))
+    terms = zip(NAMES, prior_scales(), radial_integrals(), strict=True)
+    return sum(s_k * params[k] * i_k for k, s_k, i_k in terms)
 
 
 def polar_rule(nodes_per_interval: int = 4, n_phi: int = 32):

@@ -56,7 +56,7 @@ def mean_beam(post) -> dict:
         "x_star": m("x_star"),
         "y_star": m("y_star"),
         "order": order,
-        "coeffs": {k: m(k) for k in shapelets.coefficient_names(order)} if order else {},
+        "coeffs": {k: m(k) for k in shapelets.shape_names(kind)} if order else {},
     }
 
 

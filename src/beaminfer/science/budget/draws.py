@@ -56,7 +56,7 @@ def hermite_factors(draws: dict, order: int) -> tuple[np.ndarray, np.ndarray]:
     ----------
     draws : dict
         Flat arrays per draw: ``sigma_arcmin``, ``g1``, ``g2``, ``x_star``, ``y_star``
-        and every ``a<i><j>`` of the order.
+        and every ``a<i><j>`` of the order (and ``wing<k>`` of a ``hermite<n>w`` model).
     order : int
         The Gauss-Hermite order n of the ``hermite<n>`` model.
 
@@ -68,7 +68,7 @@ def hermite_factors(draws: dict, order: int) -> tuple[np.ndarray, np.ndarray]:
         model beam on the sphere).
     """
     sig = np.asarray(draws["sigma_arcmin"], float) * RAD_PER_ARCMIN
-    coeffs = {k: draws[k] for k in shapelets.coefficient_names(order)}
+    coeffs = shapelets.shape_coefficients(draws, order)
     sphere, plane = shapelets.sphere_solid_angle_sr(
         sig, draws["g1"], draws["g2"], draws["x_star"], draws["y_star"], coeffs, order
     )
@@ -359,7 +359,8 @@ def draws_from_posterior(path) -> BeamDraws:
     plane_fac = None
     if order and factor is not None:
         flat = {k: post[k].values.reshape(n) for k in ("g1", "g2", "x_star", "y_star")}
-        flat.update({k: post[k].values.reshape(n) for k in shapelets.coefficient_names(order)})
+        names = shapelets.shape_names(str(a.get("model", "")))
+        flat.update({k: post[k].values.reshape(n) for k in names})
         factor, plane_fac = hermite_factors({"sigma_arcmin": sig.values.reshape(n), **flat}, order)
     return BeamDraws(
         sigma_arcmin=sig.values.reshape(n),
