@@ -24,7 +24,14 @@ parsimony keep, and the band of B_l^2 of each selection rule:
 - ``stacking``: the LOO-stacking mixture of the LOO-equivalent models (weights re-fitted on
   that subset, :func:`stacking_weights`), sampled as ``beaminfer window --stack`` does;
 - ``run_window``: what ``run --model auto`` reports (the stacked mixture of the models the
-  rule found interchangeable).
+  rule found interchangeable);
+- ``rule_envelope``: the union of the bands of the models the rule found interchangeable;
+- ``richest_simultaneous``, ``rule_simultaneous``: the richest's or the rule's model's
+  simultaneous 95 % band (:func:`simultaneous_band`: 95 % of its draws lie inside at every
+  l), the band for the question "inside at every l <= l_check".
+
+The rules are evaluated offline, from each seed's files, whenever the seeds are pooled
+(a new rule needs no new fits).
 
 Every seed's result is its own file (``WORK/NAME/seed_<S>.json`` and ``.npz`` with the B_l^2
 draws up to l_check and the per-ring elpd_loo); a seed whose file exists is skipped, so an
@@ -54,7 +61,17 @@ ROOT = Path(__file__).resolve().parents[1]
 CHECK_L = (50, 100, 200, 300, 400, 500, 600)
 #: Central band quantiles: 95 % lo, 68 % lo, median, 68 % hi, 95 % hi.
 LEVELS = (0.025, 0.15865525393145707, 0.5, 0.8413447460685429, 0.975)
-RULES = ("rule", "parsimony", "richest", "envelope", "stacking", "run_window")
+RULES = (
+    "rule",
+    "parsimony",
+    "richest",
+    "envelope",
+    "stacking",
+    "run_window",
+    "rule_envelope",
+    "richest_simultaneous",
+    "rule_simultaneous",
+)
 
 
 def stacking_weights(loo_i: np.ndarray) -> np.ndarray:
@@ -89,6 +106,34 @@ def stacking_weights(loo_i: np.ndarray) -> np.ndarray:
 
     res = minimize(objective, np.zeros(k - 1), jac=True, method="BFGS")
     return softmax(np.concatenate([res.x, [0.0]]))
+
+
+def simultaneous_band(draws: np.ndarray, level: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
+    """A band that holds a fraction ``level`` of the draws at every l at once (l >= 1).
+
+    median_l +- c sd_l, c the ``level`` quantile over the draws of max_l |x_l - median_l| /
+    sd_l: for draws of one mode (perfectly correlated over l) c is the pointwise value
+    (1.96 for a normal at 95 %), for independent l it is the quantile of the largest of
+    the n |z|. l = 0 (B_0 = 1, no spread) gets the median.
+
+    Parameters
+    ----------
+    draws : numpy.ndarray, shape (n_draws, n_l)
+        Posterior draws of B_l^2.
+    level : float
+        The fraction of the draws held at every l.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (lo, hi), each shape (n_l,).
+    """
+    med = np.median(draws, axis=0)
+    sd = np.std(draws, axis=0, ddof=1)
+    ok = sd > 0
+    t = np.max(np.abs(draws[:, ok] - med[ok]) / sd[ok], axis=1)
+    c = float(np.quantile(t, level))
+    return med - c * sd, med + c * sd
 
 
 def band_check(lo: np.ndarray, hi: np.ndarray, truth: np.ndarray) -> dict:
@@ -194,12 +239,50 @@ def rule_bands(models, table: dict, selected: str, interchangeable, bl2, loo_i, 
         out[rule] = {"models": [name], "lo": lo, "hi": hi}
     edges = np.array([q(bl2[m]) for m in equiv])
     out["envelope"] = {"models": equiv, "lo": edges[:, 0].min(0), "hi": edges[:, 1].max(0)}
+    edges = np.array([q(bl2[m]) for m in interchangeable])
+    out["rule_envelope"] = {
+        "models": list(interchangeable),
+        "lo": edges[:, 0].min(0),
+        "hi": edges[:, 1].max(0),
+    }
+    for rule, name in (("richest_simultaneous", richest), ("rule_simultaneous", selected)):
+        lo, hi = simultaneous_band(bl2[name])
+        out[rule] = {"models": [name], "lo": lo, "hi": hi}
     for rule, names in (("stacking", equiv), ("run_window", list(interchangeable))):
         w = stacking_weights(np.array([loo_i[m] for m in names]))
         mix, _ = stack_windows([bl2[m] for m in names], w, seed=seed)
         lo, hi = q(mix)
         out[rule] = {"models": names, "weights": [float(x) for x in w], "lo": lo, "hi": hi}
     return out
+
+
+def offline_rules(rec: dict, arrays) -> dict:
+    """:func:`rule_bands` and :func:`band_check` of every rule from one seed's files.
+
+    Parameters
+    ----------
+    rec : dict
+        The seed's JSON record (its ``compare`` block).
+    arrays : mapping
+        The seed's ``.npz`` (``bl2_<model>``, ``loo_<model>``, ``truth_bl2``).
+
+    Returns
+    -------
+    dict
+        rule -> ``models``, ``weights`` (mixtures) and :func:`band_check`'s keys.
+    """
+    models = list(rec["models"])
+    comp = rec["compare"]
+    bl2 = {m: np.asarray(arrays[f"bl2_{m}"], dtype=np.float64) for m in models}
+    loo_i = {m: np.asarray(arrays[f"loo_{m}"]) for m in models}
+    truth = np.asarray(arrays["truth_bl2"])
+    inter = comp["agreement"].get("interchangeable") or [comp["selected"]]
+    bands = rule_bands(models, comp["table"], comp["selected"], inter, bl2, loo_i, rec["seed"])
+    return {
+        r: {k: v for k, v in b.items() if k not in ("lo", "hi")}
+        | band_check(b["lo"], b["hi"], truth)
+        for r, b in bands.items()
+    }
 
 
 def _posterior(ds, model: str, args, seed: int):
@@ -435,6 +518,10 @@ def summarize(records: list[dict], models, l_check: int) -> dict:
             },
             "covers_all95": _rate(r["band95"]["covers_all"] for r in rs),
             "covers_all68": _rate(r["band68"]["covers_all"] for r in rs),
+            "covers_all_simultaneous95": _rate(r["simultaneous95"]["covers_all"] for r in rs),
+            "mean_half_width_simultaneous95_rel": float(
+                np.mean([r["simultaneous95"]["mean_half_width_rel"] for r in rs])
+            ),
             "mean_outside95": float(np.mean([r["band95"]["outside"] for r in rs])),
             "mean_half_width95_rel": float(
                 np.mean([r["band95"]["mean_half_width_rel"] for r in rs])
@@ -464,7 +551,9 @@ def _pm(d: dict, key: str = "rate", err: str = "binomial_sd") -> str:
 def _print_summary(s: dict) -> None:
     for m, v in s["models"].items():
         print(
-            f"{m}: all l in 95 %: {_pm(v['covers_all95'])}, mean outside {v['mean_outside95']:.0f}"
+            f"{m}: all l in 95 %: {_pm(v['covers_all95'])}, mean outside "
+            f"{v['mean_outside95']:.0f}; all l in the simultaneous 95 % band: "
+            f"{_pm(v['covers_all_simultaneous95'])}"
         )
         for x, b in v["by_l"].items():
             z = b["z"]
@@ -619,6 +708,11 @@ def main(argv=None) -> int:
     for path in sorted(work.glob("seed_*.json")):
         rec = json.loads(path.read_text())
         if rec["settings"] == settings:
+            with np.load(path.with_suffix(".npz")) as arrays:
+                rec["rules"] = offline_rules(rec, arrays)
+                for m, mrec in rec["models"].items():
+                    lo, hi = simultaneous_band(np.asarray(arrays[f"bl2_{m}"], dtype=np.float64))
+                    mrec["simultaneous95"] = band_check(lo, hi, np.asarray(arrays["truth_bl2"]))
             records.append(rec)
     if not records:
         raise SystemExit(f"no seed files for these settings in {work}")
@@ -646,6 +740,7 @@ def main(argv=None) -> int:
                         "outside95": v["band95"]["outside"],
                         "outside95_ranges": v["band95"]["outside_ranges"],
                         "outside68": v["band68"]["outside"],
+                        "outside_simultaneous95": v["simultaneous95"]["outside"],
                     }
                     for m, v in r["models"].items()
                 },

@@ -65,3 +65,25 @@ def test_band_check_and_z_of_a_known_posterior(bench):
     assert rec["band95"]["outside_ranges"] == [[100, 150]]
     assert rec["band95"]["outside"] == 51
     assert rec["band95"]["mean_half_width_rel"] == pytest.approx(0.0196, rel=0.02)
+
+
+def test_simultaneous_band_holds_the_level_of_draws_at_every_l(bench):
+    """One mode (all l move together): c is the pointwise 1.96; independent l: c solves
+    (2 Phi(c) - 1)^n = 0.95, and 95 % of fresh draws lie inside at every l."""
+    from scipy.stats import norm
+
+    rng = np.random.default_rng(1)
+    n_l, n = 31, 40000
+    base = np.linspace(1.0, 0.5, n_l)
+    one = base + 0.01 * base * rng.standard_normal((n, 1))
+    one[:, 0] = 1.0  # B_0 = 1
+    lo, hi = bench.simultaneous_band(one)
+    assert (hi - base)[1:] / (0.01 * base[1:]) == pytest.approx(1.96, abs=0.04)
+    assert lo[0] == hi[0] == 1.0
+    indep = base + 0.01 * rng.standard_normal((n, n_l))
+    lo, hi = bench.simultaneous_band(indep)
+    c = norm.ppf((1 + 0.95 ** (1 / n_l)) / 2)
+    assert (hi - np.median(indep, axis=0)) / 0.01 == pytest.approx(c, abs=0.05)
+    fresh = base + 0.01 * rng.standard_normal((20000, n_l))
+    inside = np.all((fresh >= lo) & (fresh <= hi), axis=1).mean()
+    assert inside == pytest.approx(0.95, abs=0.01)
