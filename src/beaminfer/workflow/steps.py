@@ -117,23 +117,32 @@ def window_params(fit: dict, budget: dict, seed: int) -> dict:
         The fit product (:func:`window_lmax`).
     budget : dict
         The budget product (its ``inputs.sidelobe_fraction`` and
-        ``inputs.sidelobe_rel_error``).
+        ``inputs.sidelobe_rel_error``, and the beam model its posteriors name,
+        ``posteriors[i].beam_model``, read from the TODs' attributes by
+        :func:`beaminfer.science.budget.sidelobe.beam_model_from_tod_attrs`).
     seed : int
         Seed of the f_sl draws.
 
     Returns
     -------
     dict
-        ``lmax``, ``sidelobe_fraction``, ``sidelobe_rel_error``, ``n_modes``, ``seed``
-        (keyword arguments of ``window_products``).
+        ``lmax``, ``sidelobe_fraction``, ``sidelobe_rel_error``, ``sidelobe_beam``,
+        ``n_modes``, ``seed`` (keyword arguments of ``window_products``). ``sidelobe_beam``
+        is the beam model every posterior names (None if none or several): the window
+        counts the sidelobe power once, with the budget's boundary, where f_sl is that
+        model's (:mod:`beaminfer.science.window.sidelobes`; checked there, else far
+        sidelobes).
     """
     inputs = budget.get("inputs", {})
     f_sl = inputs.get("sidelobe_fraction")
     rel = inputs.get("sidelobe_rel_error")
+    models = [p.get("beam_model") for p in budget.get("posteriors", [])]
+    one = models[0] if models and all(m == models[0] for m in models) else None
     return {
         "lmax": window_lmax(fit),
         "sidelobe_fraction": None if f_sl is None else float(f_sl),
         "sidelobe_rel_error": None if f_sl is None or rel is None else float(rel),
+        "sidelobe_beam": None if f_sl is None or not one else dict(one),
         "n_modes": WINDOW_MODES,
         "seed": int(seed),
     }

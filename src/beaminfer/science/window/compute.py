@@ -38,14 +38,15 @@ is that centre.
 
 Sidelobes
 ---------
-With a fraction f_sl of the beam's power outside the main beam, the whole beam
+With a fraction f_sl of the beam's power beyond a main-beam boundary, the whole beam
 normalised to unit integral over 4 pi has the window
-B_l = (1 - f_sl) B_l(main) + f_sl B_l(far). The far sidelobes spread over tens of
-degrees, so B_l(far) is negligible beyond l ~ 10-20; this module takes B_l(far) = 0
-for l >= 1 (and B_0 = 1), which is exact at high l and low by at most
-f_sl B_l(far) at the lowest multipoles. f_sl is drawn per posterior draw as the
-T_b budget draws it (:mod:`beaminfer.science.budget.compute`): a normal of mean
-f_sl and sd ``rel_error * f_sl`` truncated to [0, 1).
+B_l = (1 - f_sl) B_l(main) + f_sl B_l(sidelobes), B_l(main) the window of the beam
+truncated at the boundary (so that the power beyond it is counted once, in f_sl) and
+B_l(sidelobes) that of the power beyond it (:mod:`.sidelobes`: from the beam model's grid
+where known). With f_sl alone, B_l(sidelobes) = 0 for l >= 1 (far sidelobes: exact at high
+l, low by at most f_sl B_l(far) at the lowest multipoles) and B_0 = 1. f_sl is drawn per
+posterior draw as the T_b budget draws it (:mod:`beaminfer.science.budget.compute`): a
+normal of mean f_sl and sd ``rel_error * f_sl`` truncated to [0, 1).
 """
 
 from __future__ import annotations
@@ -302,24 +303,30 @@ def sidelobe_draws(n: int, fraction: float, rel_error: float, seed: int = 0) -> 
     return np.minimum(fraction + sd * z, 1.0 - 1e-12)
 
 
-def with_sidelobes(bl: np.ndarray, f_sl) -> np.ndarray:
-    """The window of main beam plus far sidelobes, normalised over 4 pi.
+def with_sidelobes(bl: np.ndarray, f_sl, bl_sidelobes=None) -> np.ndarray:
+    """The window of main beam plus sidelobes, normalised over 4 pi.
 
     Parameters
     ----------
     bl : numpy.ndarray, shape (..., lmax + 1)
-        Main-beam windows, B_0 = 1.
+        Main-beam windows, B_0 = 1 (truncated at the main-beam boundary where
+        ``bl_sidelobes`` is the window of the power beyond it:
+        :mod:`beaminfer.science.window.sidelobes`).
     f_sl : float or array_like, shape (...)
         Sidelobe fractions, one per window.
+    bl_sidelobes : numpy.ndarray, shape (lmax + 1,), optional
+        B_l(sidelobes), B_0 = 1; None: far sidelobes, 0 for l >= 1 (see the module
+        docstring).
 
     Returns
     -------
     numpy.ndarray
-        (1 - f_sl) B_l for l >= 1 and B_0 = 1 (far-sidelobe window taken as zero
-        for l >= 1: see the module docstring).
+        (1 - f_sl) B_l + f_sl B_l(sidelobes); B_0 = 1.
     """
     f = np.asarray(f_sl, dtype=np.float64)[..., None]
     out = (1.0 - f) * bl
+    if bl_sidelobes is not None:
+        out = out + f * np.asarray(bl_sidelobes, dtype=np.float64)[: bl.shape[-1]]
     out[..., 0] = 1.0
     return out
 
@@ -537,7 +544,9 @@ def shape_coordinates(r, eps_deg) -> tuple[np.ndarray, np.ndarray]:
     return eta * np.cos(two_eps), eta * np.sin(two_eps)
 
 
-def draw_windows(draws, lmax: int, f_sl=None) -> np.ndarray:
+def draw_windows(
+    draws, lmax: int, f_sl=None, *, radius_rad: float | None = None, bl_sidelobes=None
+) -> np.ndarray:
     """B_l of every posterior draw of an Eq. 1 or Gauss-Hermite beam.
 
     Parameters
@@ -550,6 +559,13 @@ def draw_windows(draws, lmax: int, f_sl=None) -> np.ndarray:
         Largest multipole.
     f_sl : array_like, shape (n_draws,), optional
         Sidelobe fractions per draw (:func:`sidelobe_draws`); None: main beam only.
+    radius_rad : float, optional
+        The main-beam boundary: a Gauss-Hermite beam is truncated at this sky radius about
+        each draw's centroid (``hermite_windows(rho_cut_rad=...)``); a Gaussian's closed
+        form is not (its power beyond 2.5 FWHM, exp(-R^2 / (2 sigma_+^2)), is 3e-6 for the
+        30 GHz beam: :func:`beaminfer.science.window.sidelobes.gaussian_truncation_bound`).
+    bl_sidelobes : numpy.ndarray, shape (lmax + 1,), optional
+        B_l(sidelobes) (:func:`with_sidelobes`); None: far sidelobes.
 
     Returns
     -------
@@ -568,8 +584,9 @@ def draw_windows(draws, lmax: int, f_sl=None) -> np.ndarray:
             lmax,
             x_star=x0,
             y_star=y0,
+            rho_cut_rad=radius_rad,
         )
     else:
         sp, sm = sky_sigmas(draws.sigma_arcmin, draws.r, draws.eps_deg, x0, y0)
         bl = gaussian_window(np.atleast_1d(sp), np.atleast_1d(sm), lmax)
-    return bl if f_sl is None else with_sidelobes(bl, f_sl)
+    return bl if f_sl is None else with_sidelobes(bl, f_sl, bl_sidelobes)

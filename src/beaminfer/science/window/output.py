@@ -98,6 +98,14 @@ def write_fits(path, result: dict, *, force: bool = True) -> Path:
     h["LFLOOR"] = (result["stats"].l_floor, f"first l with median B_l^2 <= {BL2_FLOOR:g}")
     f_sl = result["settings"]["sidelobe_fraction"]
     h["FSL"] = (-1.0 if f_sl is None else float(f_sl), "sidelobe fraction (-1: main beam only)")
+    side = result["settings"].get("sidelobes")
+    if side:
+        h["FSLERR"] = (side["f_sl_sd"], "1-sigma error of FSL (drawn per draw)")
+        h["SLTREAT"] = (side["treatment"], "B_l(sidelobes): beam model or far (0, l >= 1)")
+        rad = side["radius_arcmin"]
+        h["MBRADAM"] = (-1.0 if rad is None else rad, "main-beam radius, arcmin (-1: none)")
+        if side["f_grid"] is not None:
+            h["FSLGRID"] = (side["f_grid"], "part of FSL in the model's grid (rest: far)")
     h["NINPUT"] = (len(result["inputs"]), "posterior files")
     for i, rec in enumerate(result["inputs"], 1):
         h[f"INP{i}"] = rec["path"]

@@ -23,6 +23,7 @@ from beaminfer.science.window.compute import (
 )
 from beaminfer.science.window.output import OUTPUT_NAMES, write_window
 from beaminfer.science.window.read import input_beam, read_window_draws
+from beaminfer.science.window.sidelobes import gaussian_truncation_bound, sidelobe_treatment
 
 DEFINITION = (
     "azimuthally symmetrised beam: B_l = b_l0 sqrt(4 pi/(2l+1)) / (sqrt(4 pi) b_00), B_0 = 1"
@@ -41,6 +42,72 @@ SIDELOBE_APPROXIMATION = (
     "B_l = (1 - f_sl) B_l(main) for l >= 1, B_0 = 1: far-sidelobe window taken as zero "
     "for l >= 1 (exact at high l, low by <= f_sl B_l(far) at l below ~20)"
 )
+
+
+def sidelobe_setup(draws_list, lmax: int, sidelobe_fraction, sidelobe_rel_error, sidelobe_beam):
+    """The sidelobe treatment of a window and its record (settings, notes).
+
+    Parameters
+    ----------
+    draws_list : sequence of WindowDraws
+        The posteriors windowed (for the Gaussian truncation bound).
+    lmax : int
+        Largest multipole.
+    sidelobe_fraction, sidelobe_rel_error : float or None
+        f_sl and its relative error (None: main beam only).
+    sidelobe_beam : mapping or None
+        The beam model f_sl came from
+        (:func:`beaminfer.science.window.sidelobes.model_sidelobes`); None: far sidelobes.
+
+    Returns
+    -------
+    tuple
+        (:class:`~beaminfer.science.window.sidelobes.SidelobeWindow` or None, the
+        ``settings`` entries, notes).
+
+    Raises
+    ------
+    WindowError
+        ``sidelobe_beam`` or ``sidelobe_rel_error`` without ``sidelobe_fraction``.
+    """
+    if sidelobe_fraction is None:
+        if sidelobe_rel_error is not None:
+            raise WindowError("sidelobe_rel_error needs sidelobe_fraction")
+        if sidelobe_beam is not None:
+            raise WindowError("sidelobe_beam needs sidelobe_fraction")
+        return None, {"sidelobe_approximation": None, "sidelobes": None}, []
+    rel = 0.0 if sidelobe_rel_error is None else float(sidelobe_rel_error)
+    side, note = sidelobe_treatment(float(sidelobe_fraction), lmax, sidelobe_beam)
+    record = side.record(rel)
+    notes = [] if note is None else [note]
+    if side.radius_rad is not None:
+        gauss = [d for d in draws_list if not d.order]
+        if gauss:
+            sp = np.concatenate(
+                [
+                    sky_sigmas(
+                        d.sigma_arcmin,
+                        d.r,
+                        d.eps_deg,
+                        float(np.mean(d.x_star)),
+                        float(np.mean(d.y_star)),
+                    )[0]
+                    for d in gauss
+                ]
+            )
+            bound = gaussian_truncation_bound(sp, side.radius_rad)
+            record["gaussian_truncation_bound"] = bound
+            notes.append(
+                "sidelobes: the Gaussian closed form is not truncated at the boundary: "
+                f"|B_l(truncated) - B_l| <= {bound:.2g}"
+            )
+    text = SIDELOBE_APPROXIMATION if side.treatment == "far" else side.source
+    where = "" if side.radius_rad is None else f", main beam inside the {side.boundary}"
+    notes.append(
+        f"sidelobes ({side.treatment}): B_l = (1 - f_sl) B_l(main) + f_sl B_l(sidelobes), "
+        f"f_sl = {side.f_sl:.3g} +- {100 * rel:.3g} %{where}; B_l(sidelobes): {text}"
+    )
+    return side, {"sidelobe_approximation": text, "sidelobes": record}, notes
 
 
 def truth_check(truth, stats) -> dict:
@@ -77,6 +144,7 @@ def window_result(
     sidelobe_rel_error: float | None = None,
     n_modes: int = 5,
     seed: int = 0,
+    sidelobe_beam=None,
 ) -> dict:
     """The window function of posterior draws, its bands and eigenmodes (nothing written).
 
@@ -88,7 +156,7 @@ def window_result(
     lmax : int
         Largest multipole (>= 2; the median B_l^2 must reach 1e-3 by lmax).
     sidelobe_fraction : float, optional
-        f_sl: the window of main beam plus far sidelobes, normalised over 4 pi; None:
+        f_sl: the window of main beam plus sidelobes, normalised over 4 pi; None:
         the main beam alone.
     sidelobe_rel_error : float, optional
         1-sigma relative error of f_sl, drawn per posterior draw (default 0).
@@ -96,6 +164,12 @@ def window_result(
         Covariance eigenmodes kept.
     seed : int
         Seed of the f_sl draws.
+    sidelobe_beam : mapping, optional
+        The beam model f_sl came from (``path``, ``model``, ``x_star``, ``y_star``,
+        ``beyond``: :func:`beaminfer.science.budget.sidelobe.beam_model_from_tod_attrs`):
+        the main beam is truncated at the budget's boundary and B_l(sidelobes) is the
+        window of the model's power beyond it (:mod:`beaminfer.science.window.sidelobes`).
+        None: far sidelobes, B_l(sidelobes) = 0 for l >= 1.
 
     Returns
     -------
@@ -120,9 +194,20 @@ def window_result(
         rel = 0.0 if sidelobe_rel_error is None else sidelobe_rel_error
         f_sl = sidelobe_draws(draws.n_draws, sidelobe_fraction, rel, seed)
     require_lmax(draws, lmax)
-    stats = window_stats(draw_windows(draws, lmax, f_sl), n_modes)
+    side, side_settings, side_notes = sidelobe_setup(
+        [draws], lmax, sidelobe_fraction, sidelobe_rel_error, sidelobe_beam
+    )
+    bl = draw_windows(
+        draws,
+        lmax,
+        f_sl,
+        radius_rad=None if side is None else side.radius_rad,
+        bl_sidelobes=None if side is None else side.bl,
+    )
+    stats = window_stats(bl, n_modes)
     centre = _centroid(draws)
-    truth, note, notes = input_truth(draws.attrs, lmax, sidelobe_fraction)
+    truth, note, notes = input_truth(draws.attrs, lmax, sidelobe_fraction, side)
+    notes = notes + side_notes
     settings = {
         "lmax": lmax,
         "sidelobe_fraction": sidelobe_fraction,
@@ -138,7 +223,7 @@ def window_result(
         "model": draws.inputs[0]["model"],
         "method": METHODS["hermite" if draws.order else "gaussian"],
         "projection": PROJECTION,
-        "sidelobe_approximation": None if sidelobe_fraction is None else SIDELOBE_APPROXIMATION,
+        **side_settings,
         "bands": {name: [lo, hi] for name, lo, hi in BANDS},
     }
     return {
@@ -182,7 +267,7 @@ def require_lmax(draws, lmax: int) -> None:
         )
 
 
-def input_truth(attrs, lmax: int, sidelobe_fraction: float | None) -> tuple:
+def input_truth(attrs, lmax: int, sidelobe_fraction: float | None, side=None) -> tuple:
     """The input (simulated) beam's B_l where the posterior's scenario gives it.
 
     Parameters
@@ -193,7 +278,10 @@ def input_truth(attrs, lmax: int, sidelobe_fraction: float | None) -> tuple:
         Largest multipole.
     sidelobe_fraction : float or None
         The f_sl the window assumes (None: main beam only); the truth carries the
-        simulated f_sl, (1 - f_sl) B_l for l >= 1.
+        simulated power beyond the beam's pattern (``beam.sidelobe_fraction``, which the
+        simulator does not place anywhere): (1 - f) B_l for l >= 1.
+    side : SidelobeWindow, optional
+        The window's sidelobe treatment (what the note compares the simulation with).
 
     Returns
     -------
@@ -212,7 +300,14 @@ def input_truth(attrs, lmax: int, sidelobe_fraction: float | None) -> tuple:
             if sidelobe_fraction is not None:
                 f_true = _true_fsl(attrs)
                 truth = with_sidelobes(truth, f_true)
-                if abs(f_true - sidelobe_fraction) > 1e-12:
+                if side is not None and side.f_grid is not None:
+                    notes.append(
+                        f"the simulation put f = {f_true:g} beyond its beam's pattern; the "
+                        f"window takes f_sl = {sidelobe_fraction:.3g}, of it "
+                        f"{side.f_grid:.3g} in the model's grid beyond the main beam and "
+                        f"{side.f_beyond_grid:.3g} beyond the grid (window 0 for l >= 1)"
+                    )
+                elif abs(f_true - sidelobe_fraction) > 1e-12:
                     notes.append(
                         f"the simulation used f_sl = {f_true:g}, the window assumes "
                         f"f_sl = {sidelobe_fraction:g}"
@@ -250,6 +345,7 @@ def window_products(
     force: bool = False,
     n_modes: int = 5,
     seed: int = 0,
+    sidelobe_beam=None,
 ) -> list[Path]:
     """Compute the window function of posterior draws and write its products.
 
@@ -259,7 +355,7 @@ def window_products(
         Posterior files of one beam fit.
     out_dir : path-like
         Output folder (made if missing).
-    lmax, sidelobe_fraction, sidelobe_rel_error, n_modes, seed
+    lmax, sidelobe_fraction, sidelobe_rel_error, n_modes, seed, sidelobe_beam
         See :func:`window_result`.
     force : bool
         Overwrite existing outputs (refused before any work otherwise).
@@ -287,5 +383,6 @@ def window_products(
         sidelobe_rel_error=sidelobe_rel_error,
         n_modes=n_modes,
         seed=seed,
+        sidelobe_beam=sidelobe_beam,
     )
     return write_window(result, out, force=force)

@@ -210,6 +210,7 @@ def stacked_window_result(
     n_modes: int = 5,
     seed: int = 0,
     n_total: int | None = None,
+    sidelobe_beam=None,
 ) -> dict:
     """The model-averaged window of alternative models' posteriors (nothing written).
 
@@ -225,6 +226,8 @@ def stacked_window_result(
         seeds the mixture's subsets.
     n_total : int, optional
         Mixture draws (:func:`stack_windows`).
+    sidelobe_beam : mapping, optional
+        As :func:`~beaminfer.science.window.products.window_result`.
 
     Returns
     -------
@@ -243,10 +246,10 @@ def stacked_window_result(
         DEFINITION,
         METHODS,
         PROJECTION,
-        SIDELOBE_APPROXIMATION,
         _centroid,
         input_truth,
         require_lmax,
+        sidelobe_setup,
         truth_check,
     )
 
@@ -269,14 +272,19 @@ def stacked_window_result(
     live = [(d, wk) for d, wk in zip(draws, w, strict=True) if wk > 0]
     for d, _ in live:
         require_lmax(d, lmax)
+    side, side_settings, side_notes = sidelobe_setup(
+        [d for d, _ in live], lmax, sidelobe_fraction, sidelobe_rel_error, sidelobe_beam
+    )
+    radius = None if side is None else side.radius_rad
     bls = [
-        draw_windows(d, lmax) if wk > 0 else np.zeros((1, lmax + 1))
+        draw_windows(d, lmax, radius_rad=radius) if wk > 0 else np.zeros((1, lmax + 1))
         for d, wk in zip(draws, w, strict=True)
     ]
     bl, counts = stack_windows(bls, w, n_total, seed)
     if sidelobe_fraction is not None:
         rel = 0.0 if sidelobe_rel_error is None else sidelobe_rel_error
-        bl = with_sidelobes(bl, sidelobe_draws(bl.shape[0], sidelobe_fraction, rel, seed))
+        f_sl = sidelobe_draws(bl.shape[0], sidelobe_fraction, rel, seed)
+        bl = with_sidelobes(bl, f_sl, side.bl)
     stats = window_stats(bl, n_modes)
     centres = [
         _centroid(d) if wk > 0 else (math.nan, math.nan) for d, wk in zip(draws, w, strict=True)
@@ -284,7 +292,8 @@ def stacked_window_result(
     # the weighted mean of the centroids of the models with w_k > 0
     cx = float(sum(wk * _centroid(d)[0] for d, wk in live))
     cy = float(sum(wk * _centroid(d)[1] for d, wk in live))
-    truth, note, notes = input_truth(draws[0].attrs, lmax, sidelobe_fraction)
+    truth, note, notes = input_truth(draws[0].attrs, lmax, sidelobe_fraction, side)
+    notes = notes + side_notes
     models = [d.inputs[0]["model"] for d in draws]
     stacking = {
         "weights_from": how,
@@ -312,7 +321,7 @@ def stacked_window_result(
         "model": "stacked: " + " + ".join(f"{m} {x:.3f}" for m, x in zip(models, w, strict=True)),
         "method": "; ".join(methods),
         "projection": PROJECTION,
-        "sidelobe_approximation": None if sidelobe_fraction is None else SIDELOBE_APPROXIMATION,
+        **side_settings,
         "bands": {name: [lo, hi] for name, lo, hi in BANDS},
         "stacking": stacking,
     }
