@@ -1,8 +1,8 @@
 """The window function on the physical-optics 30 GHz beam: Gauss-Hermite vs Gaussian (issue 17).
 
 ``python benchmarks/window_physical_optics.py [--models auto | elliptical hermite4 ...]
-[--order-cap 8] [--chains 2 --warmup 300 --draws 500] [--lmax 800] [--l-check 600]
-[--scenario TOML] [--seed N] [--laplace] [--figure PNG] [--out JSON]``
+[--order-cap 8] [--family hermite|wings] [--chains 2 --warmup 300 --draws 500] [--lmax 800]
+[--l-check 600] [--scenario TOML] [--seed N] [--laplace] [--figure PNG] [--out JSON]``
 
 Simulates ``models/paper_realistic_alpha80.toml`` (Jupiter I seen through the
 physical-optics stand-in of the GRASP8 30 GHz beam) and samples beam models with NUTS:
@@ -203,6 +203,13 @@ def main(argv=None) -> int:
     ap.add_argument("--models", nargs="+", default=["auto"])
     ap.add_argument("--order-cap", type=int, default=8)
     ap.add_argument(
+        "--family",
+        default=None,
+        choices=("hermite", "wings"),
+        help="--models auto: the sequence's models after the elliptical (hermite<n> or "
+        "hermite<n>w; default: workflow.select.FAMILY, what run --model auto uses)",
+    )
+    ap.add_argument(
         "--laplace",
         action="store_true",
         help="MAP fits with Laplace draws (workflow.select.laplace_posterior) instead of NUTS: "
@@ -235,7 +242,7 @@ def main(argv=None) -> int:
     from beaminfer.science.window.compute import beam_window, grid_centre_offset, grid_window
     from beaminfer.science.window.read import read_window_draws
     from beaminfer.simulate.run import make_beam
-    from beaminfer.workflow.select import laplace_posterior, select_sequence
+    from beaminfer.workflow.select import FAMILY, laplace_posterior, select_sequence
 
     configure()
     t0 = time.perf_counter()
@@ -285,8 +292,10 @@ def main(argv=None) -> int:
 
         sequence = None
         if args.models == ["auto"]:
-            sel = select_sequence(posterior_of, args.order_cap)
+            family = args.family or FAMILY
+            sel = select_sequence(posterior_of, args.order_cap, family=family)
             sequence = {"fitted": sel.fitted, "stop": sel.stop, "history": sel.history}
+            sequence["family"] = family
         else:
             for model in args.models:
                 posterior_of(model)

@@ -23,7 +23,8 @@ def add_common(p) -> None:
         "--model",
         choices=MODELS,
         default="elliptical",
-        help="beam model (hermite<n>: Gauss-Hermite series of order n)",
+        help="beam model (hermite<n>: Gauss-Hermite series of order n; hermite<n>w: plus a "
+        "free radial wing profile)",
     )
     p.add_argument(
         "--pointing",

@@ -9,7 +9,7 @@ def add_parser(sub) -> None:
     """Register ``beaminfer run``."""
     from beaminfer.cli.noise_options import add_noise_options
     from beaminfer.cli.sample import add_nuts_options
-    from beaminfer.infer.shapelets import KINDS
+    from beaminfer.infer.shapelets import KINDS, WING_KINDS
 
     p = sub.add_parser(
         "run",
@@ -33,10 +33,11 @@ def add_parser(sub) -> None:
     p.add_argument("--out", required=True, help="run directory")
     p.add_argument(
         "--model",
-        choices=("elliptical", "circular", *KINDS, "auto"),
+        choices=("elliptical", "circular", *KINDS, *WING_KINDS, "auto"),
         default="elliptical",
         metavar="MODEL",
-        help="beam model: elliptical, circular, hermite3 ... hermite8, or auto (fit "
+        help="beam model: elliptical, circular, hermite3 ... hermite8, hermite3w ... hermite8w "
+        "(with a free radial wing profile), or auto (fit "
         "elliptical, hermite3, ... up to --order-cap, stop after two orders without a PSIS-LOO "
         "gain of 2 dse, keep the simplest LOO-equivalent model whose window and flux agree "
         "with the richest one's; every candidate's posterior and compare.csv/json are kept; "

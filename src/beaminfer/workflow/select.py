@@ -32,20 +32,28 @@ AUTO = "auto"
 ORDER_CAP = shapelets.MAX_ORDER
 #: Successive candidates without improvement after which the sequence stops.
 PATIENCE = 2
+#: The model families a sequence can run after the elliptical Gaussian: ``hermite<n>``, or
+#: ``hermite<n>w`` (the series plus the free radial wing profile, :mod:`beaminfer.infer.wings`).
+FAMILIES = ("hermite", "wings")
+#: The family ``--model auto`` runs.
+FAMILY = "hermite"
 
 
-def candidates(cap: int = ORDER_CAP) -> list[str]:
+def candidates(cap: int = ORDER_CAP, family: str = FAMILY) -> list[str]:
     """The beam models ``--model auto`` tries, in order.
 
     Parameters
     ----------
     cap : int
         The highest Gauss-Hermite order (3 ... :data:`~beaminfer.infer.shapelets.MAX_ORDER`).
+    family : {"hermite", "wings"}
+        The models after the elliptical Gaussian (:data:`FAMILIES`).
 
     Returns
     -------
     list of str
-        ``["elliptical", "hermite3", ..., "hermite<cap>"]``.
+        ``["elliptical", "hermite3", ..., "hermite<cap>"]`` (``hermite3w`` ... for
+        ``"wings"``).
     """
     from beaminfer.errors import BeamInferError
 
@@ -53,7 +61,10 @@ def candidates(cap: int = ORDER_CAP) -> list[str]:
         raise BeamInferError(
             f"order cap must be in {shapelets.MIN_ORDER}..{shapelets.MAX_ORDER}, got {cap}"
         )
-    return ["elliptical", *(f"hermite{n}" for n in range(shapelets.MIN_ORDER, cap + 1))]
+    if family not in FAMILIES:
+        raise BeamInferError(f"model family must be one of {FAMILIES}, got {family!r}")
+    tail = "w" if family == "wings" else ""
+    return ["elliptical", *(f"hermite{n}{tail}" for n in range(shapelets.MIN_ORDER, cap + 1))]
 
 
 @dataclass
@@ -82,7 +93,9 @@ class Selection:
     history: list = field(default_factory=list)
 
 
-def select_sequence(posterior_of: Callable, cap: int = ORDER_CAP, names=None) -> Selection:
+def select_sequence(
+    posterior_of: Callable, cap: int = ORDER_CAP, names=None, family: str = FAMILY
+) -> Selection:
     """Fit the candidates in order until LOO stops improving; keep the rule's choice.
 
     Parameters
@@ -94,6 +107,8 @@ def select_sequence(posterior_of: Callable, cap: int = ORDER_CAP, names=None) ->
         The highest Gauss-Hermite order tried.
     names : callable, optional
         ``kind -> name`` in the comparison table (default: the kind itself).
+    family : {"hermite", "wings"}
+        The candidates after the elliptical (:func:`candidates`).
 
     Returns
     -------
@@ -105,7 +120,7 @@ def select_sequence(posterior_of: Callable, cap: int = ORDER_CAP, names=None) ->
     name = names or (lambda kind: kind)
     fitted, history, stop, comparison = [], [], "", None
     posteriors, idle, products = [], 0, {}
-    for kind in candidates(cap):
+    for kind in candidates(cap, family):
         posteriors.append((name(kind), posterior_of(kind)))
         fitted.append(kind)
         if len(posteriors) < 2:
