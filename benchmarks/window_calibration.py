@@ -28,7 +28,9 @@ parsimony keep, and the band of B_l^2 of each selection rule:
 - ``rule_envelope``: the union of the bands of the models the rule found interchangeable;
 - ``richest_simultaneous``, ``rule_simultaneous``: the richest's or the rule's model's
   simultaneous 95 % band (:func:`simultaneous_band`: 95 % of its draws lie inside at every
-  l), the band for the question "inside at every l <= l_check".
+  l), the band for the question "inside at every l <= l_check";
+- ``envelope_simultaneous``, ``stacking_simultaneous``: the union of the LOO-equivalent
+  models' simultaneous bands; the simultaneous band of their stacked mixture.
 
 The rules are evaluated offline, from each seed's files, whenever the seeds are pooled
 (a new rule needs no new fits).
@@ -71,6 +73,8 @@ RULES = (
     "rule_envelope",
     "richest_simultaneous",
     "rule_simultaneous",
+    "envelope_simultaneous",
+    "stacking_simultaneous",
 )
 
 
@@ -248,11 +252,20 @@ def rule_bands(models, table: dict, selected: str, interchangeable, bl2, loo_i, 
     for rule, name in (("richest_simultaneous", richest), ("rule_simultaneous", selected)):
         lo, hi = simultaneous_band(bl2[name])
         out[rule] = {"models": [name], "lo": lo, "hi": hi}
+    edges = np.array([simultaneous_band(bl2[m]) for m in equiv])
+    out["envelope_simultaneous"] = {
+        "models": equiv,
+        "lo": edges[:, 0].min(0),
+        "hi": edges[:, 1].max(0),
+    }
     for rule, names in (("stacking", equiv), ("run_window", list(interchangeable))):
         w = stacking_weights(np.array([loo_i[m] for m in names]))
         mix, _ = stack_windows([bl2[m] for m in names], w, seed=seed)
         lo, hi = q(mix)
         out[rule] = {"models": names, "weights": [float(x) for x in w], "lo": lo, "hi": hi}
+        if rule == "stacking":
+            lo, hi = simultaneous_band(mix)
+            out["stacking_simultaneous"] = dict(out[rule], lo=lo, hi=hi)
     return out
 
 
@@ -691,6 +704,7 @@ def main(argv=None) -> int:
                 continue
             rec, arrays = run_seed(scenario, seed, truth, args)
             rec["settings"] = settings
+            rec["command"] = "python benchmarks/window_calibration.py " + " ".join(sys.argv[1:])
             np.savez_compressed(work / f"seed_{seed:05d}.npz", **arrays)
             tmp = path.with_suffix(".tmp")
             tmp.write_text(json.dumps(rec, indent=1) + "\n")
@@ -725,6 +739,7 @@ def main(argv=None) -> int:
         "command": "python benchmarks/window_calibration.py "
         + " ".join(sys.argv[1:] if argv is None else argv),
         **settings,
+        "run_commands": sorted({r["command"] for r in records if "command" in r}),
         "seeds": seeds,
         "n_seeds": len(seeds),
         "summary": summary,
