@@ -71,6 +71,22 @@ def _windows(draws, lmax: int, centre: str) -> np.ndarray:
     )
 
 
+def _sampler_checks(idata) -> dict:
+    """Divergences, the largest R-hat and the smallest bulk ESS over the natural parameters."""
+    import arviz as az
+
+    post = idata.posterior
+    names = [k for k in post.data_vars if post[k].dims[:2] == ("chain", "draw")]
+    summ = az.summary(idata, var_names=names, kind="diagnostics")
+    stats = idata.sample_stats
+    return {
+        "divergences": int(stats["diverging"].values.sum()),
+        "max_rhat": float(summ["r_hat"].max()),
+        "min_ess_bulk": float(summ["ess_bulk"].min()),
+        "mean_steps": float(stats["n_steps"].values.mean()) if "n_steps" in stats else None,
+    }
+
+
 def _check(bl: np.ndarray, truth_bl: np.ndarray, l_check: int) -> dict:
     from beaminfer.science.compare.agreement import multipole_runs
 
@@ -286,6 +302,8 @@ def main(argv=None) -> int:
                     float((off[1] - cv) / 2.908882086657216e-4),
                 ]
             timing[f"windows_{model}_s"] = round(time.perf_counter() - t, 2)
+            if not args.laplace:
+                res["sampler"] = _sampler_checks(idata)
             results[model] = res
             print(model, json.dumps({k: v for k, v in res["centroid"].items() if k != "_q"}))
             return idata

@@ -200,3 +200,46 @@ def test_map_fit_recovers_a_simulated_ring(ring_transit):
     assert abs(mass - mass_true) < 3 * mass_sd
     # without wings the ring is not fitted: chi2 worse by far more than 5 parameters' worth
     assert (f4["chi2_dof"] * f4["dof"] - f4w["chi2_dof"] * f4w["dof"]) > 30
+
+
+def test_wing_posterior_reaches_the_window_budget_and_selection(ring_transit):
+    """A hermite4w posterior (Laplace draws of the ring fit): its draws carry the wings into the
+    window (= hermite_windows of the draws' own parameters), the budget's solid angles, and the
+    check of mislabelled posteriors; the selection's wing family is elliptical, hermite3w, ..."""
+    import arviz as az
+
+    from beaminfer.errors import BeamInferError
+    from beaminfer.formats.posterior import PosteriorError
+    from beaminfer.science.budget.draws import hermite_factors
+    from beaminfer.science.window.compute import draw_windows
+    from beaminfer.science.window.read import posterior_draws
+    from beaminfer.workflow.select import candidates, laplace_posterior
+
+    _, fit = ring_transit
+    model, f = fit("hermite4w")
+    idata = laplace_posterior(model, f, chains=1, draws=40, seed=2)
+    draws = posterior_draws(idata)
+    assert draws.order == 4 and set(wings.NAMES) <= set(draws.coeffs)
+    g1, g2 = shape_coordinates(draws.r, draws.eps_deg)
+    x0, y0 = float(np.mean(draws.x_star)), float(np.mean(draws.y_star))
+    ref = hermite_windows(draws.sigma_arcmin, g1, g2, draws.coeffs, 4, 400, x_star=x0, y_star=y0)
+    assert np.array_equal(draw_windows(draws, 400), ref)
+    flat = {k: np.asarray(v) for k, v in draws.coeffs.items()}
+    flat |= {"sigma_arcmin": draws.sigma_arcmin, "g1": g1, "g2": g2}
+    flat |= {"x_star": draws.x_star, "y_star": draws.y_star}
+    sphere_fac, plane_fac = hermite_factors(flat, 4)
+    sig = draws.sigma_arcmin * RAD_PER_ARCMIN
+    sphere, plane = shapelets.sphere_solid_angle_sr(
+        sig, g1, g2, draws.x_star, draws.y_star, draws.coeffs, 4
+    )
+    np.testing.assert_allclose(plane_fac, plane / (2 * math.pi * sig**2), rtol=1e-12)
+    without = {k: v for k, v in draws.coeffs.items() if k not in wings.NAMES}
+    _, plane0 = shapelets.sphere_solid_angle_sr(sig, g1, g2, draws.x_star, draws.y_star, without, 4)
+    assert np.all(np.abs(plane / plane0 - 1) > 1e-3)  # the ring's power is in the solid angle
+    post = idata.posterior
+    for bad in (post.assign_attrs(model="hermite4"), post.drop_vars("wing3")):
+        with pytest.raises(PosteriorError, match="wing"):
+            posterior_draws(az.InferenceData(posterior=bad))
+    assert candidates(4, "wings") == ["elliptical", "hermite3w", "hermite4w"]
+    with pytest.raises(BeamInferError, match="family"):
+        candidates(4, "splines")
