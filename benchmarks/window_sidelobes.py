@@ -10,10 +10,11 @@ the budget's f_sl (from the beam model the TOD names, its error from the model) 
 
 - ``far``: B_l = (1 - f_sl) B_l(main), the old form (a number-only f_sl);
 - ``beam model``: main beam truncated at the budget's boundary plus the window of the
-  model's grid beyond it, the model's power beyond the grid at window 0 (what
-  ``beaminfer run`` does);
-- ``own f_sl``: the same with the grid taken as the whole pattern (the simulated beam's own
-  f_sl, ``sidelobe_beam["omega_4pi_sr"]`` = the grid's sum).
+  model's grid beyond it, f_sl on the pattern the data were simulated with (the grid:
+  ``whole_pattern = "grid"``, what ``beaminfer run`` does);
+- ``parseval``: the same with the physical-optics model's whole pattern
+  (``whole_pattern = "model"``, a model file given for real data), its power beyond the
+  grid at window 0.
 
 and prints, for each, the multipoles up to the 1e-3 point where the grid beam's B_l^2 (the
 ducc0 transform of the grid) lies outside the 68 % and 95 % bands, and grid / median - 1
@@ -117,7 +118,6 @@ def main(argv=None) -> int:
     from beaminfer.instrument.realistic import load_grid_beam
     from beaminfer.science.budget.sidelobe import (
         beam_model_from_tod_attrs,
-        grid_sidelobe_fraction,
         sidelobe_from_beam_model,
     )
     from beaminfer.science.window.compute import grid_window
@@ -134,19 +134,20 @@ def main(argv=None) -> int:
     budget = sidelobe_from_beam_model(beam_model)
     grid = load_grid_beam(sc)
     truth2 = grid_window(grid, args.lmax) ** 2
-    own = {**beam_model, "omega_4pi_sr": grid.omega_main_sr}
-    f_own = grid_sidelobe_fraction(grid, omega_4pi_sr=grid.omega_main_sr).f_sl
+    real = {**beam_model, "whole_pattern": "model"}
+    parseval = sidelobe_from_beam_model(real)
     report = {
         "scenario": str(SCENARIO.relative_to(ROOT)),
         "f_sl": budget.f_sl,
         "f_sl_rel_error": budget.rel_err,
-        "f_sl_own": f_own,
+        "f_sl_parseval": parseval.f_sl,
         "off_grid_remainder": 1.0 - grid.omega_main_sr / grid.meta["omega_total_sr"],
         "models": {},
     }
     print(
-        f"f_sl = {budget.f_sl:.4g} +- {100 * budget.rel_err:.3g} % (budget); simulated beam's "
-        f"own {f_own:.4g}; off-grid remainder {report['off_grid_remainder']:.4g}"
+        f"f_sl = {budget.f_sl:.4g} +- {100 * budget.rel_err:.3g} % (budget, the simulated "
+        f"pattern); Parseval {parseval.f_sl:.4g}; off-grid remainder "
+        f"{report['off_grid_remainder']:.4g}"
     )
     for kind in args.models:
         model = build_model([str(tod)], kind)
@@ -155,16 +156,16 @@ def main(argv=None) -> int:
         idata = laplace_posterior(model, fit, chains=2, draws=args.draws, seed=1)
         write_posterior(idata, post, force=True)
         rows = {}
-        for name, f_sl, beam in (
-            ("far", budget.f_sl, None),
-            ("beam model", budget.f_sl, beam_model),
-            ("own f_sl", f_own, own),
+        for name, sl, beam in (
+            ("far", budget, None),
+            ("beam model", budget, beam_model),
+            ("parseval", parseval, real),
         ):
             res = window_result(
                 [post],
                 lmax=args.lmax,
-                sidelobe_fraction=f_sl,
-                sidelobe_rel_error=budget.rel_err,
+                sidelobe_fraction=sl.f_sl,
+                sidelobe_rel_error=sl.rel_err,
                 sidelobe_beam=beam,
             )
             rows[name] = coverage(res, truth2)

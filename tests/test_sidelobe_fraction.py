@@ -9,6 +9,7 @@ The straylight study's 4 pi pattern: against a HEALPix pixel sum written here.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -16,7 +17,11 @@ import pytest
 from scipy import integrate, optimize, special
 
 from beaminfer.constants import RAD_PER_ARCMIN, SPEED_OF_LIGHT_KM_S
-from beaminfer.instrument.physical_optics import PhysicalOptics, physical_optics_beam
+from beaminfer.instrument.physical_optics import (
+    PhysicalOptics,
+    load_physical_optics,
+    physical_optics_beam,
+)
 from beaminfer.science.budget.sidelobe import (
     SidelobeError,
     beam_model_from_tod_attrs,
@@ -195,6 +200,21 @@ def test_beam_model_read_from_tod_attrs(models_dir):
     res = sidelobe_from_beam_model(model)
     assert 0 < res.f_sl < 0.01 and res.f_sl_err > 0 and "2.5 FWHM" in res.boundary
     assert beam_model_from_tod_attrs({"beam_kind": "gaussian"}) is None
+    # the data were made with the grid as the whole pattern: f_sl counts the grid only
+    assert model["whole_pattern"] == "grid"
+    beam = physical_optics_beam(
+        dataclasses.replace(
+            load_physical_optics(attrs["grid_source"]), x_star=-5.6594e-2, y_star=7.3964e-2
+        )
+    )
+    parseval = sidelobe_from_beam_model({**model, "whole_pattern": "model"})
+    omega_grid = float(beam.power.sum()) * beam.du_rad * beam.dv_rad
+    # same main beam, two totals: (1 - f_model) / (1 - f_grid) = Omega_grid / Omega_parseval
+    ratio = (1.0 - parseval.f_sl) / (1.0 - res.f_sl)
+    assert ratio == pytest.approx(omega_grid / beam.meta["omega_total_sr"], rel=1e-12)
+    assert parseval.f_sl > res.f_sl * 1.5  # the physical optics puts power beyond the grid
+    with pytest.raises(SidelobeError, match="whole_pattern"):
+        sidelobe_from_beam_model({**model, "whole_pattern": "sky"})
     with pytest.raises(SidelobeError, match="not found"):
         sidelobe_from_beam_model({**model, "path": str(models_dir / "nope.toml")})
 

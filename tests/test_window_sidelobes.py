@@ -126,12 +126,11 @@ def realistic_tod(sim_dir):
 
 def test_physical_optics_window_counts_the_grid_wings_once(realistic_tod, tmp_path):
     """hermite8 (MAP-Laplace) on paper_realistic_alpha80 with the budget's f_sl from the
-    beam model. The old form (1 - f_sl) misses the grid's B_l^2 at low l. Counted once, the
-    window's 95 % band covers the model's whole beam (the grid, plus the 1.9e-4 of its
-    Parseval power beyond the 150' grid at window 0) at every l to the 1e-3 point; the
-    simulator puts that remainder nowhere, so against the grid alone the band misses at low
-    l by exactly twice it. With the simulated beam's own f_sl (the grid as the whole
-    pattern) the band covers the grid's B_l^2 at every l."""
+    beam model the TOD names. The old form (1 - f_sl) misses the grid's B_l^2 at low l.
+    Counted once, with the pattern the simulator normalised to (the grid), the 95 % band
+    covers the grid's B_l^2 at every l to the 1e-3 point. With the model's Parseval total
+    instead (a real instrument's pattern, 1.9e-4 of its power beyond the 150' grid at window
+    0) the band covers that whole beam, and sits low against the grid alone by twice it."""
     from helpers import MODELS, map_fit
 
     from beaminfer.config.scenario import load
@@ -140,7 +139,6 @@ def test_physical_optics_window_counts_the_grid_wings_once(realistic_tod, tmp_pa
     from beaminfer.instrument.realistic import load_grid_beam
     from beaminfer.science.budget.sidelobe import (
         beam_model_from_tod_attrs,
-        grid_sidelobe_fraction,
         sidelobe_from_beam_model,
     )
     from beaminfer.science.window.compute import grid_window
@@ -156,10 +154,10 @@ def test_physical_optics_window_counts_the_grid_wings_once(realistic_tod, tmp_pa
     grid = load_grid_beam(load(MODELS / "paper_realistic_alpha80.toml"))
     truth2 = grid_window(grid, lmax) ** 2
     remainder = 1.0 - grid.omega_main_sr / grid.meta["omega_total_sr"]  # Parseval, off grid
-    assert 1.5e-4 < remainder < 2.5e-4 and remainder < budget.f_sl < 3 * remainder
+    assert 1.5e-4 < remainder < 2.5e-4 and 0.5 * remainder < budget.f_sl < 3 * remainder
 
-    def band(**kw):
-        res = window_result([post], lmax=lmax, sidelobe_fraction=budget.f_sl, **kw)
+    def band(f_sl, **kw):
+        res = window_result([post], lmax=lmax, sidelobe_fraction=f_sl, **kw)
         q = res["stats"].bl2
         return res, q["lo95"], q["hi95"], q["median"], res["stats"].l_floor
 
@@ -167,29 +165,26 @@ def test_physical_optics_window_counts_the_grid_wings_once(realistic_tod, tmp_pa
         return np.nonzero(((t2 < lo) | (t2 > hi))[1 : top + 1])[0] + 1
 
     rel = budget.rel_err
-    old, lo, hi, _, top = band(sidelobe_rel_error=rel)
+    old, lo, hi, _, top = band(budget.f_sl, sidelobe_rel_error=rel)
     assert old["settings"]["sidelobes"]["treatment"] == "far"
-    assert outside(truth2, lo, hi, top)[:30].tolist() == list(range(1, 31))
+    assert outside(truth2, lo, hi, top)[:10].tolist() == list(range(1, 11))
 
-    new, lo, hi, med, top = band(sidelobe_rel_error=rel, sidelobe_beam=beam_model)
+    new, lo, hi, med, top = band(budget.f_sl, sidelobe_rel_error=rel, sidelobe_beam=beam_model)
     rec = new["settings"]["sidelobes"]
     assert rec["treatment"] == "beam model" and rec["radius_arcmin"] == pytest.approx(82.36, 1e-3)
-    assert rec["f_beyond_grid"] == pytest.approx(remainder, rel=1e-6)  # the budget's cells
+    assert abs(rec["f_beyond_grid"]) < 1e-12  # all of f_sl lies on the grid
     assert top > 600
+    assert outside(truth2, lo, hi, top).size == 0
+    assert new["truth_check"]["outside_95"] == []
+
+    # the physical optics' whole pattern (Parseval): the off-grid part at window 0
+    real = {**beam_model, "whole_pattern": "model"}
+    f_real = sidelobe_from_beam_model(real)
+    res, lo, hi, med, top = band(f_real.f_sl, sidelobe_rel_error=rel, sidelobe_beam=real)
+    assert res["settings"]["sidelobes"]["f_beyond_grid"] == pytest.approx(remainder, rel=1e-6)
     whole_model2 = truth2 * np.where(np.arange(lmax + 1) > 0, (1.0 - remainder) ** 2, 1.0)
     assert outside(whole_model2, lo, hi, top).size == 0
     assert np.median(truth2[1:21] / med[1:21] - 1) == pytest.approx(2 * remainder, rel=0.1)
-
-    # the simulated beam's own f_sl: the grid is the whole pattern
-    own = {**beam_model, "omega_4pi_sr": grid.omega_main_sr}
-    f_own = grid_sidelobe_fraction(grid, omega_4pi_sr=grid.omega_main_sr).f_sl
-    res = window_result(
-        [post], lmax=lmax, sidelobe_fraction=f_own, sidelobe_rel_error=rel, sidelobe_beam=own
-    )
-    q = res["stats"].bl2
-    assert res["settings"]["sidelobes"]["treatment"] == "beam model"
-    assert outside(truth2, q["lo95"], q["hi95"], res["stats"].l_floor).size == 0
-    assert res["truth_check"]["outside_95"] == []
 
 
 def test_a_number_only_keeps_the_far_approximation_and_a_foreign_fsl_is_not_matched(tmp_path):

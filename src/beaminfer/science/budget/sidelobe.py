@@ -57,6 +57,8 @@ __all__ = [
 
 #: Default main-beam radius in units of the beam's FWHM.
 RADIUS_FWHM = 2.5
+#: What a tabulated beam's whole pattern is (:func:`grid_sidelobe_fraction`).
+WHOLE_PATTERNS = ("model", "grid")
 #: Assumed 1-sigma errors of a physical-optics model's parameters: edge taper (dB) and,
 #: for every Zernike term the model has, its coefficient (waves rms).
 PO_PARAMETER_ERRORS = {"edge_taper_db": 1.0, "zernike_waves": 0.01}
@@ -147,6 +149,7 @@ def grid_sidelobe_fraction(
     radius_fwhm: float | None = None,
     radius_arcmin: float | None = None,
     contour_db: float | None = None,
+    whole_pattern: str = "model",
 ) -> SidelobeFraction:
     """f_sl of a tabulated beam (no error propagated: see the physical-optics function).
 
@@ -162,6 +165,11 @@ def grid_sidelobe_fraction(
         simulated grid beam's ``beam.sidelobe_fraction``): Omega_4pi = omega / (1 - beyond).
     radius_fwhm, radius_arcmin, contour_db : float, optional
         The main-beam boundary (at most one; default ``radius_fwhm`` = :data:`RADIUS_FWHM`).
+    whole_pattern : {"model", "grid"}
+        Where ``omega_4pi_sr`` is not given: ``"model"`` takes the physical-optics
+        Parseval total where the beam has one (the real pattern, including what falls
+        outside the grid), ``"grid"`` the grid's own sum (the pattern beaminfer's
+        simulator normalises to: :func:`beam_model_from_tod_attrs`).
 
     Returns
     -------
@@ -170,10 +178,14 @@ def grid_sidelobe_fraction(
     """
     if not (0.0 <= beyond < 1.0):
         raise SidelobeError(f"beyond must lie in [0, 1), got {beyond}")
+    if whole_pattern not in WHOLE_PATTERNS:
+        raise SidelobeError(f"whole_pattern must be one of {WHOLE_PATTERNS}, got {whole_pattern!r}")
     mask, text = _boundary(beam, radius_fwhm, radius_arcmin, contour_db)
     cell = beam.du_rad * beam.dv_rad
     om_main = float(beam.power[mask].sum()) * cell
-    total = omega_4pi_sr if omega_4pi_sr is not None else beam.meta.get("omega_total_sr")
+    total = omega_4pi_sr
+    if total is None and whole_pattern == "model":
+        total = beam.meta.get("omega_total_sr")
     total = float(beam.power.sum()) * cell if total is None else float(total)
     if not (total > 0 and math.isfinite(total)):
         raise SidelobeError(f"omega_4pi_sr must be a finite number > 0, got {total}")
@@ -195,6 +207,7 @@ def physical_optics_sidelobe_fraction(
     radius_arcmin: float | None = None,
     contour_db: float | None = None,
     source: str = "physical optics",
+    whole_pattern: str = "model",
 ) -> SidelobeFraction:
     """f_sl of a physical-optics beam and its error from the model's parameters.
 
@@ -211,6 +224,8 @@ def physical_optics_sidelobe_fraction(
         beam's (a radius in arcmin) while the parameters vary.
     source : str
         Names the model in the result.
+    whole_pattern : {"model", "grid"}
+        As in :func:`grid_sidelobe_fraction` (``"model"``: the Parseval total).
 
     Returns
     -------
@@ -226,6 +241,7 @@ def physical_optics_sidelobe_fraction(
         radius_fwhm=radius_fwhm,
         radius_arcmin=radius_arcmin,
         contour_db=contour_db,
+        whole_pattern=whole_pattern,
     )
     if contour_db is None:  # hold the boundary where the nominal beam puts it
         fixed = {"radius_arcmin": _radius_arcmin(nominal, radius_fwhm, radius_arcmin)}
@@ -249,7 +265,12 @@ def physical_optics_sidelobe_fraction(
             else:
                 z = {**po.zernike_waves, name: po.zernike_waves[name] + sign * s}
                 p = dataclasses.replace(po, zernike_waves=z)
-            f.append(grid_sidelobe_fraction(physical_optics_beam(p), beyond=beyond, **fixed).f_sl)
+            beam = physical_optics_beam(p)
+            f.append(
+                grid_sidelobe_fraction(
+                    beam, beyond=beyond, whole_pattern=whole_pattern, **fixed
+                ).f_sl
+            )
         terms[name] = 0.5 * (f[0] - f[1])
     err = math.sqrt(sum(t * t for t in terms.values()))
     return dataclasses.replace(res, f_sl_err=err, terms=terms, source=source)
@@ -328,7 +349,10 @@ def beam_model_from_tod_attrs(attrs: Mapping) -> dict | None:
     -------
     dict or None
         ``path``, ``model`` ("physical_optics" or "grasp"), ``x_star``, ``y_star``,
-        ``beyond``.
+        ``beyond``, and ``whole_pattern`` = ``"grid"``: the simulator normalises a grid
+        beam over the grid (Omega_4pi = grid integral / (1 - beyond)), so a
+        physical-optics model's power beyond its grid (in its Parseval total) is not in
+        the simulated data; f_sl must count the pattern the data were made with.
     """
     src = str(attrs.get("grid_source", "") or "")
     if not src or str(attrs.get("beam_kind", "grid")) != "grid":
@@ -339,6 +363,7 @@ def beam_model_from_tod_attrs(attrs: Mapping) -> dict | None:
         "x_star": float(attrs["x_star_nominal"]) if "x_star_nominal" in attrs else None,
         "y_star": float(attrs["y_star_nominal"]) if "y_star_nominal" in attrs else None,
         "beyond": float(attrs.get("sidelobe_fraction", 0.0)),
+        "whole_pattern": "grid",
     }
 
 
@@ -352,7 +377,8 @@ def sidelobe_from_beam_model(model: Mapping, **boundary) -> SidelobeFraction:
     Parameters
     ----------
     model : mapping
-        ``path``, ``model``, ``x_star``, ``y_star``, ``beyond``.
+        ``path``, ``model``, ``x_star``, ``y_star``, ``beyond``, optionally
+        ``whole_pattern`` (default ``"model"``; see :func:`grid_sidelobe_fraction`).
     **boundary
         ``radius_fwhm``, ``radius_arcmin`` or ``contour_db``.
 
@@ -370,10 +396,13 @@ def sidelobe_from_beam_model(model: Mapping, **boundary) -> SidelobeFraction:
         raise SidelobeError(f"beam model file not found: {path}")
     centre = {k: model[k] for k in ("x_star", "y_star") if model.get(k) is not None}
     beyond = float(model.get("beyond", 0.0))
+    whole = str(model.get("whole_pattern", "model"))
     if str(model.get("model")) == "physical_optics" or path.suffix.lower() == ".toml":
         from beaminfer.instrument.physical_optics import load_physical_optics
 
         po = dataclasses.replace(load_physical_optics(path), **centre)
-        return physical_optics_sidelobe_fraction(po, beyond=beyond, source=str(path), **boundary)
+        return physical_optics_sidelobe_fraction(
+            po, beyond=beyond, source=str(path), whole_pattern=whole, **boundary
+        )
     beam = GridBeam.from_grasp(path, **centre)
-    return grid_sidelobe_fraction(beam, beyond=beyond, **boundary)
+    return grid_sidelobe_fraction(beam, beyond=beyond, whole_pattern=whole, **boundary)

@@ -255,7 +255,8 @@ def model_sidelobes(
         As :func:`model_grid`, with ``beyond`` (the power put beyond the pattern) and
         optionally ``omega_4pi_sr``, the whole pattern's plane integral where it is not
         the model's own (default: a physical-optics model's Parseval total, a GRASP
-        grid's sum; :func:`beaminfer.science.budget.sidelobe.grid_sidelobe_fraction`).
+        grid's sum; :func:`beaminfer.science.budget.sidelobe.grid_sidelobe_fraction`),
+        and ``whole_pattern`` (``"grid"`` for a simulated TOD's model: its grid's sum).
     lmax : int
         Largest multipole.
     f_sl : float
@@ -283,7 +284,11 @@ def model_sidelobes(
     beyond = float(beam_model.get("beyond", 0.0) or 0.0)
     omega = beam_model.get("omega_4pi_sr")
     res = grid_sidelobe_fraction(
-        grid, beyond=beyond, radius_fwhm=k, omega_4pi_sr=None if omega is None else float(omega)
+        grid,
+        beyond=beyond,
+        radius_fwhm=k,
+        omega_4pi_sr=None if omega is None else float(omega),
+        whole_pattern=str(beam_model.get("whole_pattern", "model")),
     )
     if not math.isclose(res.f_sl, float(f_sl), rel_tol=FSL_MATCH_RTOL, abs_tol=1e-15):
         raise WindowError(
