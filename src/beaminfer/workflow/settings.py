@@ -78,7 +78,7 @@ class RunSettings:
     ----------
     scenario : str or None
         The scenario file; None runs :func:`default_scenario`.
-    model : {"elliptical", "circular", "hermite<n>", "auto"}
+    model : {"elliptical", "circular", "hermite<n>", "hermite<n>w", "auto"}
         The beam model; ``auto`` fits the sequence elliptical, hermite3, ... and keeps
         the one PSIS-LOO prefers (:mod:`beaminfer.workflow.select`).
     pointing, smearing : bool
