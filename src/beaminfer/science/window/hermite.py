@@ -500,9 +500,11 @@ def hermite_windows(
         series = whitened_series(w1, w2, amat[sl], order) @ interp  # (k, n_phi, n_rho)
         expo = alpha[sl, None, None] + rho * (beta[sl, :, None] + rho * gamma[sl, :, None])
         beam = np.exp(-expo) * series
-        if b is not None:  # |w|^2 = 2 expo
+        if b is not None:  # |w|^2 = 2 expo; zero outside W_IN < |w| < W_OUT: the radii between
+            vn, cn = np.hypot(v[sl, 0], v[sl, 1]), float(np.max(np.hypot(*wc[sl].T)))
+            ring = (rho >= (wings.W_IN - cn) / vn.max()) & (rho <= (wings.W_OUT + cn) / vn.min())
             amp = {k: b[sl, i, None, None] for i, k in enumerate(wings.NAMES)}
-            beam = beam + wings.radial(2.0 * expo, amp, np)
+            beam[:, :, ring] += wings.radial(2.0 * expo[:, :, ring], amp, np)
         prof = np.mean(beam, axis=1) * w_rho  # (k, n_rho)
         out[sl] = (prof @ kern) / prof.sum(axis=1)[:, None]
     return out
