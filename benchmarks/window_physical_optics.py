@@ -1,8 +1,8 @@
 """The window function on the physical-optics 30 GHz beam: Gauss-Hermite vs Gaussian (issue 17).
 
 ``python benchmarks/window_physical_optics.py [--models auto | elliptical hermite4 ...]
-[--order-cap 8] [--family hermite|wings] [--chains 2 --warmup 300 --draws 500] [--lmax 800]
-[--l-check 600] [--scenario TOML] [--seed N] [--laplace] [--figure PNG] [--out JSON]``
+[--order-cap 8] [--family hermite|wings] [--add-wings] [--chains 2 --warmup 300 --draws 500]
+[--lmax 800] [--l-check 600] [--scenario TOML] [--seed N] [--laplace] [--figure PNG] [--out JSON]``
 
 Simulates ``models/paper_realistic_alpha80.toml`` (Jupiter I seen through the
 physical-optics stand-in of the GRASP8 30 GHz beam) and samples beam models with NUTS:
@@ -231,6 +231,12 @@ def main(argv=None) -> int:
         help="MAP fits with Laplace draws (workflow.select.laplace_posterior) instead of NUTS: "
         "a quick look, e.g. at other simulation seeds",
     )
+    ap.add_argument(
+        "--add-wings",
+        action="store_true",
+        help="--models auto with the hermite family: also fit the kept order's hermite<n>w and "
+        "compare it with the sequence's candidates (a wing stage after the sequence)",
+    )
     ap.add_argument("--chains", type=int, default=2)
     ap.add_argument("--warmup", type=int, default=300)
     ap.add_argument("--draws", type=int, default=500)
@@ -314,6 +320,9 @@ def main(argv=None) -> int:
             sel = select_sequence(posterior_of, args.order_cap, family=family)
             sequence = {"fitted": sel.fitted, "stop": sel.stop, "history": sel.history}
             sequence["family"] = family
+            if args.add_wings and sel.selected.startswith("hermite") and family == "hermite":
+                posterior_of(f"{sel.selected}w")  # the kept order with the wing profile
+                sequence["added"] = f"{sel.selected}w"
         else:
             for model in args.models:
                 posterior_of(model)
