@@ -152,7 +152,8 @@ def test_sequence_goes_past_one_idle_order_stops_after_two_and_keeps_loos_choice
 
     sel = select_sequence(posterior_of)
     assert asked == candidates()[:6] == sel.fitted
-    assert sel.selected == "hermite5"  # the simplest model as good as the best
+    assert sel.selected == "hermite7"  # the richest model as good as the best (5, 6, 7)
+    assert sel.comparison.agreement["loo_equivalent"] == ["hermite5", "hermite6", "hermite7"]
     assert [h["improves"] for h in sel.history] == [True, False, True, False, False]
     assert "2 successive candidates" in sel.stop
     assert candidates(4) == ["elliptical", "hermite3", "hermite4"]
@@ -226,7 +227,7 @@ def _layout_index(model, names):
     return [pos[n] for n in names]
 
 
-def test_gaussian_input_keeps_the_elliptical_beam_and_the_extra_modes_are_zero(
+def test_gaussian_input_keeps_the_richest_equivalent_beam_and_the_extra_modes_are_zero(
     gaussian_tod, tmp_path
 ):
     import json
@@ -250,14 +251,13 @@ def test_gaussian_input_keeps_the_elliptical_beam_and_the_extra_modes_are_zero(
         return {"posterior": path}
 
     rec = run_selection(sample, tmp_path, stem=lambda kind: kind, cap=4)
-    assert rec["selected"] == "elliptical" and rec["order"] == 0
     assert rec["fitted"] == ["elliptical", "hermite3", "hermite4"]  # two idle orders: stop
     saved = json.loads((tmp_path / "compare.json").read_text())
-    assert saved["selected"] == "elliptical" and saved["sequence"]["stop"] == rec["stop"]
+    assert saved["sequence"]["stop"] == rec["stop"]
     assert {p.name for p in rec["paths"]} >= {"compare.csv", "compare.json"}
-    # the richest LOO-equivalent model reports the elliptical's window and flux: the run's
-    # window is made from the models found interchangeable, and covers the input beam's
-    # B_l^2 (its closed form) up to B_l^2 = 1e-3
+    # the richest LOO-equivalent model is kept; it reports the elliptical's window and flux;
+    # the run's window is made from every LOO-equivalent model, and each of them covers the
+    # input beam's B_l^2 (its closed form) up to B_l^2 = 1e-3
     from beaminfer.config.scenario import load
     from beaminfer.formats.posterior import read_posterior
     from beaminfer.science.window.compute import beam_window
@@ -265,7 +265,10 @@ def test_gaussian_input_keeps_the_elliptical_beam_and_the_extra_modes_are_zero(
 
     agree = saved["agreement"]
     assert agree["reference"] in ("hermite3", "hermite4")
+    assert rec["selected"] == saved["selected"] == agree["reference"]
+    assert rec["order"] == int(agree["reference"][-1])
     assert agree["models"]["elliptical"]["agrees"]
+    assert sorted(rec["candidates"]) == sorted(agree["loo_equivalent"])
     assert "elliptical" in rec["candidates"] and agree["reference"] in rec["candidates"]
     truth = beam_window(make_beam(load(MODELS / "paper_jupiter1_elliptical.toml")), 800) ** 2
     l_floor = int(np.argmax(truth <= 1e-3))
@@ -293,19 +296,18 @@ def test_physical_optics_selection_keeps_a_model_whose_window_covers_the_grid(
     realistic_tod, realistic_fits
 ):
     """hermite6 and hermite7 are as good as hermite8 by LOO (within 2 dse), so the
-    fewest-parameters rule keeps hermite6; their windows miss the grid beam's own B_l^2 at
-    low l (too little power in the wings). The rule keeps a model whose window agrees with
-    the richest LOO-equivalent model's, and its 95 % band (and the run's window) covers the
-    grid's B_l^2 (ducc0 transform of the grid, about its centroid) at every l <= 600."""
+    fewest-parameters rule would keep hermite6 or hermite7; their windows miss the grid
+    beam's own B_l^2 at low l (too little power in the wings). The rule keeps the richest
+    LOO-equivalent model, whose 95 % band covers the grid's B_l^2 (ducc0 transform of the
+    grid, about its centroid) at every l <= 600, and so does the envelope of the
+    LOO-equivalent models' bands (the run's window)."""
     from helpers import MODELS
 
     from beaminfer.config.scenario import load
     from beaminfer.instrument.realistic import load_grid_beam
     from beaminfer.science.compare import compare_posteriors
-    from beaminfer.science.compare.compute import choose
     from beaminfer.science.window.compute import draw_windows, grid_window
     from beaminfer.science.window.read import posterior_draws
-    from beaminfer.science.window.stacking import stack_windows
 
     kinds = ("elliptical", "hermite6", "hermite7", "hermite8")
     for kind in kinds:
@@ -314,20 +316,23 @@ def test_physical_optics_selection_keeps_a_model_whose_window_covers_the_grid(
     named = [(k, realistic_fits[k][2]) for k in kinds]
     comp = compare_posteriors(named)
     t = comp.table
-    parsimony = choose(t)[0]
+    equal = t[t["elpd_diff"] <= 2 * t["dse"]]
+    parsimony = str(equal.sort_values("n_params").index[0])
     assert parsimony in ("hermite6", "hermite7")
-    assert t.loc[parsimony, "elpd_diff"] <= 2 * t.loc[parsimony, "dse"]
     truth = grid_window(load_grid_beam(load(MODELS / "paper_realistic_alpha80.toml")), 700) ** 2
     missed = _outside95(dict(named)[parsimony], truth, 600)
     assert missed.size > 50 and missed[0] <= 10  # low l: the wings' second moment
-    assert comp.selected != parsimony
+    assert comp.selected == str(equal.sort_values("n_params").index[-1]) == "hermite8"
     assert not comp.agreement["models"][parsimony]["agrees"]
     assert _outside95(dict(named)[comp.selected], truth, 600).size == 0
-    # the run's window: the stacked mixture of the models found interchangeable
-    inter = comp.agreement["interchangeable"]
-    w = np.array([t.loc[n, "weight"] for n in inter]) + 1e-12
-    bls = [draw_windows(posterior_draws(dict(named)[n]), 700) for n in inter]
-    lo, hi = np.quantile(stack_windows(bls, w / w.sum(), seed=0)[0] ** 2, [0.025, 0.975], axis=0)
+    # the run's window: the envelope of every LOO-equivalent model's 95 % band
+    equiv = comp.agreement["loo_equivalent"]
+    assert sorted(equiv) == sorted(str(n) for n in equal.index)
+    bands = [
+        np.quantile(draw_windows(posterior_draws(dict(named)[n]), 700) ** 2, [0.025, 0.975], 0)
+        for n in equiv
+    ]
+    lo, hi = np.min([b[0] for b in bands], 0), np.max([b[1] for b in bands], 0)
     assert not np.any(((truth < lo) | (truth > hi))[:601])
 
 

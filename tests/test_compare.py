@@ -37,7 +37,7 @@ def _gaussian_ll(mean_per_ring, shape=(2, 300), scale=0.3, seed=0):
     return mean_per_ring + scale * rng.standard_normal((*shape, mean_per_ring.size))
 
 
-def test_loo_prefers_the_better_model_and_the_rule_keeps_the_simplest_equal_one():
+def test_loo_prefers_the_better_model_and_the_rule_keeps_the_richest_equal_one():
     rng = np.random.default_rng(5)
     base = rng.normal(-50, 5, 120)
     # hermite4 better by 1 nat on every ring: d_loo ~ 120, dse ~ small
@@ -54,7 +54,7 @@ def test_loo_prefers_the_better_model_and_the_rule_keeps_the_simplest_equal_one(
     assert int(t.loc["hermite4", "n_rings"]) == 120
     assert int(t.loc["hermite4", "n_rings_constant"]) == 30
     assert np.isfinite(t["max_pareto_k"]).all()
-    # an equally good richer model: the rule keeps the simpler one even when its elpd is lower
+    # an equally good richer model: the rule keeps the richer one whatever their elpd order
     tie = {
         "elliptical": _posterior("elliptical", _gaussian_ll(base, seed=3)),
         "hermite4": _posterior("hermite4", _gaussian_ll(base + 0.002, seed=4)),
@@ -62,11 +62,18 @@ def test_loo_prefers_the_better_model_and_the_rule_keeps_the_simplest_equal_one(
     comp = compare_posteriors(list(tie.items()))
     assert comp.table.index[0] == "hermite4"
     assert comp.table.loc["elliptical", "elpd_diff"] < 2 * comp.table.loc["elliptical", "dse"]
-    assert comp.selected == "elliptical"
-    assert select_model(comp.table) == "elliptical"
-    # these posteriors have no beam draws: no derived products, parsimony decides
+    assert comp.selected == "hermite4"
+    assert select_model(comp.table) == "hermite4"
+    assert comp.agreement["loo_equivalent"] == ["elliptical", "hermite4"]
+    # these posteriors have no beam draws: no derived products, nothing checked
     assert "needs the coefficients" in comp.agreement["models"]["hermite4"]["unavailable"]
-    assert comp.agreement["interchangeable"] == ["elliptical"]
+    assert comp.agreement["interchangeable"] == ["hermite4"]
+    lower = {
+        "elliptical": _posterior("elliptical", _gaussian_ll(base + 0.002, seed=3)),
+        "hermite4": _posterior("hermite4", _gaussian_ll(base, seed=4)),
+    }
+    comp = compare_posteriors(list(lower.items()))
+    assert comp.table.index[0] == "elliptical" and comp.selected == "hermite4"
 
 
 def test_compare_refuses_different_data_and_a_single_posterior():
@@ -141,9 +148,12 @@ def test_gaussian_input_loo_does_not_prefer_hermite(gaussian_tod):
         assert abs(float(post[name].mean())) < 3.0 * float(post[name].std())
     comp = compare_posteriors([(k, r[2]) for k, r in runs.items()])
     t = comp.table
-    if t.index[0] == "hermite4":
-        assert t.loc["elliptical", "elpd_diff"] <= 2.0 * t.loc["elliptical", "dse"]
-    assert comp.selected == "elliptical"
+    # the true model is never worse by LOO: it is the best or within 2 dse of it
+    assert t.loc["elliptical", "elpd_diff"] <= 2.0 * t.loc["elliptical", "dse"]
+    h4_equal = t.loc["hermite4", "elpd_diff"] <= 2.0 * t.loc["hermite4", "dse"]
+    assert comp.selected == ("hermite4" if h4_equal else "elliptical")
+    if h4_equal:  # the elliptical's window and flux lie inside hermite4's intervals
+        assert comp.agreement["models"]["elliptical"]["agrees"]
 
 
 @pytest.mark.slow
@@ -186,11 +196,11 @@ def _beam_posterior(model, ll, sigma_arcmin, sd_arcmin, r_k_mk=35.0, seed=0):
 
 
 @pytest.mark.parametrize("case", ["same", "wider", "brighter"])
-def test_simpler_model_is_kept_only_when_its_window_and_flux_agree_with_the_richest(case):
-    """Two LOO-equivalent models of a circular Gaussian beam: the elliptical is kept when its
-    medians lie inside hermite3's 95 % intervals; when its B_l^2 (a narrower beam) or its
-    r_k Omega (a brighter planet) does not, hermite3 is kept, while the fewest-parameter
-    rule alone (no products: a bare table) would keep the elliptical."""
+def test_the_richest_model_is_kept_and_the_simpler_ones_agreement_recorded(case):
+    """Two LOO-equivalent models of a circular Gaussian beam: hermite3 (the richer) is kept;
+    the record says the elliptical agrees when its medians lie inside hermite3's 95 %
+    intervals, and not when its B_l^2 (a narrower beam) or its r_k Omega (a brighter
+    planet) does not."""
     from beaminfer.science.compare import format_table
     from beaminfer.science.compare.compute import choose
 
@@ -204,7 +214,7 @@ def test_simpler_model_is_kept_only_when_its_window_and_flux_agree_with_the_rich
     comp = compare_posteriors([("elliptical", simple), ("hermite3", ref)])
     t = comp.table
     assert t.loc["elliptical", "elpd_diff"] <= 2 * t.loc["elliptical", "dse"]  # LOO-equivalent
-    assert choose(t)[0] == "elliptical"  # parsimony alone
+    assert choose(t)[0] == "hermite3"  # a bare table: the same rule
     rec = comp.agreement["models"]["elliptical"]
     assert comp.agreement["reference"] == "hermite3"
     # independently: B_l^2 = exp(-l (l + 1) sigma^2) of each draw, so the reference's band
@@ -221,8 +231,8 @@ def test_simpler_model_is_kept_only_when_its_window_and_flux_agree_with_the_rich
     assert rec["flux_outside"] == (case == "brighter")
     if case == "brighter":
         assert rec["flux_rel_diff"][0] == pytest.approx(0.03, abs=0.005)
-    want = "elliptical" if case == "same" else "hermite3"
-    assert comp.selected == select_model(comp) == want
+    assert comp.selected == select_model(comp) == "hermite3"
+    assert comp.agreement["loo_equivalent"] == ["elliptical", "hermite3"]
     assert comp.agreement["interchangeable"] == (
         ["elliptical", "hermite3"] if case == "same" else ["hermite3"]
     )

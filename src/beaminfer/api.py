@@ -451,8 +451,8 @@ def compare(posteriors):
     beaminfer.science.compare.compute.Comparison
         ``table`` (ArviZ's comparison: elpd_loo, se, d_loo, dse, weight, p_loo),
         the Pareto k's per ring and ``selected``: among the models within 2 dse of the
-        best, the simplest whose window and r_k Omega_sphere agree with the richest
-        one's, else the richest (:func:`beaminfer.science.compare.select_model`).
+        best, the richest (:func:`beaminfer.science.compare.select_model`; whether the
+        simpler ones' window and r_k Omega_sphere agree with its is recorded).
         ``beaminfer.science.compare.compute.format_table`` prints it.
     """
     from beaminfer.science.compare.compute import compare_posteriors

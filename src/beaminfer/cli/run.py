@@ -39,9 +39,9 @@ def add_parser(sub) -> None:
         help="beam model: elliptical, circular, hermite3 ... hermite8, hermite3w ... hermite8w "
         "(with a free radial wing profile), or auto (fit "
         "elliptical, hermite3, ... up to --order-cap, stop after two orders without a PSIS-LOO "
-        "gain of 2 dse, keep the simplest LOO-equivalent model whose window and flux agree "
-        "with the richest one's; every candidate's posterior and compare.csv/json are kept; "
-        "see docs/beams.md)",
+        "gain of 2 dse, keep the richest LOO-equivalent model; the window is the envelope of "
+        "the LOO-equivalent models' bands; every candidate's posterior and compare.csv/json "
+        "are kept; see docs/beams.md)",
     )
     p.add_argument(
         "--order-cap", type=int, default=8, help="--model auto: highest Gauss-Hermite order"

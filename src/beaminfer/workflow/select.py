@@ -10,11 +10,11 @@ errors of their pointwise difference. Stopping rule: the sequence stops after
 order that gains little is not the end: on the physical-optics beam hermite5 gains
 little over hermite4 and hermite6 much over both). The model kept is
 :func:`~beaminfer.science.compare.select_model`'s choice from the final comparison: among
-the models within 2 dse of the best, the fewest beam parameters whose derived products
-(window B_l^2, r_k Omega_sphere) agree with those of the richest of them; compare.csv and
-compare.json record the table, each ring's Pareto k, that check and the choice. The run's
-window is made from the models the check found interchangeable (``candidates`` of
-:func:`selection_record`).
+the models within 2 dse of the best, the richest (most beam parameters); compare.csv and
+compare.json record the table, each ring's Pareto k, whether the simpler ones' derived
+products (window B_l^2, r_k Omega_sphere) agree with the kept one's, and the choice. The
+run's window is the envelope of all the models within 2 dse (``candidates`` of
+:func:`selection_record`; docs/window.md).
 """
 
 from __future__ import annotations
@@ -248,13 +248,12 @@ def selection_record(selection: Selection, stems: dict) -> dict:
     dict
         ``selected`` (kind), ``selected_stem``, ``fitted``, ``stop``, ``history``,
         ``order`` (the Gauss-Hermite order, 0 for the elliptical Gaussian) and
-        ``candidates`` (kind -> stem): the models the run's window is the LOO-stacked
-        mixture of, those whose derived products the selection found interchangeable
-        (:func:`~beaminfer.science.compare.compute.choose`; the kept model alone when no
-        other agrees).
+        ``candidates`` (kind -> stem): the models the run's window is made of, every model
+        within 2 dse of the best LOO (:func:`~beaminfer.science.compare.compute.choose`'s
+        ``loo_equivalent``; the kept model alone when no other is).
     """
     kind_of = {stems[k]: k for k in selection.fitted}
-    agreed = selection.comparison.agreement.get("interchangeable", [])
+    agreed = selection.comparison.agreement.get("loo_equivalent", [])
     window = [kind_of[n] for n in agreed if n in kind_of] or [selection.selected]
     return {
         "selected": selection.selected,

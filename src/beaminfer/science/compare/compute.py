@@ -57,9 +57,10 @@ class Comparison:
     rule : str
         That rule, in words.
     agreement : dict
-        How the choice was made among the models within 2 dse of the best
-        (:func:`choose`): ``reference``, ``interchangeable`` and, per simpler model
-        checked, :func:`~beaminfer.science.compare.agreement.agreement`'s record.
+        The models within 2 dse of the best and what was checked among them
+        (:func:`choose`): ``reference`` (the kept one), ``loo_equivalent``,
+        ``interchangeable`` and, per simpler model checked,
+        :func:`~beaminfer.science.compare.agreement.agreement`'s record.
     """
 
     table: object
@@ -71,11 +72,11 @@ class Comparison:
 
 RULE = (
     f"among the models whose elpd_loo is within {DSE_FACTOR:g} dse of the best's "
-    f"(elpd_diff <= {DSE_FACTOR:g} dse), the one with the fewest natural beam parameters "
-    "whose derived products (posterior medians of the window B_l^2 up to B_l^2 = 1e-3 and "
-    "of r_k Omega_sphere per transit) lie inside the 95 % intervals of the richest such "
-    "model's (the reference; kept itself when no simpler model agrees); ties by the higher "
-    "elpd_loo; posteriors without beam draws: the fewest parameters"
+    f"(elpd_diff <= {DSE_FACTOR:g} dse), the one with the most natural beam parameters "
+    "(the richest: its posterior carries the most beam freedom the data leave open); ties "
+    "by the higher elpd_loo; whether each simpler one's derived products (medians of the "
+    "window B_l^2 up to B_l^2 = 1e-3 and of r_k Omega_sphere per transit) lie inside its "
+    "95 % intervals is recorded"
 )
 
 
@@ -161,60 +162,71 @@ def choose(table, products_of=None) -> tuple[str, dict]:
         The comparison table (columns ``elpd_loo``, ``elpd_diff``, ``dse``, ``n_params``).
     products_of : callable, optional
         name -> :class:`~beaminfer.science.compare.agreement.Products`, or a str saying
-        why a posterior has none. None: no products (the fewest parameters is kept).
+        why a posterior has none. None: no products (nothing is checked).
 
     Returns
     -------
     tuple
-        The kept name and ``{"reference", "interchangeable", "models"}``: the richest
-        model within 2 dse, the models whose products agree with its (it included), and
-        per simpler model checked its agreement record (or ``{"unavailable": why}``).
+        The kept name and ``{"reference", "loo_equivalent", "interchangeable", "models"}``
+        (empty when one model is within 2 dse): the kept (richest) model within 2 dse,
+        every model within 2 dse (fewest parameters first; the run's window is their
+        envelope), those whose products agree with the kept one's (it included), and per
+        simpler model its agreement record (or ``{"unavailable": why}``).
     """
     from beaminfer.science.compare.agreement import agreement
 
     ok = table[table["elpd_diff"] <= DSE_FACTOR * table["dse"]]
     simplest = ok.sort_values(["n_params", "elpd_loo"], ascending=[True, False], kind="stable")
     names = [str(n) for n in simplest.index]
-    if products_of is None or len(names) == 1:
-        return names[0], {}
     richest = ok.sort_values(["n_params", "elpd_loo"], ascending=[False, False], kind="stable")
     reference = str(richest.index[0])
-    record = {"reference": reference, "interchangeable": [reference], "models": {}}
+    if len(names) == 1:
+        return reference, {}
+    record = {
+        "reference": reference,
+        "loo_equivalent": names,
+        "interchangeable": [reference],
+        "models": {},
+    }
+    if products_of is None:
+        return reference, record
     ref = products_of(reference)
-    if isinstance(ref, str):  # nothing to check against: parsimony
+    if isinstance(ref, str):  # nothing to check against
         record["models"][reference] = {"unavailable": ref}
-        record["interchangeable"] = names[:1]
-        return names[0], record
+        return reference, record
     for name in names:
         if name == reference:
             continue
         own = products_of(name)
         rec = {"unavailable": own} if isinstance(own, str) else agreement(own, ref)
         record["models"][name] = rec
-        if rec.get("agrees", True):  # agrees, or has no products (parsimony)
+        if rec.get("agrees", False):
             record["interchangeable"].insert(-1, name)
-    return record["interchangeable"][0], record
+    return reference, record
 
 
 def select_model(comparison) -> str:
-    """The model to keep: the simplest one as good as the best by PSIS-LOO that reports
-    what the richest as-good model reports.
+    """The model to keep: the richest one as good as the best by PSIS-LOO.
 
     Rule: among the models whose elpd_loo is within :data:`DSE_FACTOR` (2) standard
     errors of the difference of the best's (``elpd_diff <= 2 dse``), the one with the
-    fewest natural beam parameters whose derived products agree with the richest such
-    model's (:mod:`beaminfer.science.compare.agreement`: medians of the window B_l^2 and
-    of r_k Omega_sphere inside its 95 % intervals); when none does, that richest model.
-    Ties go to the higher elpd_loo. Parsimony alone ("the fewest parameters within 2
-    dse") presumes the models it chooses between report the same window; on the
-    physical-optics beam they do not (docs/window.md).
+    most natural beam parameters; ties go to the higher elpd_loo. Within 2 dse LOO does
+    not rank the models, and the transit cannot tell their wings apart, but their windows
+    differ: the richest posterior marginalises over the most of that freedom. Over
+    simulations (docs/window.md, "Calibration of the window over simulations") its 95 %
+    band holds the physical-optics beam's B_l^2 at every l <= 600 in 76 % of them, the
+    simplest's (parsimony) in 8 %, and the simplest agreeing one's (the rule until
+    2026-12-16) in 28 %; on a Gaussian beam 84 %, 92 % and 90 % (pointwise bands; with
+    simultaneous bands 93 % and 92 % for the richest and the old rule). Whether each
+    simpler model's products (:mod:`beaminfer.science.compare.agreement`) agree with the
+    kept one's is recorded.
 
     Parameters
     ----------
     comparison : Comparison, pandas.DataFrame or sequence of (str, InferenceData)
         A comparison (its choice), the named posteriors (compared here), or a bare table
-        (columns ``elpd_loo``, ``elpd_diff``, ``dse``, ``n_params``): without posteriors
-        there are no products to compare, and the fewest parameters within 2 dse is kept.
+        (columns ``elpd_loo``, ``elpd_diff``, ``dse``, ``n_params``): the same rule,
+        nothing checked.
 
     Returns
     -------
