@@ -1,8 +1,6 @@
 """Do two beam models report the same thing? Their derived products, draw by draw.
 
-Parsimony (keep the simplest model as good as the best by PSIS-LOO) presumes that the
-models it chooses between agree on what the analysis consumes. Two products of a beam
-posterior are consumed downstream:
+Two products of a beam posterior are consumed downstream:
 
 - the window function B_l^2 (:mod:`beaminfer.science.window`: the azimuthally
   symmetrised window about the beam's centroid, closed form or Hankel transform), at
@@ -11,13 +9,13 @@ posterior are consumed downstream:
 - the beam-integrated amplitude r_k Omega_sphere of each transit (the planet's flux over
   the beam's peak response: T_b is proportional to it, ``science.budget``).
 
-A simpler model *agrees* with a reference (the best model by LOO) when its posterior
-median of each product lies inside the reference's central 95 % interval of it, at every
-l and for every transit. The reference is the richer model whose posterior already
-carries the uncertainty of the extra parameters (nested Gauss-Hermite orders): if the
-simpler model's answer lies within that uncertainty, choosing it does not change what is
-reported beyond its error; if it does not, the simpler model's narrower bands would be
-wrong by more than their width, whatever LOO says about the transit.
+A simpler model *agrees* with a reference (the kept model: the richest LOO-equivalent
+one, :func:`beaminfer.science.compare.select_model`) when its posterior median of each
+product lies inside the reference's central 95 % interval of it, at every l and for every
+transit. The comparison records it for each simpler LOO-equivalent model: where models
+the transit cannot tell apart report different windows, and by how much. (Until
+2026-12-16 the selection kept the simplest agreeing model; over simulations its window
+covered the truth far less often than the richest model's, docs/window.md.)
 """
 
 from __future__ import annotations
