@@ -149,23 +149,18 @@ def test_bad_input_is_refused_and_nothing_is_written(tmp_path, case, match):
     assert not out.exists()
 
 
-def test_run_window_step_stacks_the_candidates_and_the_report_says_so(tmp_path):
-    """``beaminfer run --model auto``'s window step with every candidate compared, and the
-    report's window section naming the weights."""
+def test_stacked_window_in_a_run_directory_and_the_report_says_so(tmp_path):
+    """The stacked window's products and the report's window section naming the weights
+    (``run --model auto`` writes the envelope instead: tests/test_window_envelope.py)."""
     from beaminfer.report.results import window_section
-    from beaminfer.workflow.steps import window_step
+    from beaminfer.science.window.stacking import stacked_window_products
 
     pa, ia = _posterior(tmp_path, "a", 20.0, 0.0, seed=1)
     pb, _ = _posterior(tmp_path, "b", 20.8, 0.01, seed=2)
-    params = {"lmax": LMAX, "sidelobe_fraction": None, "sidelobe_rel_error": None}
-    params |= {"n_modes": 3, "seed": 0}
     out = tmp_path / "run"
     out.mkdir()
-    window_step(pb, out, params, [pa, pb])
+    stacked_window_products([pa, pb], out, lmax=LMAX, n_modes=3, seed=0, force=True)
     js = json.loads((out / "window.json").read_text())
     assert js["settings"]["stacking"]["posteriors"] == [str(pa), str(pb)]
     text = window_section(out)
     assert "Model-averaged by LOO stacking: weights circular" in text
-    # one candidate: the kept model's window alone
-    window_step(pb, out, params, [pb])
-    assert "stacking" not in json.loads((out / "window.json").read_text())["settings"]

@@ -14,7 +14,8 @@ def add_parser(subparsers) -> None:
         description="For each posterior draw, the azimuthally symmetrised window B_l of the "
         "main beam (B_0 = 1; optionally with a sidelobe fraction f_sl: (1 - f_sl) B_l for "
         "l >= 1); the median and 68/95 %% bands of B_l and B_l^2, sd(B_l^2)/B_l^2 and the "
-        "leading eigenmodes of cov(B_l). Writes window.fits, window.csv, window.png, "
+        "leading eigenmodes of cov(B_l), and a simultaneous 95 %% band of B_l^2 (95 %% of the "
+        "draws inside at every l at once). Writes window.fits, window.csv, window.png, "
         "window_eigenmodes.csv and window.json. See docs/window.md.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
@@ -22,13 +23,21 @@ def add_parser(subparsers) -> None:
         "posteriors",
         nargs="+",
         metavar="POSTERIOR.nc",
-        help="posterior files of one beam fit (pooled), or with --stack one per beam model",
+        help="posterior files of one beam fit (pooled), or with --stack or --envelope one "
+        "per beam model",
     )
-    p.add_argument(
+    how = p.add_mutually_exclusive_group()
+    how.add_argument(
         "--stack",
         action="store_true",
         help="the posteriors are alternative beam models of one data set: the window of "
         "their mixture, weighted by LOO stacking (arviz.compare method='stacking')",
+    )
+    how.add_argument(
+        "--envelope",
+        action="store_true",
+        help="the posteriors are alternative beam models of one data set: the union of "
+        "their bands (what run --model auto writes for its LOO-equivalent models)",
     )
     p.add_argument("--lmax", type=int, required=True, help="largest multipole (>= 2)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
@@ -46,10 +55,13 @@ def add_parser(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``beaminfer window``."""
+    from beaminfer.science.window.envelope import envelope_window_products
     from beaminfer.science.window.products import window_products
     from beaminfer.science.window.stacking import stacked_window_products
 
-    products = stacked_window_products if args.stack else window_products
+    products = window_products
+    if args.stack or args.envelope:
+        products = stacked_window_products if args.stack else envelope_window_products
     paths = products(
         args.posteriors,
         args.out,

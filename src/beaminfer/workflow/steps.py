@@ -160,10 +160,10 @@ def window_step(posterior_path, out_dir, params: dict, candidates=None) -> list[
     params : dict
         :func:`window_params`.
     candidates : sequence of path-like, optional
-        With two or more (``--model auto``: every model compared), the window is their
-        mixture weighted by LOO stacking
-        (:func:`~beaminfer.science.window.stacking.stacked_window_products`) instead of
-        ``posterior_path``'s alone.
+        With two or more (``--model auto``: the LOO-equivalent models, every model within
+        2 dse of the best elpd_loo), the window is their envelope
+        (:func:`~beaminfer.science.window.envelope.envelope_window_products`: the union of
+        their bands) instead of ``posterior_path``'s alone.
 
     Returns
     -------
@@ -172,10 +172,12 @@ def window_step(posterior_path, out_dir, params: dict, candidates=None) -> list[
         ``window.json``.
     """
     if candidates is not None and len(candidates) > 1:
-        from beaminfer.science.window.stacking import stacked_window_products
+        from beaminfer.science.window.envelope import envelope_window_products
 
         paths = [str(p) for p in candidates]
-        return [Path(p) for p in stacked_window_products(paths, out_dir, force=True, **params)]
+        what = "LOO-equivalent models"
+        outs = envelope_window_products(paths, out_dir, force=True, what=what, **params)
+        return [Path(p) for p in outs]
     from beaminfer.science.window.products import window_products
 
     return [Path(p) for p in window_products([str(posterior_path)], out_dir, force=True, **params)]

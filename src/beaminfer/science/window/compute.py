@@ -64,6 +64,13 @@ from beaminfer.science.cmb.beam_alm import beam_frame_basis, blm_from_offsets
 BL2_FLOOR = 1e-3
 #: Central credible intervals, as (name, lower quantile, upper quantile).
 BANDS = (("68", 0.15865525393145707, 0.8413447460685429), ("95", 0.025, 0.975))
+#: The fraction of draws the simultaneous band holds at every l at once.
+SIMULTANEOUS_LEVEL = 0.95
+#: What the simultaneous band is (window.json records it).
+SIMULTANEOUS_RULE = (
+    "median_l +- c sd_l of B_l^2, c the 95 % quantile over draws of max_l |B_l^2 - median_l| "
+    "/ sd_l (l with sd_l > 0): 95 % of the draws lie inside at every l at once"
+)
 
 
 class WindowError(BeamInferError):
@@ -350,6 +357,58 @@ def first_below(values: np.ndarray, level: float = BL2_FLOOR) -> int | None:
     return int(below[0]) if below.size else None
 
 
+def simultaneous_factor(draws: np.ndarray, level: float = SIMULTANEOUS_LEVEL) -> float:
+    """c of the simultaneous band: the ``level`` quantile of max_l |x_l - median_l| / sd_l.
+
+    Parameters
+    ----------
+    draws : numpy.ndarray, shape (n_draws, n_l)
+        Posterior draws (of B_l^2).
+    level : float
+        The fraction of the draws to hold at every l at once.
+
+    Returns
+    -------
+    float
+        c (0 when no l has a spread: every draw is then the median).
+    """
+    x = np.asarray(draws, dtype=np.float64)
+    med = np.median(x, axis=0)
+    sd = np.std(x, axis=0, ddof=1)
+    ok = sd > 0
+    if not np.any(ok):
+        return 0.0
+    t = np.max(np.abs(x[:, ok] - med[ok]) / sd[ok], axis=1)
+    return float(np.quantile(t, level))
+
+
+def simultaneous_band(draws: np.ndarray, level: float = SIMULTANEOUS_LEVEL) -> tuple:
+    """A band that holds a fraction ``level`` of the draws at every l at once.
+
+    median_l +- c sd_l, c = :func:`simultaneous_factor`: for draws of one mode (perfectly
+    correlated over l) c is the pointwise value (1.96 for a normal at 95 %), for
+    independent l the quantile of the largest of the n |z|. Where sd_l = 0 (l = 0:
+    B_0 = 1) the band is the median.
+
+    Parameters
+    ----------
+    draws : numpy.ndarray, shape (n_draws, n_l)
+        Posterior draws of B_l^2.
+    level : float
+        The fraction of the draws held at every l.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (lo, hi), each shape (n_l,).
+    """
+    x = np.asarray(draws, dtype=np.float64)
+    med = np.median(x, axis=0)
+    sd = np.std(x, axis=0, ddof=1)
+    c = simultaneous_factor(x, level)
+    return med - c * sd, med + c * sd
+
+
 @dataclass(frozen=True)
 class WindowStats:
     """The bands, fractional error and covariance eigenmodes of B_l over draws.
@@ -360,7 +419,8 @@ class WindowStats:
         0 .. lmax.
     bl, bl2 : dict of numpy.ndarray
         Keys ``median``, ``lo68``, ``hi68``, ``lo95``, ``hi95``: quantiles over draws of
-        B_l and of B_l^2.
+        B_l and of B_l^2; ``bl2`` also ``slo95``, ``shi95``: the simultaneous 95 % band
+        of B_l^2 (:func:`simultaneous_band`).
     frac_err_bl2 : numpy.ndarray
         sd(B_l^2) / median(B_l^2) over draws.
     eigenvalues, variance_fraction : numpy.ndarray, shape (k,)
@@ -372,6 +432,9 @@ class WindowStats:
         Number of draws.
     l_floor : int
         First l where the median B_l^2 reaches :data:`BL2_FLOOR`.
+    simultaneous_c : float or tuple of float
+        c of the simultaneous band (:func:`simultaneous_factor`); an envelope's, one per
+        model (:mod:`.envelope`).
     """
 
     ell: np.ndarray
@@ -383,6 +446,7 @@ class WindowStats:
     eigenvectors: np.ndarray
     n_draws: int
     l_floor: int
+    simultaneous_c: float | tuple = math.nan
 
     @property
     def modes(self) -> np.ndarray:
@@ -429,7 +493,7 @@ def eigenmodes(bl_draws: np.ndarray, n_modes: int) -> tuple[np.ndarray, np.ndarr
 
 
 def window_stats(bl_draws: np.ndarray, n_modes: int = 5) -> WindowStats:
-    """Median, 68/95 % bands, fractional error of B_l^2 and eigenmodes over draws.
+    """Median, 68/95 % bands, the simultaneous 95 % band, sd(B_l^2)/B_l^2 and eigenmodes.
 
     Parameters
     ----------
@@ -454,6 +518,9 @@ def window_stats(bl_draws: np.ndarray, n_modes: int = 5) -> WindowStats:
         raise WindowError(f"need (n_draws >= 2, lmax + 1) window draws, got {bl_draws.shape}")
     bl2_draws = bl_draws**2
     bl, bl2 = _quantiles(bl_draws), _quantiles(bl2_draws)
+    c = simultaneous_factor(bl2_draws)
+    sd2 = np.std(bl2_draws, axis=0, ddof=1)
+    bl2["slo95"], bl2["shi95"] = bl2["median"] - c * sd2, bl2["median"] + c * sd2
     lmax = bl_draws.shape[1] - 1
     l_floor = first_below(bl2["median"])
     if l_floor is None:
@@ -462,7 +529,7 @@ def window_stats(bl_draws: np.ndarray, n_modes: int = 5) -> WindowStats:
             f"lmax is still above {BL2_FLOOR:g}"
         )
     with np.errstate(invalid="ignore", divide="ignore"):
-        frac = bl2_draws.std(axis=0, ddof=1) / bl2["median"]
+        frac = sd2 / bl2["median"]
     w, share, v = eigenmodes(bl_draws, n_modes)
     return WindowStats(
         ell=np.arange(lmax + 1),
@@ -474,6 +541,7 @@ def window_stats(bl_draws: np.ndarray, n_modes: int = 5) -> WindowStats:
         eigenvectors=v,
         n_draws=bl_draws.shape[0],
         l_floor=l_floor,
+        simultaneous_c=c,
     )
 
 

@@ -14,7 +14,12 @@ import numpy as np
 from beaminfer import __version__
 from beaminfer.formats.files import write_atomic, write_json_atomic, write_text_atomic
 from beaminfer.formats.provenance import version_record
-from beaminfer.science.window.compute import BANDS, BL2_FLOOR
+from beaminfer.science.window.compute import (
+    BANDS,
+    BL2_FLOOR,
+    SIMULTANEOUS_LEVEL,
+    SIMULTANEOUS_RULE,
+)
 
 #: The files :func:`write_window` writes, in order.
 OUTPUT_NAMES = (
@@ -39,8 +44,9 @@ def table_columns(result: dict) -> dict:
     -------
     dict
         Column name -> array: ``L``, ``BL_MEDIAN``, ``BL_LO68`` ... ``BL_HI95``,
-        ``BL2_MEDIAN`` ... ``BL2_HI95``, ``FRAC_ERR_BL2``, and ``BL_TRUE``,
-        ``BL2_TRUE`` where the input beam is known.
+        ``BL2_MEDIAN`` ... ``BL2_HI95``, ``FRAC_ERR_BL2``, ``BL2_SLO95``, ``BL2_SHI95``
+        (the simultaneous 95 % band), and ``BL_TRUE``, ``BL2_TRUE`` where the input beam
+        is known.
     """
     st = result["stats"]
     cols = {"L": st.ell.astype(np.int64)}
@@ -48,6 +54,7 @@ def table_columns(result: dict) -> dict:
         for k in _STATS:
             cols[f"{prefix}_{k.upper()}"] = q[k]
     cols["FRAC_ERR_BL2"] = st.frac_err_bl2
+    cols["BL2_SLO95"], cols["BL2_SHI95"] = st.bl2["slo95"], st.bl2["shi95"]
     if result["truth"] is not None:
         cols["BL_TRUE"] = result["truth"]
         cols["BL2_TRUE"] = result["truth"] ** 2
@@ -193,6 +200,8 @@ def plot_window(result: dict):
     ax1.fill_between(ell, q["lo95"], q["hi95"], color="C0", alpha=0.2, lw=0, label="95 %")
     ax1.fill_between(ell, q["lo68"], q["hi68"], color="C0", alpha=0.4, lw=0, label="68 %")
     ax1.plot(ell, q["median"], color="C0", lw=1.2, label="median")
+    for k, key in enumerate(("slo95", "shi95")):
+        ax1.plot(ell, q[key], color="C0", lw=0.6, ls=":", label=None if k else "simult. 95 %")
     if truth is not None:
         ax1.plot(ell, truth**2, color="k", ls="--", lw=1, label="input beam")
     ax1.axhline(BL2_FLOOR, color="0.5", lw=0.6, ls=":")
@@ -206,6 +215,8 @@ def plot_window(result: dict):
     ax2.fill_between(ell, rel["lo95"], rel["hi95"], color="C0", alpha=0.2, lw=0)
     ax2.fill_between(ell, rel["lo68"], rel["hi68"], color="C0", alpha=0.4, lw=0)
     ax2.axhline(0.0, color="C0", lw=1)
+    for key in ("slo95", "shi95"):
+        ax2.plot(ell, rel[key], color="C0", lw=0.6, ls=":")
     if truth is not None:
         with np.errstate(invalid="ignore", divide="ignore"):
             ax2.plot(ell, truth**2 / q["median"] - 1.0, color="k", ls="--", lw=1)
@@ -248,9 +259,16 @@ def window_summary(result: dict) -> dict:
                 "bl2_median": float(st.bl2["median"][x]),
                 "bl2_ci68": [float(st.bl2["lo68"][x]), float(st.bl2["hi68"][x])],
                 "bl2_ci95": [float(st.bl2["lo95"][x]), float(st.bl2["hi95"][x])],
+                "bl2_simultaneous95": [float(st.bl2["slo95"][x]), float(st.bl2["shi95"][x])],
                 "frac_err_bl2": float(st.frac_err_bl2[x]),
             }
             for x in sorted(set(at))
+        },
+        "simultaneous_95": {
+            "level": SIMULTANEOUS_LEVEL,
+            "c": _c_record(st.simultaneous_c),
+            "rule": result.get("simultaneous_rule", SIMULTANEOUS_RULE),
+            "columns": ["BL2_SLO95", "BL2_SHI95"],
         },
         "eigenmodes": {
             "eigenvalues": [float(w) for w in st.eigenvalues],
@@ -260,6 +278,43 @@ def window_summary(result: dict) -> dict:
         "notes": list(result["notes"]),
         "outputs": list(OUTPUT_NAMES),
     }
+
+
+def check_out(out_dir, force: bool) -> Path:
+    """The output folder, refused before any work if it is a file or holds outputs.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        The folder (made later, when the products are written).
+    force : bool
+        Overwrite existing outputs.
+
+    Returns
+    -------
+    Path
+        ``out_dir``.
+
+    Raises
+    ------
+    BeamInferError
+        ``out_dir`` is not a folder, or an output exists and not ``force``.
+    """
+    from beaminfer.errors import BeamInferError
+    from beaminfer.formats.files import refuse_existing
+
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise BeamInferError(f"--out: not a folder: {out}")
+    refuse_existing([out / name for name in OUTPUT_NAMES], force)
+    return out
+
+
+def _c_record(c):
+    """c of the simultaneous band for JSON: a float, or one per model (an envelope)."""
+    if isinstance(c, tuple | list):
+        return [float(x) for x in c]
+    return float(c)
 
 
 def write_window(result: dict, out, *, force: bool = False) -> list[Path]:

@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 
 from beaminfer.errors import BeamInferError
-from beaminfer.formats.files import refuse_existing
 from beaminfer.science.window.compute import (
     BANDS,
     BL2_FLOOR,
@@ -21,7 +20,7 @@ from beaminfer.science.window.compute import (
     window_stats,
     with_sidelobes,
 )
-from beaminfer.science.window.output import OUTPUT_NAMES, write_window
+from beaminfer.science.window.output import check_out, write_window
 from beaminfer.science.window.read import input_beam, read_window_draws
 from beaminfer.science.window.sidelobes import gaussian_truncation_bound, sidelobe_treatment
 
@@ -123,16 +122,19 @@ def truth_check(truth, stats) -> dict:
     Returns
     -------
     dict
-        ``available``, ``checked_up_to_l``, ``outside_68`` and ``outside_95`` (lists of l).
+        ``available``, ``checked_up_to_l``, ``outside_68``, ``outside_95`` and
+        ``outside_simultaneous_95`` (lists of l; the last the simultaneous 95 % band's).
     """
     if truth is None:
         return {"available": False}
-    t2, q, upto = truth**2, stats.bl2, stats.l_floor
+    t2, q, upto = truth[: stats.l_floor + 1] ** 2, stats.bl2, stats.l_floor
     out = {"available": True, "checked_up_to_l": upto}
-    for name, _, _ in BANDS:
-        lo, hi = q[f"lo{name}"][: upto + 1], q[f"hi{name}"][: upto + 1]
-        miss = np.nonzero((t2[: upto + 1] < lo) | (t2[: upto + 1] > hi))[0]
-        out[f"outside_{name}"] = [int(x) for x in miss]
+    for key, lo_key, hi_key in [(n, f"lo{n}", f"hi{n}") for n, _, _ in BANDS] + [
+        ("simultaneous_95", "slo95", "shi95")
+    ]:
+        lo, hi = q[lo_key][: upto + 1], q[hi_key][: upto + 1]
+        miss = np.nonzero((t2 < lo) | (t2 > hi))[0]
+        out[f"outside_{key}"] = [int(x) for x in miss]
     return out
 
 
@@ -372,10 +374,7 @@ def window_products(
         As :func:`window_result`; an existing output without ``force``; ``out_dir``
         not a folder. Nothing is written then.
     """
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise BeamInferError(f"--out: not a folder: {out}")
-    refuse_existing([out / name for name in OUTPUT_NAMES], force)
+    out = check_out(out_dir, force)
     result = window_result(
         posterior_paths,
         lmax=lmax,

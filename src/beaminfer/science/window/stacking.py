@@ -168,13 +168,110 @@ def stack_windows(bl_by_model, weights, n_total: int | None = None, seed: int = 
     return np.concatenate(parts, axis=0), counts
 
 
-def _same_data(draws, paths) -> None:
+def _same_data(draws, paths, what: str = "--stack") -> None:
     """Refuse posteriors whose recorded TODs differ (not alternative models of one data set)."""
     files = [tuple(np.atleast_1d(d.attrs.get("files", [])).astype(str)) for d in draws]
     known = {f for f in files if f}
     if len(known) > 1:
         listed = "; ".join(f"{p}: {', '.join(f) or '?'}" for p, f in zip(paths, files, strict=True))
-        raise WindowError(f"--stack needs posteriors of the same TODs, got {listed}")
+        raise WindowError(f"{what} needs posteriors of the same TODs, got {listed}")
+
+
+def read_alternatives(
+    posterior_paths,
+    *,
+    lmax,
+    n_modes,
+    sidelobe_fraction,
+    sidelobe_rel_error,
+    least: int = 2,
+    what: str = "--stack",
+) -> tuple[int, list[str], list]:
+    """Check the options and read one posterior per alternative beam model of one data set.
+
+    Parameters
+    ----------
+    posterior_paths : sequence of path-like
+        One posterior file per model.
+    lmax, n_modes, sidelobe_fraction, sidelobe_rel_error
+        As :func:`~beaminfer.science.window.products.window_result` (checked here).
+    least : int
+        The fewest posteriors accepted.
+    what : str
+        The option error messages name.
+
+    Returns
+    -------
+    tuple
+        (lmax as an int, the paths as str, one
+        :class:`~beaminfer.science.window.read.WindowDraws` per path).
+
+    Raises
+    ------
+    BeamInferError
+        Too few posteriors, bad options, an unreadable posterior (a TOD, say), or
+        posteriors of different TODs.
+    """
+    lmax = check_lmax(lmax)
+    paths = [str(p) for p in posterior_paths]
+    if len(paths) < least:
+        raise WindowError(
+            f"{what} needs at least {'two posteriors' if least == 2 else least} "
+            "(alternative beam models)"
+        )
+    if isinstance(n_modes, bool) or not isinstance(n_modes, int) or n_modes < 1:
+        raise WindowError(f"n_modes must be an integer >= 1, got {n_modes!r}")
+    if sidelobe_fraction is None and sidelobe_rel_error is not None:
+        raise WindowError("sidelobe_rel_error needs sidelobe_fraction")
+    draws = [read_window_draws([p]) for p in paths]
+    _same_data(draws, paths, what)
+    return lmax, paths, draws
+
+
+def alternatives_settings(draws, *, model: str, centre: str, centroid, **common) -> dict:
+    """The ``settings`` of a window of several models' draws (stacked or envelope).
+
+    Parameters
+    ----------
+    draws : sequence of WindowDraws
+        The models' draws (their methods are listed).
+    model : str
+        ``settings["model"]``.
+    centre : str
+        How the centroid below was formed from the models'.
+    centroid : tuple of float
+        (x*, y*) recorded.
+    **common
+        ``lmax``, ``sidelobe_fraction``, ``sidelobe_rel_error``, ``n_modes``, ``seed``,
+        then the sidelobe entries and the rule's own block, in that order.
+
+    Returns
+    -------
+    dict
+        The settings, keys in the order of a single posterior's.
+    """
+    from beaminfer.science.window.products import CENTRE, DEFINITION, METHODS, PROJECTION
+
+    f_sl, rel = common.pop("sidelobe_fraction"), common.pop("sidelobe_rel_error")
+    head = {k: common.pop(k) for k in ("lmax", "n_modes", "seed")}
+    methods = sorted({METHODS["hermite" if d.order else "gaussian"] for d in draws})
+    return {
+        "lmax": head["lmax"],
+        "sidelobe_fraction": f_sl,
+        "sidelobe_rel_error": None if f_sl is None else float(rel or 0.0),
+        "n_modes": head["n_modes"],
+        "seed": head["seed"],
+        "definition": DEFINITION,
+        "centre": f"{CENTRE} ({centre})",
+        "centroid_x_star": float(centroid[0]),
+        "centroid_y_star": float(centroid[1]),
+        "model": model,
+        "method": "; ".join(methods),
+        "projection": PROJECTION,
+        **{k: common.pop(k) for k in ("sidelobe_approximation", "sidelobes")},
+        "bands": {name: [lo, hi] for name, lo, hi in BANDS},
+        **common,
+    }
 
 
 def loo_weights(posterior_paths) -> tuple[list[str], np.ndarray]:
@@ -242,10 +339,6 @@ def stacked_window_result(
         :func:`~beaminfer.science.window.products.window_result`.
     """
     from beaminfer.science.window.products import (
-        CENTRE,
-        DEFINITION,
-        METHODS,
-        PROJECTION,
         _centroid,
         input_truth,
         require_lmax,
@@ -253,16 +346,13 @@ def stacked_window_result(
         truth_check,
     )
 
-    lmax = check_lmax(lmax)
-    paths = [str(p) for p in posterior_paths]
-    if len(paths) < 2:
-        raise WindowError("--stack needs at least two posteriors (alternative beam models)")
-    if isinstance(n_modes, bool) or not isinstance(n_modes, int) or n_modes < 1:
-        raise WindowError(f"n_modes must be an integer >= 1, got {n_modes!r}")
-    if sidelobe_fraction is None and sidelobe_rel_error is not None:
-        raise WindowError("sidelobe_rel_error needs sidelobe_fraction")
-    draws = [read_window_draws([p]) for p in paths]
-    _same_data(draws, paths)
+    lmax, paths, draws = read_alternatives(
+        posterior_paths,
+        lmax=lmax,
+        n_modes=n_modes,
+        sidelobe_fraction=sidelobe_fraction,
+        sidelobe_rel_error=sidelobe_rel_error,
+    )
     if weights is None:
         names, w = loo_weights(paths)
         how = STACKING
@@ -305,26 +395,19 @@ def stacked_window_result(
         "centroids": [[float(c[0]), float(c[1])] for c in centres],
         "rule": "mixture sum_k w_k p(B_l | d, M_k), n_k draws of model k (docs/window.md)",
     }
-    methods = sorted({METHODS["hermite" if d.order else "gaussian"] for d in draws})
-    settings = {
-        "lmax": lmax,
-        "sidelobe_fraction": sidelobe_fraction,
-        "sidelobe_rel_error": (
-            None if sidelobe_fraction is None else float(sidelobe_rel_error or 0.0)
-        ),
-        "n_modes": n_modes,
-        "seed": seed,
-        "definition": DEFINITION,
-        "centre": CENTRE + " (per model; the weighted mean of the models' centroids here)",
-        "centroid_x_star": cx,
-        "centroid_y_star": cy,
-        "model": "stacked: " + " + ".join(f"{m} {x:.3f}" for m, x in zip(models, w, strict=True)),
-        "method": "; ".join(methods),
-        "projection": PROJECTION,
+    settings = alternatives_settings(
+        draws,
+        model="stacked: " + " + ".join(f"{m} {x:.3f}" for m, x in zip(models, w, strict=True)),
+        centre="per model; the weighted mean of the models' centroids here",
+        centroid=(cx, cy),
+        lmax=lmax,
+        sidelobe_fraction=sidelobe_fraction,
+        sidelobe_rel_error=sidelobe_rel_error,
+        n_modes=n_modes,
+        seed=seed,
         **side_settings,
-        "bands": {name: [lo, hi] for name, lo, hi in BANDS},
-        "stacking": stacking,
-    }
+        stacking=stacking,
+    )
     listed = ", ".join(f"{n} {x:.3f}" for n, x in zip(names, w, strict=True))
     lead = "model-averaged by LOO stacking: weights " if how == STACKING else "given weights: "
     notes.append(f"{lead}{listed}")
@@ -368,15 +451,8 @@ def stacked_window_products(
         As :func:`stacked_window_result`, an existing output without ``force``, or
         ``out_dir`` not a folder; nothing is written then.
     """
-    from pathlib import Path
+    from beaminfer.science.window.output import check_out, write_window
 
-    from beaminfer.errors import BeamInferError
-    from beaminfer.formats.files import refuse_existing
-    from beaminfer.science.window.output import OUTPUT_NAMES, write_window
-
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise BeamInferError(f"--out: not a folder: {out}")
-    refuse_existing([out / name for name in OUTPUT_NAMES], force)
+    out = check_out(out_dir, force)
     result = stacked_window_result(posterior_paths, weights, **options)
     return write_window(result, out, force=force)
