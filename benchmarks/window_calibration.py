@@ -59,6 +59,9 @@ from pathlib import Path
 
 import numpy as np
 
+# median +- c sd with 95 % of the draws inside at every l at once (moved to the library)
+from beaminfer.science.window.compute import simultaneous_band
+
 ROOT = Path(__file__).resolve().parents[1]
 CHECK_L = (50, 100, 200, 300, 400, 500, 600)
 #: Central band quantiles: 95 % lo, 68 % lo, median, 68 % hi, 95 % hi.
@@ -110,34 +113,6 @@ def stacking_weights(loo_i: np.ndarray) -> np.ndarray:
 
     res = minimize(objective, np.zeros(k - 1), jac=True, method="BFGS")
     return softmax(np.concatenate([res.x, [0.0]]))
-
-
-def simultaneous_band(draws: np.ndarray, level: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
-    """A band that holds a fraction ``level`` of the draws at every l at once (l >= 1).
-
-    median_l +- c sd_l, c the ``level`` quantile over the draws of max_l |x_l - median_l| /
-    sd_l: for draws of one mode (perfectly correlated over l) c is the pointwise value
-    (1.96 for a normal at 95 %), for independent l it is the quantile of the largest of
-    the n |z|. l = 0 (B_0 = 1, no spread) gets the median.
-
-    Parameters
-    ----------
-    draws : numpy.ndarray, shape (n_draws, n_l)
-        Posterior draws of B_l^2.
-    level : float
-        The fraction of the draws held at every l.
-
-    Returns
-    -------
-    tuple of numpy.ndarray
-        (lo, hi), each shape (n_l,).
-    """
-    med = np.median(draws, axis=0)
-    sd = np.std(draws, axis=0, ddof=1)
-    ok = sd > 0
-    t = np.max(np.abs(draws[:, ok] - med[ok]) / sd[ok], axis=1)
-    c = float(np.quantile(t, level))
-    return med - c * sd, med + c * sd
 
 
 def band_check(lo: np.ndarray, hi: np.ndarray, truth: np.ndarray) -> dict:
