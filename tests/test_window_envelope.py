@@ -202,7 +202,9 @@ def test_run_window_step_writes_the_envelope_and_the_cli_too(tmp_path, capsys):
     assert js["settings"]["model"] == "envelope: wide + wider"
     assert [p["path"] for p in js["settings"]["envelope"]["posteriors"]] == [str(pa), str(pb)]
     assert "stacking" not in js["settings"] and len(js["simultaneous_95"]["c"]) == 2
-    assert "envelope of the LOO-equivalent models" in window_section(out)
+    text = window_section(out)
+    assert "envelope of the LOO-equivalent models" in text
+    assert 'id="window-envelope"' in text and "wide, wider" in text
     window_step(pb, out, params, [pb])
     js = json.loads((out / "window.json").read_text())
     assert "envelope" not in js["settings"] and js["settings"]["model"] == "wider"

@@ -369,13 +369,16 @@ def _truth_check(truth: dict) -> str:
         return f"<p>Input beam unknown ({src}): no truth check.</p>"
     upto = truth["checked_up_to_l"]
     items = []
-    for band in ("68", "95"):
+    for band in ("68", "95", "simultaneous_95"):
+        if f"outside_{band}" not in truth:  # windows written before the simultaneous band
+            continue
         miss = truth.get(f"outside_{band}", [])
         # B_l is one mode to ~99 %: the input lies outside the 68 % band at most l about
         # a third of the time; only a miss of the 95 % band is flagged
-        cls = ("good" if not miss else "bad") if band == "95" else ""
+        cls = ("good" if not miss else "bad") if band != "68" else ""
+        name = "simultaneous 95 %" if band == "simultaneous_95" else f"{band} %"
         items.append(
-            f'<li data-band="{band}">outside the {band} % band: '
+            f'<li data-band="{band}">outside the {name} band: '
             f'<span class="{cls}">{len(miss)} of {upto + 1}</span> multipoles '
             f"({ranges(miss)})</li>"
         )
@@ -429,6 +432,14 @@ def window_section(d: Path) -> str:
         )
         how = "by LOO stacking" if str(stack.get("weights_from", "")).startswith("LOO") else ""
         parts.insert(0, f'<p id="window-stacking">Model-averaged {how}: weights {weights}.</p>')
+    env = s.get("envelope")
+    if env:  # the run's window for --model auto (science.window.envelope)
+        parts.insert(
+            0,
+            '<p id="window-envelope">Envelope of the LOO-equivalent models\' windows: '
+            f"{html.escape(', '.join(env['models']))} (bands: the lowest lower and highest "
+            "upper edge of theirs; median and eigenmodes: their equal-weight mixture).</p>",
+        )
     eig = window.get("eigenmodes", {})
     rows = [
         f'<tr><td class="name">{k}</td>' + td(w, digits=4) + td(f, scale=100.0, digits=4) + "</tr>"

@@ -202,30 +202,25 @@ def _run_steps(settings: RunSettings, sc, scenario_path: Path, rd: RunDir, progr
     win_params = window_params(read_json(sp["fit"]), read_json(budget_json), settings.seed)
     _step(4, total, "window", f"beam window function B_l to lmax {win_params['lmax']}")
     win_inputs = [sp["posterior"], sp["fit"], budget_json]
-    # --model auto: the window is the LOO-stacked mixture of every model compared
-    stacked = None
+    # --model auto: the window is the envelope of the LOO-equivalent models' bands
+    equivalent = None
     if rd.manifest["beam_model"]["auto"]:
         seq = read_json(rd.path / COMPARE_NAMES[1]).get("sequence", {})
         stems = list(seq.get("candidates", {}).values())
-        stacked = [sample_paths(rd.path, st)["posterior"] for st in stems]
-        win_inputs += [p for p in stacked if p != sp["posterior"]]
-    if not rd.up_to_date("window", win_params | ({"stacked": True} if stacked else {}), win_inputs):
+        equivalent = [sample_paths(rd.path, st)["posterior"] for st in stems]
+        win_inputs += [p for p in equivalent if p != sp["posterior"]]
+    win_key = win_params | ({"envelope": True} if equivalent else {})
+    if not rd.up_to_date("window", win_key, win_inputs):
         t0 = time.perf_counter()
         try:
-            outs = window_step(sp["posterior"], rd.path, win_params, stacked)
+            outs = window_step(sp["posterior"], rd.path, win_params, equivalent)
         except BeamInferError as exc:
             if not order_of(settings.model):
                 raise
             # a window for this beam model is not available: the report says so
             print(f"window: skipped ({exc})", flush=True)
             outs = []
-        rd.record(
-            "window",
-            win_params | ({"stacked": True} if stacked else {}),
-            win_inputs,
-            outs,
-            time.perf_counter() - t0,
-        )
+        rd.record("window", win_key, win_inputs, outs, time.perf_counter() - t0)
 
     # 5. posterior predictive check
     _step(5, total, "ppc", f"chi2 of replicated vs observed data, {PPC_DRAWS} draws")
