@@ -11,7 +11,7 @@ def add_parser(sub) -> None:
         "focalplane",
         help="focal-plane files: a synthetic plane of N detectors (synth)",
         description="synth: N detectors spread over an annulus 2.5-5.5 deg off the boresight, "
-        "in LFI-like 30/44/70 GHz channels taken in turn, FWHM and ellipticity scattered by 3 %% "
+        "in LFI-like 30/44/70 GHz channels taken in turn, FWHM and ellipticity scattered by 3 % "
         "and the beam orientation uniform (seeded); written as a focal-plane TOML file for "
         "beaminfer campaign.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,

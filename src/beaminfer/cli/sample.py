@@ -38,7 +38,7 @@ def add_parser(sub) -> None:
         description="Sample the posterior of the beam model with NumPyro's NUTS, starting "
         "from the MAP fit. Writes posterior_<model>.nc (ArviZ InferenceData: posterior, "
         "sample_stats, observed_data, log_likelihood per ring), summary_<model>.csv/.json "
-        "(mean, sd, 94%% HDI, R-hat, ESS bulk/tail, divergences), fit_<model>.json, "
+        "(mean, sd, 94% HDI, R-hat, ESS bulk/tail, divergences), fit_<model>.json, "
         "fisher_<model>.json (Cramer-Rao bounds for the same data and model) and "
         "map_model_<model>.nc (the data and the model at the MAP, for the report).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,

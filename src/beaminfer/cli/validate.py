@@ -15,7 +15,7 @@ def add_parser(sub) -> None:
         help="SBC or coverage ensemble of simulate + NUTS, on a local or remote Dask cluster",
         description="Per simulation: the true beam from the prior (--mode sbc) or the scenario's "
         "(--mode coverage), a simulated transit, NUTS, the ranks of the true values among thinned "
-        "draws, 50/68/95%% coverage, R-hat, ESS: OUT/sims/ (a rerun skips finished ones), then "
+        "draws, 50/68/95% coverage, R-hat, ESS: OUT/sims/ (a rerun skips finished ones), then "
         "OUT/validation.nc, .png and .md. Without --scheduler a LocalCluster is started.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )

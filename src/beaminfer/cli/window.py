@@ -13,8 +13,8 @@ def add_parser(subparsers) -> None:
         help="beam window function B_l^2 with credible bands, from beam posteriors",
         description="For each posterior draw, the azimuthally symmetrised window B_l of the "
         "main beam (B_0 = 1; optionally with a sidelobe fraction f_sl: (1 - f_sl) B_l for "
-        "l >= 1); the median and 68/95 %% bands of B_l and B_l^2, sd(B_l^2)/B_l^2 and the "
-        "leading eigenmodes of cov(B_l), and a simultaneous 95 %% band of B_l^2 (95 %% of the "
+        "l >= 1); the median and 68/95 % bands of B_l and B_l^2, sd(B_l^2)/B_l^2 and the "
+        "leading eigenmodes of cov(B_l), and a simultaneous 95 % band of B_l^2 (95 % of the "
         "draws inside at every l at once). Writes window.fits, window.csv, window.png, "
         "window_eigenmodes.csv and window.json. See docs/window.md.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
