@@ -227,7 +227,7 @@ def envelope_window_result(
             str(k): {
                 "model": m,
                 **{
-                    f"n_outside_{key}": len(v)
+                    f"n_{key}": len(v)
                     for key, v in truth_check(truth, s).items()
                     if key.startswith("outside_")
                 },
