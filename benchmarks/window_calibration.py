@@ -14,19 +14,24 @@ centroid) and the input beam's (``beam_window``: closed form or the grid's ducc0
 about its centroid), and record per model: z = (truth - median) / sd of B_l^2 over the draws
 at l = 50, 100, ..., 600; whether the 68/95 % central bands hold the truth there; how many
 l in 1..l_check lie outside each band; and the PSIS-LOO table of the models
-(``science.compare.compare_posteriors``), what the selection rule (``agreement.py``) and
-parsimony keep, and the band of B_l^2 of each selection rule:
+(``science.compare.compare_posteriors``: its table, its choice, the agreement record of
+``agreement.py``), and the band of B_l^2 of each selection rule:
 
-- ``rule``: the production rule's model (``Comparison.selected``);
+- ``agreement``: the rule of ``select_model`` until commit acc172c (2026-12-16): the fewest
+  parameters within 2 dse whose median window and r_k Omega lie inside the richest's 95 %
+  intervals (the first of the agreement record's ``interchangeable``);
 - ``parsimony``: the fewest parameters within 2 dse of the best;
-- ``richest``: the richest model within 2 dse (the rule's reference);
-- ``envelope``: the union of the LOO-equivalent models' bands (lowest lo, highest hi);
+- ``richest``: the richest model within 2 dse (the agreement test's reference; what
+  ``select_model`` keeps since acc172c);
+- ``envelope``: the union of the LOO-equivalent models' bands (lowest lo, highest hi; the
+  window ``run --model auto`` reports since then);
 - ``stacking``: the LOO-stacking mixture of the LOO-equivalent models (weights re-fitted on
   that subset, :func:`stacking_weights`), sampled as ``beaminfer window --stack`` does;
-- ``run_window``: what ``run --model auto`` reports (the stacked mixture of the models the
-  rule found interchangeable);
-- ``rule_envelope``: the union of the bands of the models the rule found interchangeable;
-- ``richest_simultaneous``, ``rule_simultaneous``: the richest's or the rule's model's
+- ``agreement_stack``: what ``run --model auto`` reported before acc172c (the stacked mixture
+  of the models the agreement test found interchangeable);
+- ``agreement_envelope``: the union of the bands of those models;
+- ``richest_simultaneous``, ``agreement_simultaneous``: the richest's or the agreement rule's
+  model's
   simultaneous 95 % band (:func:`simultaneous_band`: 95 % of its draws lie inside at every
   l), the band for the question "inside at every l <= l_check";
 - ``envelope_simultaneous``, ``stacking_simultaneous``: the union of the LOO-equivalent
@@ -67,15 +72,15 @@ CHECK_L = (50, 100, 200, 300, 400, 500, 600)
 #: Central band quantiles: 95 % lo, 68 % lo, median, 68 % hi, 95 % hi.
 LEVELS = (0.025, 0.15865525393145707, 0.5, 0.8413447460685429, 0.975)
 RULES = (
-    "rule",
+    "agreement",
     "parsimony",
     "richest",
     "envelope",
     "stacking",
-    "run_window",
-    "rule_envelope",
+    "agreement_stack",
+    "agreement_envelope",
     "richest_simultaneous",
-    "rule_simultaneous",
+    "agreement_simultaneous",
     "envelope_simultaneous",
     "stacking_simultaneous",
 )
@@ -175,7 +180,7 @@ def model_record(bl2: np.ndarray, truth: np.ndarray) -> dict:
     }
 
 
-def rule_bands(models, table: dict, selected: str, interchangeable, bl2, loo_i, seed: int):
+def rule_bands(models, table: dict, interchangeable, bl2, loo_i, seed: int):
     """The 95 % band of B_l^2 (lo, hi) each selection rule of :data:`RULES` reports.
 
     Parameters
@@ -184,10 +189,10 @@ def rule_bands(models, table: dict, selected: str, interchangeable, bl2, loo_i, 
         The models fitted.
     table : dict
         name -> ``{"elpd_diff", "dse", "n_params", "elpd_loo"}`` (the LOO table's rows).
-    selected : str
-        The production rule's choice.
     interchangeable : list of str
-        The models the rule found interchangeable (the run's window mixture).
+        The models the agreement test found interchangeable with the richest, fewest
+        parameters first (the agreement record's; the one model when only one is within
+        2 dse).
     bl2 : dict
         name -> B_l^2 draws.
     loo_i : dict
@@ -202,29 +207,25 @@ def rule_bands(models, table: dict, selected: str, interchangeable, bl2, loo_i, 
     """
     from beaminfer.science.window.stacking import stack_windows
 
-    equiv = [m for m in models if table[m]["elpd_diff"] <= 2.0 * table[m]["dse"]]
-    by_size = sorted(equiv, key=lambda m: (table[m]["n_params"], -table[m]["elpd_loo"]))
-    parsimony, richest = (
-        by_size[0],
-        sorted(equiv, key=lambda m: (-table[m]["n_params"], -table[m]["elpd_loo"]))[0],
-    )
+    equiv, parsimony, richest = loo_sets(models, table)
+    selected = interchangeable[0]
 
     def q(x):
         return np.quantile(x, (LEVELS[0], LEVELS[4]), axis=0)
 
     out = {}
-    for rule, name in (("rule", selected), ("parsimony", parsimony), ("richest", richest)):
+    for rule, name in (("agreement", selected), ("parsimony", parsimony), ("richest", richest)):
         lo, hi = q(bl2[name])
         out[rule] = {"models": [name], "lo": lo, "hi": hi}
     edges = np.array([q(bl2[m]) for m in equiv])
     out["envelope"] = {"models": equiv, "lo": edges[:, 0].min(0), "hi": edges[:, 1].max(0)}
     edges = np.array([q(bl2[m]) for m in interchangeable])
-    out["rule_envelope"] = {
+    out["agreement_envelope"] = {
         "models": list(interchangeable),
         "lo": edges[:, 0].min(0),
         "hi": edges[:, 1].max(0),
     }
-    for rule, name in (("richest_simultaneous", richest), ("rule_simultaneous", selected)):
+    for rule, name in (("richest_simultaneous", richest), ("agreement_simultaneous", selected)):
         lo, hi = simultaneous_band(bl2[name])
         out[rule] = {"models": [name], "lo": lo, "hi": hi}
     edges = np.array([simultaneous_band(bl2[m]) for m in equiv])
@@ -233,7 +234,7 @@ def rule_bands(models, table: dict, selected: str, interchangeable, bl2, loo_i, 
         "lo": edges[:, 0].min(0),
         "hi": edges[:, 1].max(0),
     }
-    for rule, names in (("stacking", equiv), ("run_window", list(interchangeable))):
+    for rule, names in (("stacking", equiv), ("agreement_stack", list(interchangeable))):
         w = stacking_weights(np.array([loo_i[m] for m in names]))
         mix, _ = stack_windows([bl2[m] for m in names], w, seed=seed)
         lo, hi = q(mix)
@@ -242,6 +243,28 @@ def rule_bands(models, table: dict, selected: str, interchangeable, bl2, loo_i, 
             lo, hi = simultaneous_band(mix)
             out["stacking_simultaneous"] = dict(out[rule], lo=lo, hi=hi)
     return out
+
+
+def loo_sets(models, table: dict) -> tuple[list, str, str]:
+    """The LOO-equivalent models (within 2 dse of the best), the fewest-parameter and the
+    richest of them (ties: the higher elpd_loo).
+
+    Parameters
+    ----------
+    models : list of str
+        The models fitted.
+    table : dict
+        name -> ``{"elpd_diff", "dse", "n_params", "elpd_loo"}``.
+
+    Returns
+    -------
+    tuple
+        (list in ``models`` order, parsimony's choice, the richest).
+    """
+    equiv = [m for m in models if table[m]["elpd_diff"] <= 2.0 * table[m]["dse"]]
+    by_size = sorted(equiv, key=lambda m: (table[m]["n_params"], -table[m]["elpd_loo"]))
+    richest = sorted(equiv, key=lambda m: (-table[m]["n_params"], -table[m]["elpd_loo"]))[0]
+    return equiv, by_size[0], richest
 
 
 def offline_rules(rec: dict, arrays) -> dict:
@@ -265,7 +288,7 @@ def offline_rules(rec: dict, arrays) -> dict:
     loo_i = {m: np.asarray(arrays[f"loo_{m}"]) for m in models}
     truth = np.asarray(arrays["truth_bl2"])
     inter = comp["agreement"].get("interchangeable") or [comp["selected"]]
-    bands = rule_bands(models, comp["table"], comp["selected"], inter, bl2, loo_i, rec["seed"])
+    bands = rule_bands(models, comp["table"], inter, bl2, loo_i, rec["seed"])
     return {
         r: {k: v for k, v in b.items() if k not in ("lo", "hi")}
         | band_check(b["lo"], b["hi"], truth)
@@ -406,7 +429,6 @@ def run_seed(scenario: Path, seed: int, truth: np.ndarray, args) -> tuple[dict, 
     """Simulate one seed, fit every model, and record it (the JSON record, the arrays)."""
     import beaminfer
     from beaminfer.science.compare import compare_posteriors
-    from beaminfer.science.compare.compute import choose
     from beaminfer.science.window.compute import draw_windows
     from beaminfer.science.window.read import posterior_draws
 
@@ -429,11 +451,12 @@ def run_seed(scenario: Path, seed: int, truth: np.ndarray, args) -> tuple[dict, 
     cols = ("elpd_loo", "se", "elpd_diff", "dse", "weight", "p_loo", "max_pareto_k", "n_params")
     table = {str(n): {c: float(comp.table.loc[n, c]) for c in cols} for n in comp.table.index}
     interchangeable = comp.agreement.get("interchangeable") or [comp.selected]
-    rules = rule_bands(args.models, table, comp.selected, interchangeable, bl2, loo_i, seed)
+    rules = rule_bands(args.models, table, interchangeable, bl2, loo_i, seed)
     rec["compare"] = {
         "table": table,
         "selected": comp.selected,
-        "parsimony": choose(comp.table)[0],
+        "parsimony": loo_sets(args.models, table)[1],
+        "agreement_choice": interchangeable[0],
         "agreement": comp.agreement,
         "loo_equivalent": rules["envelope"]["models"],
     }
@@ -738,8 +761,10 @@ def main(argv=None) -> int:
                     m: {k: t[k] for k in ("elpd_diff", "dse", "weight", "n_params")}
                     for m, t in r["compare"]["table"].items()
                 },
-                "selected": r["compare"]["selected"],
-                "parsimony": r["compare"]["parsimony"],
+                "selected_at_fit": r["compare"]["selected"],
+                "agreement_choice": r["rules"]["agreement"]["models"][0],
+                "parsimony": r["rules"]["parsimony"]["models"][0],
+                "richest": r["rules"]["richest"]["models"][0],
                 "loo_equivalent": r["compare"]["loo_equivalent"],
                 "rules": {
                     k: {
