@@ -4,9 +4,11 @@ Simulates a scenario's first transit in memory (by default paper Jupiter I, whos
 is the elliptical Gaussian of Eq. 1), samples the elliptical Gaussian and a
 Gauss-Hermite model (``--hermite`` order) with NUTS (``beaminfer.sample``), and compares
 them with leave-one-ring-out PSIS-LOO (``beaminfer.compare``). Prints ArviZ's comparison
-table, the largest Pareto k, and the line ``selected: MODEL`` (the simplest model within
-2 dse of the best). On a Gaussian input the Gaussian is kept; on the physical-optics beam
-(``--scenario models/paper_realistic_alpha80.toml``) the Hermite model wins.
+table, the largest Pareto k, whether the simpler model's window and flux agree with the
+richer one's, the line ``loo-equivalent: ...`` (the models within 2 dse of the best) and
+last ``selected: MODEL`` (the richest of them, docs/window.md). On a Gaussian input the
+Gaussian is LOO-equivalent to the Hermite model and agrees with it; on the physical-optics
+beam (``--scenario models/paper_realistic_alpha80.toml``) the Hermite model wins outright.
 
     python examples/model_comparison.py [--scenario S.toml] [--hermite 3] [--draws 1000]
 """
@@ -39,6 +41,8 @@ def main() -> None:
     ]
     comparison = beaminfer.compare(posteriors)
     print(format_table(comparison))
+    equivalent = comparison.agreement.get("loo_equivalent", [comparison.selected])
+    print(f"loo-equivalent: {', '.join(equivalent)}")
     print(f"selected: {comparison.selected}")
 
 

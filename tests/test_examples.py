@@ -129,9 +129,15 @@ def test_joint_fit_of_two_transits(written, tmp_path):
 
 
 @pytest.mark.slow
-def test_model_comparison_keeps_the_gaussian_on_a_gaussian_beam(written, tmp_path):
+def test_model_comparison_finds_the_gaussian_as_good_on_a_gaussian_beam(written, tmp_path):
     out = run_example(
         "model_comparison.py", "--scenario", written["dir"] / "small.toml", cwd=tmp_path
     )
     assert "elpd_loo" in out or "elpd" in out
-    assert out.strip().splitlines()[-1] == "selected: elliptical"
+    lines = out.strip().splitlines()
+    equivalent = lines[-2].removeprefix("loo-equivalent: ").split(", ")
+    assert "elliptical" in equivalent  # the true model is never worse by LOO
+    # the richest LOO-equivalent model is kept (hermite3 when both are equivalent)
+    assert lines[-1] == f"selected: {equivalent[-1]}"
+    if len(equivalent) > 1:
+        assert "elliptical vs hermite3 (reference): agrees" in out
