@@ -213,7 +213,13 @@ def grid_centre_offset(beam, centre="centroid") -> tuple[float, float]:
 
 
 def grid_window(
-    beam, lmax: int, *, centre="centroid", oversample: int = 2, nphi: int = 256
+    beam,
+    lmax: int,
+    *,
+    centre="centroid",
+    oversample: int = 2,
+    nphi: int = 256,
+    outside_peak_rad: float | None = None,
 ) -> np.ndarray:
     """Azimuthally averaged window of a tabulated beam, by a spherical-harmonic transform.
 
@@ -238,6 +244,10 @@ def grid_window(
         Gauss-Legendre rings per (lmax + 1).
     nphi : int
         Points per ring (the azimuthal average's quadrature).
+    outside_peak_rad : float, optional
+        Transform only the power beyond this direction-cosine radius about the beam's
+        peak (the budget's main-beam circle: the sidelobes' window,
+        :func:`beaminfer.science.window.sidelobes.grid_outside_window`).
 
     Returns
     -------
@@ -246,9 +256,18 @@ def grid_window(
     """
     lmax = check_lmax(lmax)
     u0, v0 = grid_centre_offset(beam, centre)
+    if outside_peak_rad is None:
 
-    def response(dx, dy):
-        return beam.response_offset(dx + u0, dy + v0)
+        def response(dx, dy):
+            return beam.response_offset(dx + u0, dy + v0)
+
+    else:
+        up, vp = beam.peak_offset()
+        pu, pv = up - u0, vp - v0  # the peak, from the transform's centre
+
+        def response(dx, dy):
+            val = beam.response_offset(dx + u0, dy + v0)
+            return np.where((dx - pu) ** 2 + (dy - pv) ** 2 > outside_peak_rad**2, val, 0.0)
 
     half = math.hypot(
         max(abs(beam.u_rad[0] - u0), abs(beam.u_rad[-1] - u0)),

@@ -45,7 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from beaminfer.constants import ARCMIN_PER_RAD
-from beaminfer.science.window.compute import WindowError, check_lmax, grid_centre_offset
+from beaminfer.science.window.compute import WindowError, check_lmax, grid_window
 
 #: The treatments of B_l(sidelobes) (module docstring).
 TREATMENTS = ("beam model", "far")
@@ -174,12 +174,9 @@ def grid_outside_window(
     WindowError
         A radius that leaves no power outside it, or not > 0.
     """
-    from beaminfer.science.cmb.beam_alm import blm_from_offsets
-
     lmax = check_lmax(lmax)
     if not (math.isfinite(radius_rad) and radius_rad > 0):
         raise WindowError(f"main-beam radius must be > 0, got {radius_rad!r}")
-    u0, v0 = grid_centre_offset(beam, centre)
     up, vp = beam.peak_offset()
     r2 = (beam.u_rad[:, None] - up) ** 2 + (beam.v_rad[None, :] - vp) ** 2
     frac = float(beam.power[r2 > radius_rad**2].sum() / beam.power.sum())
@@ -187,28 +184,10 @@ def grid_outside_window(
         raise WindowError(
             f"no power beyond {radius_rad * ARCMIN_PER_RAD:.1f}' of the beam's peak in the grid"
         )
-    pu, pv = up - u0, vp - v0  # the peak, from the transform's centre
-
-    def response(dx, dy):
-        val = beam.response_offset(dx + u0, dy + v0)
-        return np.where((dx - pu) ** 2 + (dy - pv) ** 2 > radius_rad**2, val, 0.0)
-
-    half = math.hypot(
-        max(abs(beam.u_rad[0] - u0), abs(beam.u_rad[-1] - u0)),
-        max(abs(beam.v_rad[0] - v0), abs(beam.v_rad[-1] - v0)),
+    bl = grid_window(
+        beam, lmax, centre=centre, oversample=oversample, nphi=nphi, outside_peak_rad=radius_rad
     )
-    blm = blm_from_offsets(
-        response,
-        lmax,
-        0,
-        x0=beam.x_star + u0,
-        y0=beam.y_star + v0,
-        theta_max_rad=1.01 * half,
-        oversample=oversample,
-        nphi=nphi,
-    )
-    ell = np.arange(lmax + 1)
-    return blm.real * np.sqrt(4.0 * np.pi / (2 * ell + 1)), frac
+    return bl, frac
 
 
 def model_grid(beam_model: Mapping):
