@@ -335,8 +335,7 @@ def _variant_windows(draws, lmax: int) -> dict:
     """B_l^2 of a Gauss-Hermite posterior's draws with parts of the series switched off."""
     from dataclasses import replace
 
-    from beaminfer.science.window.compute import draw_windows, shape_coordinates
-    from beaminfer.science.window.hermite import hermite_windows
+    from beaminfer.science.window.compute import draw_windows
 
     def with_coeffs(keep):
         return {k: v if keep(k) else np.zeros_like(v) for k, v in draws.coeffs.items()}
@@ -354,19 +353,7 @@ def _variant_windows(draws, lmax: int) -> dict:
     out["gaussian_part"] = (
         draw_windows(replace(draws, coeffs=with_coeffs(lambda k: False)), lmax) ** 2
     )
-    out["about_gaussian_centre"] = (
-        hermite_windows(
-            draws.sigma_arcmin,
-            *shape_coordinates(draws.r, draws.eps_deg),
-            draws.coeffs,
-            draws.order,
-            lmax,
-            x_star=float(np.mean(draws.x_star)),
-            y_star=float(np.mean(draws.y_star)),
-            centre="gaussian",
-        )
-        ** 2
-    )
+    out["about_gaussian_centre"] = draw_windows(draws, lmax, centre="gaussian") ** 2
     return out
 
 

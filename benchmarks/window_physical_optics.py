@@ -54,21 +54,9 @@ CHECK_L = (50, 100, 200, 300, 400, 500, 600)
 
 
 def _windows(draws, lmax: int, centre: str) -> np.ndarray:
-    from beaminfer.science.window.compute import draw_windows, shape_coordinates
-    from beaminfer.science.window.hermite import hermite_windows
+    from beaminfer.science.window.compute import draw_windows
 
-    if not draws.order or centre == "centroid":
-        return draw_windows(draws, lmax)
-    return hermite_windows(
-        draws.sigma_arcmin,
-        *shape_coordinates(draws.r, draws.eps_deg),
-        draws.coeffs,
-        draws.order,
-        lmax,
-        x_star=float(np.mean(draws.x_star)),
-        y_star=float(np.mean(draws.y_star)),
-        centre="gaussian",
-    )
+    return draw_windows(draws, lmax, centre=centre)
 
 
 def _sampler_checks(idata) -> dict:

@@ -50,13 +50,10 @@ def ranges(ells) -> str:
     str
         E.g. ``"1-37, 470-477"`` (``"none"`` when empty).
     """
-    out: list[list[int]] = []
-    for x in ells:
-        if out and x == out[-1][1] + 1:
-            out[-1][1] = x
-        else:
-            out.append([x, x])
-    return ", ".join(f"{a}-{b}" if a != b else f"{a}" for a, b in out) or "none"
+    from beaminfer.science.compare.agreement import multipole_runs
+
+    runs = multipole_runs(ells)
+    return ", ".join(f"{a}-{b}" if a != b else f"{a}" for a, b in runs) or "none"
 
 
 def coverage(res: dict, truth2: np.ndarray) -> dict:

@@ -632,7 +632,13 @@ def shape_coordinates(r, eps_deg) -> tuple[np.ndarray, np.ndarray]:
 
 
 def draw_windows(
-    draws, lmax: int, f_sl=None, *, radius_rad: float | None = None, bl_sidelobes=None
+    draws,
+    lmax: int,
+    f_sl=None,
+    *,
+    radius_rad: float | None = None,
+    bl_sidelobes=None,
+    centre: str = "centroid",
 ) -> np.ndarray:
     """B_l of every posterior draw of an Eq. 1 or Gauss-Hermite beam.
 
@@ -653,6 +659,9 @@ def draw_windows(
         30 GHz beam: :func:`beaminfer.science.window.sidelobes.gaussian_truncation_bound`).
     bl_sidelobes : numpy.ndarray, shape (lmax + 1,), optional
         B_l(sidelobes) (:func:`with_sidelobes`); None: far sidelobes.
+    centre : {"centroid", "gaussian"}
+        The point a Gauss-Hermite beam is symmetrised about (``hermite_windows``); a
+        Gaussian's centroid is its centre, so the closed form serves both.
 
     Returns
     -------
@@ -672,6 +681,7 @@ def draw_windows(
             x_star=x0,
             y_star=y0,
             rho_cut_rad=radius_rad,
+            centre=centre,
         )
     else:
         sp, sm = sky_sigmas(draws.sigma_arcmin, draws.r, draws.eps_deg, x0, y0)
