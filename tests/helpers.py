@@ -85,3 +85,21 @@ def map_fit(tod, kind: str):
 
     model = build_model([str(tod)], kind)
     return model, fit_map(model, strict=False)
+
+
+def healpy_window(response, centre, lmax, nside):
+    """Brute force: the beam about the pole of a HEALPix map, map2alm, m = 0, B_0 = 1.
+
+    ``response(x, y)`` in direction cosines; ``centre`` (x, y) is put at the pole; the map
+    is cut at theta = 0.5 rad.
+    """
+    import healpy as hp
+    import numpy as np
+
+    theta, phi = hp.pix2ang(nside, np.arange(hp.nside2npix(nside)))
+    x = np.sin(theta) * np.cos(phi) + centre[0]
+    y = np.sin(theta) * np.sin(phi) + centre[1]
+    m = np.where(theta < 0.5, response(x, y), 0.0)
+    alm = hp.map2alm(m, lmax=lmax, mmax=0, iter=3)
+    ell = np.arange(lmax + 1)
+    return (alm.real / alm.real[0]) / np.sqrt(2 * ell + 1)

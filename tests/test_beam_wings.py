@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers import shared_transit
+from helpers import healpy_window, shared_transit
 
 from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR, RAD_PER_ARCMIN
 from beaminfer.infer import shapelets, wings
@@ -116,19 +116,6 @@ def test_zero_wings_are_the_hermite_model_exactly(sim_dir):
     assert np.array_equal(np.asarray(s4), np.asarray(s4w))
 
 
-def _healpy_window(response, centre, lmax, nside):
-    """Brute force: the beam about the pole of a HEALPix map, map2alm, m = 0, B_0 = 1."""
-    import healpy as hp
-
-    theta, phi = hp.pix2ang(nside, np.arange(hp.nside2npix(nside)))
-    x = np.sin(theta) * np.cos(phi) + centre[0]
-    y = np.sin(theta) * np.sin(phi) + centre[1]
-    m = np.where(theta < 0.5, response(x, y), 0.0)
-    alm = hp.map2alm(m, lmax=lmax, mmax=0, iter=3)
-    ell = np.arange(lmax + 1)
-    return (alm.real / alm.real[0]) / np.sqrt(2 * ell + 1)
-
-
 def test_wing_window_matches_healpy_transform_of_the_beam_map():
     """A hermite4w beam's window (about its closed-form centroid) vs healpy map2alm of the beam
     map with its numerically found centroid at the pole, to 3e-4 of B_0; the same beam without
@@ -146,7 +133,7 @@ def test_wing_window_matches_healpy_transform_of_the_beam_map():
     np.testing.assert_allclose(
         centroid_offsets(sigma, g1, g2, cf, 4)[0], centre, rtol=1e-6, atol=1e-12
     )
-    ref = _healpy_window(resp, centre, lmax, 256)
+    ref = healpy_window(resp, centre, lmax, 256)
     bl = hermite_windows(sigma, g1, g2, cf, 4, lmax)[0]
     keep = ref**2 >= 1e-3
     assert keep.sum() > 150

@@ -7,7 +7,7 @@ import re
 
 import numpy as np
 import pytest
-from helpers import MODELS, simulate_one
+from helpers import MODELS, healpy_window, simulate_one
 
 from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR, RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
@@ -118,19 +118,6 @@ def test_zero_coefficients_give_the_gaussian_closed_form(order):
     assert np.max(np.abs(bl - ref)) < 1e-9  # in fact the same small-angle window
 
 
-def _healpy_window(response, centre, lmax, nside):
-    """Brute force: the beam about the pole of a HEALPix map, map2alm, m = 0, B_0 = 1."""
-    import healpy as hp
-
-    theta, phi = hp.pix2ang(nside, np.arange(hp.nside2npix(nside)))
-    x = np.sin(theta) * np.cos(phi) + centre[0]
-    y = np.sin(theta) * np.sin(phi) + centre[1]
-    m = np.where(theta < 0.5, response(x, y), 0.0)
-    alm = hp.map2alm(m, lmax=lmax, mmax=0, iter=3)
-    ell = np.arange(lmax + 1)
-    return (alm.real / alm.real[0]) / np.sqrt(2 * ell + 1)
-
-
 def test_window_matches_healpy_transform_of_the_beam_map():
     """Nonzero coefficients: the Hankel transform about the centroid vs healpy's transform of the
     beam map with its (numerically found) centroid at the pole: to 3e-4 of B_0 (flat sky vs
@@ -139,7 +126,7 @@ def test_window_matches_healpy_transform_of_the_beam_map():
     sigma, r, eps, lmax = 30.0, 1.3, 25.0, 500
     resp = _response(sigma, r, eps, COEFFS4, 4)
     centre = _grid_centroid(resp, 300 * RAD_PER_ARCMIN, 0.5 * RAD_PER_ARCMIN)
-    ref = _healpy_window(resp, centre, lmax, 256)
+    ref = healpy_window(resp, centre, lmax, 256)
     g1, g2 = shape_coordinates(r, eps)
     cf = {k: np.array([v]) for k, v in COEFFS4.items()}
     bl = hermite_windows(sigma, g1, g2, cf, 4, lmax)[0]
