@@ -53,8 +53,8 @@ def _worker_usage(client) -> dict:
 def _run(cfg, out, workers: int, batch: int) -> tuple[list, float, dict]:
     from distributed import Client
 
-    from beaminfer.science.campaign.run import run_campaign
-    from beaminfer.science.validate.ensemble import local_cluster
+    from beaminfer.workflow.campaign.run import run_campaign
+    from beaminfer.workflow.validate.ensemble import local_cluster
 
     cluster = local_cluster(workers, dashboard_address=None)
     try:
@@ -76,8 +76,8 @@ def _run(cfg, out, workers: int, batch: int) -> tuple[list, float, dict]:
 
 def lfi(args) -> dict:
     """The 22-radiometer acceptance campaign."""
-    from beaminfer.science.campaign.output import channel_budgets
-    from beaminfer.workflow.campaign import make_config
+    from beaminfer.workflow.campaign.command import make_config
+    from beaminfer.workflow.campaign.output import channel_budgets
 
     cfg = make_config(
         ROOT / "models" / "focalplanes" / "lfi.toml",
@@ -124,8 +124,8 @@ def lfi(args) -> dict:
 
 def synthetic(args) -> dict:
     """A subset of a synthetic N-detector plane: throughput, memory, projection."""
-    from beaminfer.science.campaign.synthetic import synthetic_text
-    from beaminfer.workflow.campaign import make_config
+    from beaminfer.workflow.campaign.command import make_config
+    from beaminfer.workflow.campaign.synthetic import synthetic_text
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -178,9 +178,9 @@ def engine(args) -> dict:
     from beaminfer.infer.batched import run_nuts_batched
     from beaminfer.infer.models import BeamModel
     from beaminfer.infer.products import enable_compile_cache
-    from beaminfer.science.campaign.compute import DetectorRunner
-    from beaminfer.science.campaign.engine import fit_batch
-    from beaminfer.workflow.campaign import make_config
+    from beaminfer.workflow.campaign.command import make_config
+    from beaminfer.workflow.campaign.compute import DetectorRunner
+    from beaminfer.workflow.campaign.engine import fit_batch
 
     names = tuple(args.detectors) or ("LFI18S", "LFI18M", "LFI23S", "LFI23M", "LFI19S", "LFI19M")
     cfg = make_config(

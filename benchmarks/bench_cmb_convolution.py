@@ -27,9 +27,9 @@ def main() -> None:
     args = ap.parse_args()
 
     t_import = time.perf_counter()
-    from beaminfer.science.cmb.scan import scan_circles
-    from beaminfer.science.cmb.spectrum import load_cl
-    from beaminfer.science.cmb.study import default_beams, run_study
+    from beaminfer.studies.cmb.scan import scan_circles
+    from beaminfer.studies.cmb.spectrum import load_cl
+    from beaminfer.studies.cmb.study import default_beams, run_study
 
     t_import = time.perf_counter() - t_import
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs visible")

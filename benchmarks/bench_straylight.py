@@ -22,9 +22,9 @@ import time
 
 
 def one(days: float, precession_deg: float, workers: int, nside: int) -> dict:
-    from beaminfer.science.straylight.accumulate import simulate_straylight
-    from beaminfer.science.straylight.pattern import ParametricPattern
-    from beaminfer.science.straylight.scan_simple import SimpleScan
+    from beaminfer.studies.straylight.accumulate import simulate_straylight
+    from beaminfer.studies.straylight.pattern import ParametricPattern
+    from beaminfer.studies.straylight.scan_simple import SimpleScan
 
     pattern = ParametricPattern()
     scan = SimpleScan(duration_days=days, precession_deg=precession_deg)

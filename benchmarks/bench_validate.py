@@ -37,7 +37,7 @@ def run_mode(cfg, out, workers: int, batch: int, nuts_batch, threads: int = 1) -
     import resource
 
     from beaminfer.report.validation import write_report
-    from beaminfer.science.validate.ensemble import run_ensemble
+    from beaminfer.workflow.validate.ensemble import run_ensemble
 
     def cpu_s() -> float:  # this process and its finished children (the cluster's processes)
         own, kids = (
@@ -135,8 +135,8 @@ def main() -> None:
     a = ap.parse_args()
 
     from beaminfer.config.scenario import load
+    from beaminfer.products.calibration.config import EnsembleConfig
     from beaminfer.runtime import configure
-    from beaminfer.science.validate.config import EnsembleConfig
 
     configure()
     cfg = EnsembleConfig(

@@ -4,7 +4,7 @@ Times (a) the closed-form windows of 4000 elliptical-Gaussian draws, (b) their b
 fractional error and eigenmodes, (c) ``window_products`` end to end on a synthetic
 4000-draw posterior file (reading, computing, writing the FITS, CSVs, PNG and JSON),
 and for Gauss-Hermite posteriors (``--hermite 4 6 8``, default all three) (d) the
-transform of 4000 draws (:func:`beaminfer.science.window.hermite.hermite_windows`) and
+transform of 4000 draws (:func:`beaminfer.products.window.hermite.hermite_windows`) and
 (e) ``window_products`` end to end on a synthetic 4000-draw ``hermite<n>`` posterior.
 
 Run: python benchmarks/bench_window.py [--hermite 4 6 8]
@@ -46,7 +46,7 @@ def synthetic_posterior(path: Path, n_chains: int = 4, n_draws: int = 1000, orde
         "y_star": DESIGN_Y_STAR + 0.05 * RAD_PER_ARCMIN * rng.standard_normal(shape),
     }
     if order:
-        from beaminfer.infer import shapelets
+        from beaminfer.beams import shapelets
 
         for k in shapelets.coefficient_names(order):
             post[k] = 0.5 * shapelets.prior_sd(k) + 0.001 * rng.standard_normal(shape)
@@ -63,8 +63,8 @@ def main(argv=None) -> None:
     from beaminfer.runtime import configure
 
     configure(compile_cache=False)
-    from beaminfer.science.window.compute import gaussian_window, sky_sigmas, window_stats
-    from beaminfer.science.window.products import window_products
+    from beaminfer.products.window.compute import gaussian_window, sky_sigmas, window_stats
+    from beaminfer.products.window.products import window_products
 
     n, lmax = 4000, 1000
     rng = np.random.default_rng(1)
@@ -99,9 +99,9 @@ def main(argv=None) -> None:
 
 
 def _bench_hermite(order: int, n: int, lmax: int) -> tuple[float, float]:
-    from beaminfer.infer import shapelets
-    from beaminfer.science.window.hermite import hermite_windows
-    from beaminfer.science.window.products import window_products
+    from beaminfer.beams import shapelets
+    from beaminfer.products.window.hermite import hermite_windows
+    from beaminfer.products.window.products import window_products
 
     rng = np.random.default_rng(order)
     sig = 14.01381 * np.exp(0.001 * rng.standard_normal(n))

@@ -84,7 +84,7 @@ def radiometer_draws(sc, out: Path, name: str):
     from beaminfer.formats.tod import load_transits
     from beaminfer.infer.fit import fit_map
     from beaminfer.infer.models import BeamModel
-    from beaminfer.science.budget import laplace_draws
+    from beaminfer.products.budget import laplace_draws
     from beaminfer.simulate.run import simulate
 
     paths = simulate(sc, out / name, force=True, progress=False)
@@ -99,7 +99,7 @@ def channel_row(planet: str, channel: float, per_channel: int, out: Path, n_mc: 
     from beaminfer.config import focalplane
     from beaminfer.config.scenario import load
     from beaminfer.constants import PUBLISHED_TB, published_tb
-    from beaminfer.science.budget import tb_budget
+    from beaminfer.products.budget import tb_budget
 
     fp = focalplane.load(FOCAL_PLANE)
     dets = {d.name: d for d in fp.detectors}

@@ -8,13 +8,13 @@
 For each simulation seed S..S+N-1 of the scenario (its beam fixed, the noise and pointing
 errors drawn from the seed): fit each model (MAP-Laplace,
 ``workflow.select.laplace_posterior``, 2 x 500 draws, by default; ``--nuts``: NUTS
-2 x (300 + 500)), compute each posterior's B_l^2 draws (``science.window.compute.
+2 x (300 + 500)), compute each posterior's B_l^2 draws (``products.window.compute.
 draw_windows``: the closed form, or the Hankel transform of the Gauss-Hermite beam about its
 centroid) and the input beam's (``beam_window``: closed form or the grid's ducc0 transform
 about its centroid), and record per model: z = (truth - median) / sd of B_l^2 over the draws
 at l = 50, 100, ..., 600; whether the 68/95 % central bands hold the truth there; how many
 l in 1..l_check lie outside each band; and the PSIS-LOO table of the models
-(``science.compare.compare_posteriors``: its table, its choice, the agreement record of
+(``products.compare.compare_posteriors``: its table, its choice, the agreement record of
 ``agreement.py``), and the band of B_l^2 of each selection rule:
 
 - ``agreement``: the rule of ``select_model`` until commit acc172c (2026-12-16): the fewest
@@ -48,7 +48,7 @@ errors, the z distribution (mean, sd and their standard errors) per model and l,
 rule the rate of "every l <= l_check inside the 95 % band" and its mean width. The
 models' set is the same for every seed of a NAME (a new set needs a new NAME).
 
-``--tau3`` / ``--tau-ratio`` set ``infer.shapelets.TAU_3`` / ``TAU_RATIO`` (the prior sd of
+``--tau3`` / ``--tau-ratio`` set ``beams.shapelets.TAU_3`` / ``TAU_RATIO`` (the prior sd of
 the Gauss-Hermite coefficients) for this process only: a prior experiment.
 """
 
@@ -65,7 +65,7 @@ from pathlib import Path
 import numpy as np
 
 # median +- c sd with 95 % of the draws inside at every l at once (moved to the library)
-from beaminfer.science.window.compute import simultaneous_band
+from beaminfer.products.window.compute import simultaneous_band
 
 ROOT = Path(__file__).resolve().parents[1]
 CHECK_L = (50, 100, 200, 300, 400, 500, 600)
@@ -137,7 +137,7 @@ def band_check(lo: np.ndarray, hi: np.ndarray, truth: np.ndarray) -> dict:
         ``half_width_rel`` ((hi - lo) / (2 truth) at :data:`CHECK_L`) and
         ``mean_half_width_rel`` (its mean over l = 1..l_check).
     """
-    from beaminfer.science.compare.agreement import multipole_runs
+    from beaminfer.products.compare.agreement import multipole_runs
 
     ell = np.arange(1, truth.size)
     out = ell[(truth[1:] < lo[1:]) | (truth[1:] > hi[1:])]
@@ -205,7 +205,7 @@ def rule_bands(models, table: dict, interchangeable, bl2, loo_i, seed: int):
     dict
         rule -> ``{"models", "weights"?, "lo", "hi"}``.
     """
-    from beaminfer.science.window.stacking import stack_windows
+    from beaminfer.products.combine.stacking import stack_windows
 
     equiv, parsimony, richest = loo_sets(models, table)
     selected = interchangeable[0]
@@ -315,8 +315,8 @@ def _pointwise_loo(idatas: dict) -> dict:
     """Per-ring elpd_loo of each posterior over the rings some model's likelihood varies on."""
     import arviz as az
 
-    from beaminfer.science.compare.compute import CONSTANT_RING_NATS
-    from beaminfer.science.compare.read import POINTWISE_VAR, loo_data, pointwise
+    from beaminfer.products.compare.compute import CONSTANT_RING_NATS
+    from beaminfer.products.compare.read import POINTWISE_VAR, loo_data, pointwise
 
     pts = {m: pointwise(idata) for m, idata in idatas.items()}
     spans = [np.ptp(p.reshape(-1, p.shape[-1]), axis=0) for p in pts.values()]
@@ -335,7 +335,7 @@ def _variant_windows(draws, lmax: int) -> dict:
     """B_l^2 of a Gauss-Hermite posterior's draws with parts of the series switched off."""
     from dataclasses import replace
 
-    from beaminfer.science.window.compute import draw_windows
+    from beaminfer.products.window.compute import draw_windows
 
     def with_coeffs(keep):
         return {k: v if keep(k) else np.zeros_like(v) for k, v in draws.coeffs.items()}
@@ -366,8 +366,8 @@ def diagnose_seed(scenario: Path, seed: int, truth: np.ndarray, args) -> dict:
     """
     import beaminfer
     from beaminfer.config.scenario import load
-    from beaminfer.science.window.compute import draw_windows, shape_coordinates
-    from beaminfer.science.window.read import posterior_draws
+    from beaminfer.products.window.compute import draw_windows, shape_coordinates
+    from beaminfer.products.window.read import posterior_draws
 
     b = load(scenario).beam
     tg1, tg2 = shape_coordinates(b.r, b.eps_deg)
@@ -415,9 +415,9 @@ def diagnose_seed(scenario: Path, seed: int, truth: np.ndarray, args) -> dict:
 def run_seed(scenario: Path, seed: int, truth: np.ndarray, args) -> tuple[dict, dict]:
     """Simulate one seed, fit every model, and record it (the JSON record, the arrays)."""
     import beaminfer
-    from beaminfer.science.compare import compare_posteriors
-    from beaminfer.science.window.compute import draw_windows
-    from beaminfer.science.window.read import posterior_draws
+    from beaminfer.products.compare import compare_posteriors
+    from beaminfer.products.window.compute import draw_windows
+    from beaminfer.products.window.read import posterior_draws
 
     t0 = time.perf_counter()
     (ds,) = beaminfer.simulate_scenario(scenario, seed=seed)
@@ -570,7 +570,7 @@ def _print_summary(s: dict) -> None:
 def _diagnose(scenario: Path, work: Path, settings: dict, args) -> int:
     from beaminfer.config.scenario import load
     from beaminfer.formats.provenance import version_record
-    from beaminfer.science.window.compute import beam_window
+    from beaminfer.products.window.compute import beam_window
     from beaminfer.simulate.run import make_beam
 
     truth = beam_window(make_beam(load(scenario)), args.lmax) ** 2
@@ -649,11 +649,11 @@ def main(argv=None) -> int:
     )
     args = ap.parse_args(argv)
 
+    from beaminfer.beams import shapelets
     from beaminfer.config.scenario import load
     from beaminfer.formats.provenance import version_record
-    from beaminfer.infer import shapelets
+    from beaminfer.products.window.compute import beam_window
     from beaminfer.runtime import configure
-    from beaminfer.science.window.compute import beam_window
     from beaminfer.simulate.run import make_beam
 
     if args.tau3 is not None:

@@ -38,8 +38,8 @@ def main(argv=None) -> int:
 
     import beaminfer
     from beaminfer.formats.posterior import write_posterior
+    from beaminfer.products.window.products import window_result
     from beaminfer.runtime import configure
-    from beaminfer.science.window.products import window_result
 
     configure()
     rows, t0 = [], time.perf_counter()

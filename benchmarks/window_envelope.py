@@ -79,9 +79,9 @@ def main(argv=None) -> int:
     from beaminfer.formats.provenance import version_record
     from beaminfer.infer.fit import fit_map
     from beaminfer.infer.products import build_model
+    from beaminfer.products.combine.envelope import envelope_window_result
+    from beaminfer.products.window.products import window_result
     from beaminfer.runtime import configure
-    from beaminfer.science.window.envelope import envelope_window_result
-    from beaminfer.science.window.products import window_result
     from beaminfer.workflow.select import laplace_posterior
 
     configure()

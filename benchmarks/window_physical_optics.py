@@ -9,11 +9,11 @@ physical-optics stand-in of the GRASP8 30 GHz beam) and samples beam models with
 with ``--models auto`` (the default) the sequence of ``beaminfer run --model auto``
 (``workflow.select.select_sequence``: elliptical, hermite3, ... until LOO stops improving or
 ``--order-cap``), else the models named. It ranks them by PSIS-LOO, applies the selection
-rule (``science.compare.select_model``: the simplest LOO-equivalent model whose window and
+rule (``products.compare.select_model``: the simplest LOO-equivalent model whose window and
 r_k Omega agree with the richest LOO-equivalent model's) and, for comparison, the
 fewest-parameters-within-2-dse rule alone, and compares the 68/95 % bands of each
 posterior's B_l^2 with the grid beam's own B_l^2 (the ducc0 transform of the grid,
-``science/window/compute.grid_window``) at every l up to ``--l-check``, under two pointing
+``products/window/compute.grid_window``) at every l up to ``--l-check``, under two pointing
 conventions:
 
 - ``centroid``: every window symmetrised about its beam's centroid (the product's
@@ -23,7 +23,7 @@ conventions:
   would assign).
 
 With more than one model it also checks the model-averaged window (``beaminfer window
---stack``, science/window/stacking.py): the mixture of the models' centroid windows weighted
+--stack``, products/combine/stacking.py): the mixture of the models' centroid windows weighted
 by their LOO stacking weights (the compare table's ``weight``), as ``stacked`` (centroid
 convention only), and the product path's own truth check (``stacked_product``); and the
 window ``run --model auto`` reports, the stacked mixture of the models the rule found
@@ -54,7 +54,7 @@ CHECK_L = (50, 100, 200, 300, 400, 500, 600)
 
 
 def _windows(draws, lmax: int, centre: str) -> np.ndarray:
-    from beaminfer.science.window.compute import draw_windows
+    from beaminfer.products.window.compute import draw_windows
 
     return draw_windows(draws, lmax, centre=centre)
 
@@ -76,7 +76,7 @@ def _sampler_checks(idata) -> dict:
 
 
 def _check(bl: np.ndarray, truth_bl: np.ndarray, l_check: int) -> dict:
-    from beaminfer.science.compare.agreement import multipole_runs
+    from beaminfer.products.compare.agreement import multipole_runs
 
     q = np.quantile(bl**2, [0.025, 0.15865525393145707, 0.5, 0.8413447460685429, 0.975], axis=0)
     t2 = truth_bl**2
@@ -113,7 +113,7 @@ def _figure(path: Path, results: dict, truths: dict, l_check: int) -> None:
     # the orders 3, 5 (and others) are in the JSON, not drawn
     colours = {"elliptical": "C3", "hermite4": "C1", "hermite6": "C2", "hermite7": "C4"}
     colours["hermite8"] = "C0"
-    # the wing models (hermite<n>w, infer/wings.py): dashed, in their core order's colour
+    # the wing models (hermite<n>w, beams/wings.py): dashed, in their core order's colour
     colours |= {f"{k}w": c for k, c in colours.items() if k.startswith("hermite")}
     colours["stacked"] = "k"
     for ax, conv, title in (
@@ -155,7 +155,7 @@ def _figure(path: Path, results: dict, truths: dict, l_check: int) -> None:
 def _stacked(table, bls: dict, paths: list, truth_bl: np.ndarray, args) -> tuple[dict, dict]:
     """The LOO-stacked mixture's check, and the product path's (``stacked_window_result``)."""
     from beaminfer.errors import BeamInferError
-    from beaminfer.science.window.stacking import stack_windows, stacked_window_result
+    from beaminfer.products.combine.stacking import stack_windows, stacked_window_result
 
     names = list(bls)
     w = np.array([float(table.loc[n, "weight"]) for n in names])
@@ -177,8 +177,8 @@ def _stacked(table, bls: dict, paths: list, truth_bl: np.ndarray, args) -> tuple
 
 def _selection(comp, bls: dict, truth_bl: np.ndarray, args) -> dict:
     """The rule's choice, parsimony's, and the window ``run --model auto`` reports, checked."""
-    from beaminfer.science.compare.compute import choose
-    from beaminfer.science.window.stacking import stack_windows
+    from beaminfer.products.combine.stacking import stack_windows
+    from beaminfer.products.compare.compute import choose
 
     parsimony = choose(comp.table)[0]
     window_models = comp.agreement.get("interchangeable") or [comp.selected]
@@ -248,9 +248,9 @@ def main(argv=None) -> int:
     from beaminfer.formats.provenance import version_record
     from beaminfer.infer.fit import fit_map
     from beaminfer.infer.products import build_model
+    from beaminfer.products.window.compute import beam_window, grid_centre_offset, grid_window
+    from beaminfer.products.window.read import read_window_draws
     from beaminfer.runtime import configure
-    from beaminfer.science.window.compute import beam_window, grid_centre_offset, grid_window
-    from beaminfer.science.window.read import read_window_draws
     from beaminfer.simulate.run import make_beam
     from beaminfer.workflow.select import FAMILY, laplace_posterior, select_sequence
 

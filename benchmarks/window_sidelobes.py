@@ -50,7 +50,7 @@ def ranges(ells) -> str:
     str
         E.g. ``"1-37, 470-477"`` (``"none"`` when empty).
     """
-    from beaminfer.science.compare.agreement import multipole_runs
+    from beaminfer.products.compare.agreement import multipole_runs
 
     runs = multipole_runs(ells)
     return ", ".join(f"{a}-{b}" if a != b else f"{a}" for a, b in runs) or "none"
@@ -62,7 +62,7 @@ def coverage(res: dict, truth2: np.ndarray) -> dict:
     Parameters
     ----------
     res : dict
-        :func:`beaminfer.science.window.products.window_result`'s result.
+        :func:`beaminfer.products.window.products.window_result`'s result.
     truth2 : numpy.ndarray
         The grid beam's B_l^2.
 
@@ -107,18 +107,18 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
 
+    from beaminfer.beams.sidelobe import (
+        beam_model_from_tod_attrs,
+        sidelobe_from_beam_model,
+    )
     from beaminfer.config.scenario import load
     from beaminfer.formats.posterior import write_posterior
     from beaminfer.formats.tod import read_tod
     from beaminfer.infer.fit import fit_map
     from beaminfer.infer.products import build_model
     from beaminfer.instrument.realistic import load_grid_beam
-    from beaminfer.science.budget.sidelobe import (
-        beam_model_from_tod_attrs,
-        sidelobe_from_beam_model,
-    )
-    from beaminfer.science.window.compute import grid_window
-    from beaminfer.science.window.products import window_result
+    from beaminfer.products.window.compute import grid_window
+    from beaminfer.products.window.products import window_result
     from beaminfer.simulate.run import simulate
     from beaminfer.workflow.select import laplace_posterior
 

@@ -20,7 +20,7 @@ from pathlib import Path
 from _common import parser
 
 import beaminfer
-from beaminfer.science.compare.compute import format_table
+from beaminfer.products.compare.compute import format_table
 
 ROOT = Path(__file__).resolve().parents[1]
 

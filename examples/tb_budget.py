@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 
 import beaminfer
-from beaminfer.science.budget import format_budget
+from beaminfer.products.budget import format_budget
 
 
 def main() -> None:

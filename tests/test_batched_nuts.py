@@ -16,8 +16,8 @@ from beaminfer.infer.fit import fit_map
 from beaminfer.infer.models import BeamModel
 from beaminfer.infer.products import enable_compile_cache
 from beaminfer.infer.sample import posterior_draws, run_nuts
-from beaminfer.science.validate.ensemble import blocks, run_ensemble
-from beaminfer.science.validate.simulation import SimulationRunner
+from beaminfer.workflow.validate.ensemble import blocks, run_ensemble
+from beaminfer.workflow.validate.simulation import SimulationRunner
 
 #: the sampler settings of every run here (one batched program, shared with the ensemble)
 KW = dict(chains=2, draws=150, warmup=150)

@@ -10,7 +10,7 @@ import pytest
 from helpers import map_fit, shared_transit
 from numpy.polynomial import hermite as nph
 
-from beaminfer.infer import shapelets
+from beaminfer.beams import registry, shapelets
 from beaminfer.infer.params import BEAM_NAMES
 from beaminfer.infer.physics import beam_response, hermite_response
 
@@ -51,7 +51,7 @@ def test_modes_leave_out_the_gaussians_own_orders_and_priors_shrink():
     assert BEAM_NAMES["hermite4"][:5] == BEAM_NAMES["elliptical"]
     taus = [shapelets.prior_sd(f"a{k}0") for k in range(3, 9)]
     assert all(b < a for a, b in zip(taus, taus[1:], strict=False))
-    assert shapelets.order_of("hermite6") == 6 and shapelets.order_of("elliptical") == 0
+    assert registry.order_of("hermite6") == 6 and registry.order_of("elliptical") == 0
 
 
 def test_whitened_coordinates_give_the_gaussians_exponent():

@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pytest
 
+from beaminfer.beams import registry, shapelets
 from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR, RAD_PER_ARCMIN
-from beaminfer.infer import shapelets
 from beaminfer.infer.physics import hermite_response
 from beaminfer.instrument.solid_angle import gaussian_sphere_solid_angle_sr
 from beaminfer.instrument.solid_angle import sphere_solid_angle_sr as grid_quadrature
@@ -76,8 +76,8 @@ def test_hermite_sphere_solid_angle_is_vectorised_over_draws():
 
 
 def test_budget_takes_the_hermite_beams_own_plane_and_sphere_integrals():
-    from beaminfer.science.budget import tb_budget
-    from beaminfer.science.budget.draws import BeamDraws, hermite_factors
+    from beaminfer.products.budget import tb_budget
+    from beaminfer.products.budget.draws import BeamDraws, hermite_factors
 
     rng = np.random.default_rng(4)
     n = 400
@@ -209,8 +209,8 @@ def realistic_fits():
 
 def _outside95(idata, truth_bl2, l_top):
     """Multipoles 0..l_top where the posterior's 95 % band of B_l^2 misses ``truth_bl2``."""
-    from beaminfer.science.window.compute import draw_windows
-    from beaminfer.science.window.read import posterior_draws
+    from beaminfer.products.window.compute import draw_windows
+    from beaminfer.products.window.read import posterior_draws
 
     bl2 = draw_windows(posterior_draws(idata), truth_bl2.size - 1) ** 2
     lo, hi = np.quantile(bl2, [0.025, 0.975], axis=0)
@@ -260,7 +260,7 @@ def test_gaussian_input_keeps_the_richest_equivalent_beam_and_the_extra_modes_ar
     # input beam's B_l^2 (its closed form) up to B_l^2 = 1e-3
     from beaminfer.config.scenario import load
     from beaminfer.formats.posterior import read_posterior
-    from beaminfer.science.window.compute import beam_window
+    from beaminfer.products.window.compute import beam_window
     from beaminfer.simulate.run import make_beam
 
     agree = saved["agreement"]
@@ -305,9 +305,9 @@ def test_physical_optics_selection_keeps_a_model_whose_window_covers_the_grid(
 
     from beaminfer.config.scenario import load
     from beaminfer.instrument.realistic import load_grid_beam
-    from beaminfer.science.compare import compare_posteriors
-    from beaminfer.science.window.compute import draw_windows, grid_window
-    from beaminfer.science.window.read import posterior_draws
+    from beaminfer.products.compare import compare_posteriors
+    from beaminfer.products.window.compute import draw_windows, grid_window
+    from beaminfer.products.window.read import posterior_draws
 
     kinds = ("elliptical", "hermite6", "hermite7", "hermite8")
     for kind in kinds:
@@ -344,8 +344,8 @@ def test_physical_optics_beam_chosen_model_fits_and_recovers_beam_and_tb(
 
     from beaminfer.config.scenario import load
     from beaminfer.infer.ppc import ppc
-    from beaminfer.science.budget import tb_budget
-    from beaminfer.science.budget.draws import laplace_draws
+    from beaminfer.products.budget import tb_budget
+    from beaminfer.products.budget.draws import laplace_draws
     from beaminfer.simulate.run import make_beam
     from beaminfer.workflow.beam_check import beam_record
     from beaminfer.workflow.select import pair_dse
@@ -353,7 +353,7 @@ def test_physical_optics_beam_chosen_model_fits_and_recovers_beam_and_tb(
     sel, runs = _laplace_sequence(realistic_tod, cap=8, cache=realistic_fits)
     chosen = sel.selected
     model, fit, idata = runs[chosen]
-    assert shapelets.order_of(chosen) >= 4
+    assert registry.order_of(chosen) >= 4
     assert abs(fit["chi2_dof"] - 1.0) < 0.03
     assert runs["elliptical"][1]["chi2_dof"] > 1.3
     t = sel.comparison.table
@@ -384,7 +384,7 @@ def test_physical_optics_beam_chosen_model_fits_and_recovers_beam_and_tb(
 def test_validate_accepts_hermite_models_and_ranks_the_gaussian_part():
     from beaminfer.errors import BeamInferError
     from beaminfer.infer.params import GAUSSIAN_NAMES
-    from beaminfer.science.validate.config import EnsembleConfig, param_names
+    from beaminfer.products.calibration.config import EnsembleConfig, param_names
 
     assert param_names("hermite6") == (*GAUSSIAN_NAMES, "log_r_k")
     assert EnsembleConfig("x = 1", model="hermite6").model == "hermite6"
@@ -396,9 +396,9 @@ def test_hermite_ensemble_truth_on_a_gaussian_beam_is_that_beam_moved_by_the_pri
     from helpers import MODELS
 
     from beaminfer.infer.params import natural
-    from beaminfer.science.validate.config import EnsembleConfig
-    from beaminfer.science.validate.hermite_truth import reference
-    from beaminfer.science.validate.simulation import SimulationRunner
+    from beaminfer.products.calibration.config import EnsembleConfig
+    from beaminfer.workflow.validate.hermite_truth import reference
+    from beaminfer.workflow.validate.simulation import SimulationRunner
 
     text = (MODELS / "paper_jupiter1_elliptical.toml").read_text()
     runner = SimulationRunner(EnsembleConfig(text, model="hermite4", draws=50, n_ranks=20))

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 from helpers import healpy_window, shared_transit
 
+from beaminfer.beams import shapelets, wings
 from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR, RAD_PER_ARCMIN
-from beaminfer.infer import shapelets, wings
 from beaminfer.infer.physics import hermite_response
-from beaminfer.science.window.compute import shape_coordinates
-from beaminfer.science.window.hermite import centroid_offsets, hermite_windows
+from beaminfer.products.window.compute import shape_coordinates
+from beaminfer.products.window.hermite import centroid_offsets, hermite_windows
 
 #: An order-4 beam with coma and a wing shoulder of a few 1e-3 of the peak (ring at |w| ~ 3-4).
 COEFFS4 = {"a30": 0.05, "a21": -0.02, "a12": 0.03, "a03": -0.04, "a40": -0.02}
@@ -197,9 +197,9 @@ def test_wing_posterior_reaches_the_window_budget_and_selection(ring_transit):
 
     from beaminfer.errors import BeamInferError
     from beaminfer.formats.posterior import PosteriorError
-    from beaminfer.science.budget.draws import hermite_factors
-    from beaminfer.science.window.compute import draw_windows
-    from beaminfer.science.window.read import posterior_draws
+    from beaminfer.products.budget.draws import hermite_factors
+    from beaminfer.products.window.compute import draw_windows
+    from beaminfer.products.window.read import posterior_draws
     from beaminfer.workflow.select import candidates, laplace_posterior
 
     _, fit = ring_transit

@@ -11,7 +11,7 @@ import pytest
 
 from beaminfer.errors import BeamInferError, OutputExistsError
 from beaminfer.formats.posterior import PosteriorError
-from beaminfer.science.budget import (
+from beaminfer.products.budget import (
     SOURCES,
     BeamDraws,
     BudgetError,
@@ -440,7 +440,7 @@ def test_sphere_solid_angle_and_the_plane_beside_it():
     closed form), the paper's plane integral recorded beside it, T_b higher by <1/z>."""
     from beaminfer.instrument.beams import GaussianBeam
     from beaminfer.instrument.solid_angle import sphere_solid_angle_sr
-    from beaminfer.science.budget.draws import sphere_factor
+    from beaminfer.products.budget.draws import sphere_factor
 
     rng = np.random.default_rng(5)
     n = 4000

@@ -33,7 +33,7 @@ def test_ring_model_is_planck_lfi_per_band_with_a_20_percent_model_term():
 
 
 def test_ring_frequency_is_validated_in_the_scenario_and_the_budget():
-    from beaminfer.science.budget import tb_budget
+    from beaminfer.products.budget import tb_budget
 
     text = load(MODELS / "planck2015_saturn_30ghz.toml").text
     assert "ring_frequency_ghz" not in text
@@ -52,7 +52,7 @@ def saturn_70ghz_rings(tmp_path_factory):
     from beaminfer.formats.tod import load_transits
     from beaminfer.infer.fit import fit_map
     from beaminfer.infer.models import BeamModel
-    from beaminfer.science.budget import laplace_draws
+    from beaminfer.products.budget import laplace_draws
 
     out = tmp_path_factory.mktemp("saturn_70")
     (path,) = simulate_one(
@@ -71,7 +71,7 @@ def saturn_70ghz_rings(tmp_path_factory):
 
 
 def test_a_70ghz_ringed_transit_is_budgeted_with_the_70ghz_rings(saturn_70ghz_rings):
-    from beaminfer.science.budget import tb_budget
+    from beaminfer.products.budget import tb_budget
 
     attrs, draws = saturn_70ghz_rings
     assert attrs["ring_t_b_k"] == 16.2 and attrs["ring_frequency_ghz"] == 70.0

@@ -101,7 +101,7 @@ def test_defaults_table_and_selection():
 
 
 def test_synthetic_plane_is_reproducible_and_spans_the_annulus():
-    from beaminfer.science.campaign.synthetic import synthetic_text
+    from beaminfer.workflow.campaign.synthetic import synthetic_text
 
     text = synthetic_text(300, seed=4)
     assert text == synthetic_text(300, seed=4) and text != synthetic_text(300, seed=5)
@@ -119,7 +119,7 @@ def test_synthetic_plane_is_reproducible_and_spans_the_annulus():
 # -- one detector's scenario -------------------------------------------------------------------
 def test_detector_scenario_follows_the_detector():
     from beaminfer.config.scenario import load as load_scenario
-    from beaminfer.science.campaign.detector import detector_scenario
+    from beaminfer.workflow.campaign.detector import detector_scenario
 
     base = load_scenario(MODELS / "lfi_campaign.toml")
     fp = load(LFI)
@@ -174,8 +174,8 @@ def test_lfi_channel_scenarios_simulate_and_fit(freq):
 
 # -- a campaign on a LocalCluster --------------------------------------------------------------
 def tiny_config(plane_text: str | None = None):
-    from beaminfer.science.campaign.compute import CampaignConfig
-    from beaminfer.science.campaign.engine import NutsSettings
+    from beaminfer.workflow.campaign.compute import CampaignConfig
+    from beaminfer.workflow.campaign.engine import NutsSettings
 
     scen = (MODELS / "lfi_campaign.toml").read_text()
     scen = scen.replace('planets = ["jupiter", "saturn"]', 'planets = ["jupiter"]')
@@ -196,8 +196,8 @@ def tiny_config(plane_text: str | None = None):
 def test_campaign_loses_a_worker_keeps_every_detector_once_and_resumes(tmp_path):
     from distributed import Client, LocalCluster
 
-    from beaminfer.science.campaign.run import result_path, run_campaign
-    from beaminfer.workflow.campaign import campaign
+    from beaminfer.workflow.campaign.command import campaign
+    from beaminfer.workflow.campaign.run import result_path, run_campaign
 
     cfg = tiny_config()
     out = tmp_path / "c"
@@ -274,7 +274,7 @@ def test_campaign_loses_a_worker_keeps_every_detector_once_and_resumes(tmp_path)
 
 def test_bad_scheduler_and_batch_are_refused_before_anything_is_written(tmp_path):
     from beaminfer.errors import BeamInferError
-    from beaminfer.science.campaign.run import run_campaign
+    from beaminfer.workflow.campaign.run import run_campaign
 
     out = tmp_path / "c"
     with pytest.raises(BeamInferError, match="tcp://HOST:PORT"):
@@ -283,6 +283,6 @@ def test_bad_scheduler_and_batch_are_refused_before_anything_is_written(tmp_path
         run_campaign(tiny_config(), out, batch_size=0, progress=False)
     assert not out.exists()
     with pytest.raises(ScenarioError, match="no detector or channel named LFI99M"):
-        from beaminfer.workflow.campaign import make_config
+        from beaminfer.workflow.campaign.command import make_config
 
         make_config(LFI, detectors=["LFI99M"])

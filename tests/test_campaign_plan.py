@@ -15,7 +15,7 @@ def _cfg(names=()):
 
 
 def test_lfi_plan_keeps_channels_together_and_balances():
-    from beaminfer.science.campaign.plan import plan_tasks
+    from beaminfer.workflow.campaign.plan import plan_tasks
 
     cfg = _cfg()
     names = [d.name for d in load(LFI).detectors]
@@ -39,8 +39,8 @@ def test_cost_estimate_follows_the_simulated_sample_counts():
     """The estimate (patch area x sample rate) against the samples the simulator draws
     for a 70 GHz and a 30 GHz radiometer (beam widths 13' and 33', rates 78.8 and
     32.5 Hz)."""
-    from beaminfer.science.campaign.compute import DetectorRunner
-    from beaminfer.science.campaign.plan import detector_cost
+    from beaminfer.workflow.campaign.compute import DetectorRunner
+    from beaminfer.workflow.campaign.plan import detector_cost
 
     cfg = _cfg(["LFI18M", "LFI27M"])
     runner = DetectorRunner(cfg)

@@ -20,7 +20,7 @@ NAMES = ["LFI18M", "LFI23M"]
 def _cfg(**changes):
     cfg = tiny_config()
     cfg = dataclasses.replace(cfg, detectors=tuple(NAMES), **changes)
-    from beaminfer.science.campaign.engine import NutsSettings
+    from beaminfer.workflow.campaign.engine import NutsSettings
 
     return dataclasses.replace(cfg, nuts=NutsSettings(2, 120, 120))
 
@@ -30,7 +30,7 @@ def simulated_tods(tmp_path_factory):
     """Each detector's scenario (``write_scenarios``, the library of ``beaminfer campaign
     --write-scenarios``), then ``beaminfer simulate`` of it, per detector."""
     from beaminfer.cli import main
-    from beaminfer.workflow.campaign import write_scenarios
+    from beaminfer.workflow.campaign.command import write_scenarios
 
     root = tmp_path_factory.mktemp("tods")
     cfg = _cfg()
@@ -55,7 +55,7 @@ def test_imported_tods_give_the_in_memory_posterior(simulated_tods):
     """The simulator's files, read back, are the campaign's own TODs (same seed): the
     same MAP and NUTS posterior; their nominal centre (the detector's own position) is
     moved to the boresight, so the two detectors still run in one batch."""
-    from beaminfer.science.campaign.compute import DetectorRunner
+    from beaminfer.workflow.campaign.compute import DetectorRunner
 
     cfg, tods = simulated_tods
     imported = dataclasses.replace(cfg, tod_dir=str(tods))
@@ -87,7 +87,7 @@ def test_imported_tods_give_the_in_memory_posterior(simulated_tods):
 
 
 def test_imported_tods_are_checked_before_anything_runs(simulated_tods, tmp_path):
-    from beaminfer.science.campaign.run import run_campaign
+    from beaminfer.workflow.campaign.run import run_campaign
 
     cfg, tods = simulated_tods
     bad = tmp_path / "tods"
@@ -122,9 +122,9 @@ def test_own_nominal_centre_is_a_reparametrisation(simulated_tods):
     from beaminfer.formats.tod import load_transit, read_tod
     from beaminfer.infer.fit import fit_map
     from beaminfer.infer.models import BeamModel
-    from beaminfer.science.campaign.compute import DetectorRunner
-    from beaminfer.science.campaign.engine import _group_key
-    from beaminfer.science.campaign.tods import rebase_nominal
+    from beaminfer.workflow.campaign.compute import DetectorRunner
+    from beaminfer.workflow.campaign.engine import _group_key
+    from beaminfer.workflow.campaign.tods import rebase_nominal
 
     cfg, tods = simulated_tods
     runner = DetectorRunner(cfg)
@@ -151,7 +151,7 @@ def test_own_nominal_centre_is_a_reparametrisation(simulated_tods):
 def test_one_over_f_campaign_recovers_the_inputs():
     """Two LFI radiometers with their 1/f noise (f_knee 19.7 mHz, slope 1.2) simulated and
     fitted with the correlated likelihood: every input within 3.5 sd (short chains)."""
-    from beaminfer.science.campaign.compute import DetectorRunner
+    from beaminfer.workflow.campaign.compute import DetectorRunner
 
     cfg = _cfg(noise="auto")
     runner = DetectorRunner(cfg)

@@ -4,14 +4,14 @@ import healpy as hp
 import numpy as np
 import pytest
 
-from beaminfer.constants import RAD_PER_ARCMIN
-from beaminfer.errors import BeamInferError
-from beaminfer.science.cmb.beam_alm import (
+from beaminfer.beams.harmonics import (
     beam_frame_basis,
     blm_from_function,
     elliptical_gaussian,
     gaussian_blm,
 )
+from beaminfer.constants import RAD_PER_ARCMIN
+from beaminfer.errors import BeamInferError
 
 LMAX = 256
 

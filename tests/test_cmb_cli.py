@@ -9,8 +9,8 @@ import xarray as xr
 
 from beaminfer.cli import cmb as cli_cmb
 from beaminfer.errors import OutputExistsError, ScenarioError
-from beaminfer.science.cmb.config import CIRCULAR_FIT, GaussianFit, read_cmb_config
-from beaminfer.science.cmb.run import run_cmb_study
+from beaminfer.studies.cmb.config import CIRCULAR_FIT, GaussianFit, read_cmb_config
+from beaminfer.studies.cmb.run import run_cmb_study
 
 FAST = """
 [planet]

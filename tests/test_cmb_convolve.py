@@ -4,17 +4,17 @@ import healpy as hp
 import numpy as np
 import pytest
 
+from beaminfer.beams.harmonics import blm_from_offsets, elliptical_gaussian, gaussian_blm
 from beaminfer.constants import RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
-from beaminfer.science.cmb.beam_alm import blm_from_offsets, elliptical_gaussian, gaussian_blm
-from beaminfer.science.cmb.convolve import (
+from beaminfer.studies.cmb.convolve import (
     beam_pointing,
     convolve_tod,
     pointing_angles,
     truncate_alm,
 )
-from beaminfer.science.cmb.sky import realise_sky_alm
-from beaminfer.science.cmb.spectrum import load_cl
+from beaminfer.studies.cmb.sky import realise_sky_alm
+from beaminfer.studies.cmb.spectrum import load_cl
 
 LMAX, MMAX, NSIDE = 256, 12, 512
 

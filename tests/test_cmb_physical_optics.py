@@ -10,8 +10,8 @@ from helpers import MODELS
 
 def test_physical_optics_realistic_beam_is_wired(tmp_path):
     from beaminfer.instrument.physical_optics import load_physical_optics, physical_optics_beam
-    from beaminfer.science.cmb.beams import build_beams
-    from beaminfer.science.cmb.config import read_cmb_config
+    from beaminfer.studies.cmb.beams import build_beams
+    from beaminfer.studies.cmb.config import read_cmb_config
 
     cfg, _ = read_cmb_config(MODELS / "cmb_realistic_alpha80.toml")
     beams = build_beams(cfg, ["realistic", "elliptical"])
@@ -29,7 +29,7 @@ def test_study_with_physical_optics_beam_orders_as_the_paper(tmp_path):
     """Sect. 3.3 with the default realistic beam and its Sect. 3.2 fits (one circle, lmax 700)."""
     import json
 
-    from beaminfer.science.cmb.run import run_cmb_study
+    from beaminfer.studies.cmb.run import run_cmb_study
 
     run_cmb_study(MODELS / "cmb_realistic_alpha80.toml", tmp_path, lmax=700, mmax=6, circles=1)
     doc = json.loads((tmp_path / "cmb_rms.json").read_text())

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from beaminfer.errors import BeamInferError
-from beaminfer.science.cmb.sky import nalm, realise_sky_alm
+from beaminfer.studies.cmb.sky import nalm, realise_sky_alm
 
 
 def test_realisation_has_the_input_spectrum():

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from beaminfer.errors import BeamInferError
-from beaminfer.science.cmb.spectrum import SpectrumError, dl_from_cl, load_cl, sky_rms_uk
+from beaminfer.studies.cmb.spectrum import SpectrumError, dl_from_cl, load_cl, sky_rms_uk
 
 
 def test_shipped_table_is_cobe_normalised_scdm():

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from beaminfer.errors import BeamInferError
-from beaminfer.science.cmb.scan import scan_circles
-from beaminfer.science.cmb.spectrum import load_cl
-from beaminfer.science.cmb.study import (
+from beaminfer.studies.cmb.scan import scan_circles
+from beaminfer.studies.cmb.spectrum import load_cl
+from beaminfer.studies.cmb.study import (
     default_beams,
     difference_pairs,
     expected_difference_rms_uk,

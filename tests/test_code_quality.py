@@ -1,10 +1,13 @@
 """The code's own rules, checked by the test command: ruff (with numpy-style docstrings on
-every public function and class) and the import-linter layers contract (imports only go
-down: formats < config < geometry < instrument < simulate < infer < science < report <
-workflow < cli)."""
+every public function and class), the import-linter contracts (imports only go down:
+formats < config < geometry < instrument < beams < simulate | studies < ingest < infer <
+products < report < workflow < cli; the report free of the sampler, the orchestration and
+Dask; the posterior products layered; the forward studies independent) and the beam
+registry owning the model kinds."""
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 import sys
@@ -35,7 +38,31 @@ def test_imports_only_go_down_the_layers():
         [_tool("lint-imports"), "--no-cache"], cwd=ROOT, capture_output=True, text=True
     )
     assert res.returncode == 0, res.stdout[-4000:] + res.stderr[-2000:]
-    assert "1 kept, 0 broken" in res.stdout
+    assert "4 kept, 0 broken" in res.stdout
+
+
+#: Spellings of the model-kind grammar and of the kind lists, allowed only in the registry.
+_KIND_LITERALS = (
+    re.compile(r"hermite\(\\d"),  # a regex of the grammar, hermite(\d+)w?
+    re.compile(r'f"hermite\{'),  # a kind built by hand, f"hermite{n}"
+    re.compile(r"""["']hermite[0-9]w?["']"""),  # a kind named as a literal
+    re.compile(r"""(choices=|in |= )\(["']elliptical["'], ["']circular["']"""),  # kinds listed
+)
+
+
+def test_model_kinds_are_spelled_only_in_the_registry():
+    """The kinds and the ``hermite<n>[w]`` grammar appear in beams/registry.py alone."""
+    registry = ROOT / "src" / "beaminfer" / "beams" / "registry.py"
+    assert any(p.search(registry.read_text()) for p in _KIND_LITERALS[:2])
+    found = []
+    for path in sorted((ROOT / "src" / "beaminfer").rglob("*.py")):
+        if path == registry:
+            continue
+        for n, line in enumerate(path.read_text().splitlines(), 1):
+            code = line.split("#", 1)[0]
+            if any(p.search(code) for p in _KIND_LITERALS):
+                found.append(f"{path.relative_to(ROOT)}:{n}: {line.strip()}")
+    assert not found, "model kinds spelled outside beams/registry.py:\n" + "\n".join(found)
 
 
 def test_command_modules_are_thin():

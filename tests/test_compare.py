@@ -12,8 +12,8 @@ import pytest
 from helpers import map_fit, shared_transit
 
 from beaminfer.errors import BeamInferError
-from beaminfer.science.compare import compare_posteriors, select_model
-from beaminfer.science.compare.compute import CONSTANT_RING_NATS
+from beaminfer.products.compare import compare_posteriors, select_model
+from beaminfer.products.compare.compute import CONSTANT_RING_NATS
 
 
 def _posterior(model, ll, extra_rings=0, seed=0):
@@ -174,7 +174,7 @@ def test_physical_optics_beam_loo_prefers_hermite4(realistic_tod):
     assert ppc(m0, i0.posterior, n=100)["p_value"] < 0.01
 
 
-# -- the selection rule's derived-product check (science.compare.agreement) ---------------------
+# -- the selection rule's derived-product check (products.compare.agreement) ---------------------
 def _beam_posterior(model, ll, sigma_arcmin, sd_arcmin, r_k_mk=35.0, seed=0):
     """A circular beam on the telescope axis (r = 1, x* = y* = 0) as an ``elliptical`` or a
     ``hermite3`` posterior (all coefficients 0), with draws of sigma and r_k."""
@@ -201,8 +201,8 @@ def test_the_richest_model_is_kept_and_the_simpler_ones_agreement_recorded(case)
     the record says the elliptical agrees when its medians lie inside hermite3's 95 %
     intervals, and not when its B_l^2 (a narrower beam) or its r_k Omega (a brighter
     planet) does not."""
-    from beaminfer.science.compare import format_table
-    from beaminfer.science.compare.compute import choose
+    from beaminfer.products.compare import format_table
+    from beaminfer.products.compare.compute import choose
 
     base = np.random.default_rng(5).normal(-50, 5, 120)
     n = 601  # 2.5, 50 and 97.5 % points fall on draws: quantiles commute with B_l^2(sigma)

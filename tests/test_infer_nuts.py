@@ -10,11 +10,12 @@ import arviz as az
 import numpy as np
 import pytest
 
+from beaminfer.formats.diagnostics import converged
 from beaminfer.formats.tod import load_transits
 from beaminfer.infer.fisher import fisher_bounds
 from beaminfer.infer.fit import fit_map, truth_from_attrs
 from beaminfer.infer.models import BeamModel
-from beaminfer.infer.sample import converged, run_nuts, summarize, to_inference_data
+from beaminfer.infer.sample import run_nuts, summarize, to_inference_data
 
 NAMES = ("sigma_arcmin", "r", "x_star", "y_star", "r_k_mk")
 
@@ -133,7 +134,7 @@ def test_nuts_pointing_model_recovers_r(tods):
 
 def test_one_chain_without_r_hat_is_not_converged():
     """One chain has no split R-hat (None or NaN in the summary): never "converged", no crash."""
-    from beaminfer.infer.sample import converged
+    from beaminfer.formats.diagnostics import converged
 
     ok = {"max_r_hat": 1.001, "min_ess_bulk": 900.0, "min_ess_tail": 800.0, "divergences": 0}
     assert converged(ok)

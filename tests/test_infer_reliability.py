@@ -13,13 +13,13 @@ import numpy as np
 import pytest
 from helpers import MODELS, simulate_one
 
+from beaminfer.beams.axes import axis_centred, axis_mean_deg
 from beaminfer.cli import main
 from beaminfer.errors import BeamInferError, TODError
 from beaminfer.formats.tod import load_transit, read_tod, write_tod
 from beaminfer.infer import checks, programs
 from beaminfer.infer.fit import fit_map, format_table, truth_from_attrs, truth_vector
 from beaminfer.infer.models import BeamModel
-from beaminfer.infer.params import axis_centred, axis_mean_deg
 from beaminfer.infer.products import build_model
 from beaminfer.infer.sample import posterior_draws, run_nuts, summarize
 

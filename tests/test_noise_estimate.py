@@ -9,7 +9,7 @@ from helpers import MODELS, simulate_one
 
 from beaminfer.cli import main
 from beaminfer.formats.files import sha256_file
-from beaminfer.science.noise import read_noise
+from beaminfer.products.noise import read_noise
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +42,7 @@ def test_noise_recovers_knee_and_white_level(circle_tod, tmp_path, capsys):
 
 def test_noise_file_rule_and_bad_file(circle_tod, tmp_path):
     from beaminfer.errors import BeamInferError
-    from beaminfer.science.noise import noise_path
+    from beaminfer.products.noise import noise_path
 
     assert noise_path(circle_tod) == circle_tod.parent / f"noise_{circle_tod.stem}.json"
     bad = tmp_path / "noise_x.json"

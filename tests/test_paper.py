@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 from beaminfer.cli import main
-from beaminfer.science.paper.compute import _row
-from beaminfer.science.paper.tables import load_tables
+from beaminfer.workflow.paper.compute import _row
+from beaminfer.workflow.paper.tables import load_tables
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "paper"

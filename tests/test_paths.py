@@ -17,8 +17,8 @@ from beaminfer.config.paths import PATH_KEYS, anchor_paths
 from beaminfer.config.scenario import load, loads
 from beaminfer.errors import ScenarioError
 from beaminfer.instrument.realistic import resolve_grid_file
-from beaminfer.science.cmb.config import parse_cmb
-from beaminfer.science.validate.config import EnsembleConfig
+from beaminfer.products.calibration.config import EnsembleConfig
+from beaminfer.studies.cmb.config import parse_cmb
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 
@@ -154,7 +154,7 @@ def test_the_paper_grid_scenario_resolves_from_the_repository_root(monkeypatch):
 def test_an_ensembles_scene_loads_the_grid_beam_from_another_cwd(tmp_path, monkeypatch):
     """What validate's worker does first: build the scene from the text, load the grid."""
     from beaminfer.instrument.realistic import load_grid_beam
-    from beaminfer.science.validate.simulation import build_scene
+    from beaminfer.workflow.validate.simulation import build_scene
 
     monkeypatch.chdir(MODELS.parent)
     text = load("models/paper_realistic_alpha80.toml").text

@@ -17,7 +17,7 @@ import pytest
 
 from beaminfer.constants import PUBLISHED_RING_TB, PUBLISHED_TB, SATURN_RING_TB_K, published_tb
 from beaminfer.errors import ScenarioError
-from beaminfer.science.budget import BeamDraws, tb_budget
+from beaminfer.products.budget import BeamDraws, tb_budget
 
 
 def test_published_tb_records():

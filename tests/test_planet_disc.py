@@ -109,7 +109,7 @@ def test_jupiter_pole_periodic_terms():
 
 def test_budget_uses_the_recorded_projected_area(saturn_tods):
     """The budget reads B from the data and inverts with the simulator's projected area."""
-    from beaminfer.science.budget import BeamDraws, tb_budget
+    from beaminfer.products.budget import BeamDraws, tb_budget
 
     ds = saturn_tods[0]
     a = ds.attrs
@@ -117,7 +117,7 @@ def test_budget_uses_the_recorded_projected_area(saturn_tods):
     n = 4000
     sig = a["true_sigma_arcmin"] * np.exp(1e-4 * rng.standard_normal(n))
     rk = a["true_r_k_mk"] * np.exp(1e-4 * rng.standard_normal((n, 1)))
-    from beaminfer.science.budget.draws import sphere_factor
+    from beaminfer.products.budget.draws import sphere_factor
 
     fac = sphere_factor(sig, a["true_x_star"], a["true_y_star"], a["true_r"], a["true_eps_deg"])
     draws = BeamDraws(
@@ -172,7 +172,7 @@ def saturn_rings_fit(tmp_path_factory):
     from beaminfer.formats.tod import load_transits
     from beaminfer.infer.fit import fit_map
     from beaminfer.infer.models import BeamModel
-    from beaminfer.science.budget import laplace_draws
+    from beaminfer.products.budget import laplace_draws
 
     out = tmp_path_factory.mktemp("saturn_rings")
     (path,) = simulate_one(
@@ -185,7 +185,7 @@ def saturn_rings_fit(tmp_path_factory):
 
 
 def test_rings_budget_recovers_the_disc_temperature(saturn_rings_fit):
-    from beaminfer.science.budget import tb_budget
+    from beaminfer.products.budget import tb_budget
 
     attrs, draws = saturn_rings_fit
     assert attrs["rings"] and attrs["ring_hidden_km2"] > 0

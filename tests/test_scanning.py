@@ -23,8 +23,8 @@ from beaminfer.geometry.scanning import (
     ring_basis,
     spin_axes,
 )
-from beaminfer.science.cmb.scan import scan_circles
-from beaminfer.science.straylight.scan_simple import SimpleScan
+from beaminfer.studies.cmb.scan import scan_circles
+from beaminfer.studies.straylight.scan_simple import SimpleScan
 
 NORTH = np.array([0.0, 0.0, 1.0])
 JD0 = 2455056.5  # 2009-08-13 TDB

@@ -14,7 +14,7 @@ from helpers import MODELS, simulate_one
 from beaminfer.constants import ARCMIN_PER_RAD, RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError, OutputExistsError, TODError
 from beaminfer.formats.files import sha256_file
-from beaminfer.science.shape import (
+from beaminfer.products.shape import (
     ACCURACY_1DB_SNR,
     OUTPUT_NAMES,
     bin_map,
@@ -176,7 +176,7 @@ def test_noise_levels_match_the_paper(realistic):
     two = one + [normalise_tod(realistic[("t1", "r2")])]
     six = [normalise_tod(p) for p in realistic.values()]
     m1, m2, m6 = (bin_map(s, 5.0) for s in (one, two, six))
-    from beaminfer.science.shape import snr_level_db
+    from beaminfer.products.shape import snr_level_db
 
     l1, l2, l6 = (snr_level_db(m) for m in (m1, m2, m6))
     # per-pixel noise ~ sigma / (r_k sqrt(n)): independent estimate from the sample density

@@ -16,13 +16,7 @@ import numpy as np
 import pytest
 from scipy import integrate, optimize, special
 
-from beaminfer.constants import RAD_PER_ARCMIN, SPEED_OF_LIGHT_KM_S
-from beaminfer.instrument.physical_optics import (
-    PhysicalOptics,
-    load_physical_optics,
-    physical_optics_beam,
-)
-from beaminfer.science.budget.sidelobe import (
+from beaminfer.beams.sidelobe import (
     SidelobeError,
     beam_model_from_tod_attrs,
     grid_sidelobe_fraction,
@@ -30,7 +24,13 @@ from beaminfer.science.budget.sidelobe import (
     physical_optics_sidelobe_fraction,
     sidelobe_from_beam_model,
 )
-from beaminfer.science.straylight.pattern import ParametricPattern
+from beaminfer.constants import RAD_PER_ARCMIN, SPEED_OF_LIGHT_KM_S
+from beaminfer.instrument.physical_optics import (
+    PhysicalOptics,
+    load_physical_optics,
+    physical_optics_beam,
+)
+from beaminfer.studies.straylight.pattern import ParametricPattern
 
 TOL = 1e-3  # absolute, on f_sl
 
@@ -222,7 +222,7 @@ def test_beam_model_read_from_tod_attrs(models_dir):
 def test_budget_takes_f_sl_from_the_beam_model(models_dir):
     """Draws whose data name a physical-optics beam: the budget's f_sl and its error are
     the beam model's (a note says so); a given f_sl overrides it."""
-    from beaminfer.science.budget import BeamDraws, tb_budget
+    from beaminfer.products.budget import BeamDraws, tb_budget
 
     model = {
         "path": str(models_dir / "beams" / "realistic_30ghz.toml"),

@@ -5,21 +5,21 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from beaminfer.science.straylight.accumulate import (
+from beaminfer.studies.straylight.accumulate import (
     StraylightMaps,
     beam_frame_matrix,
     beam_frames,
     simulate_straylight,
     straylight_tod_k,
 )
-from beaminfer.science.straylight.bodies import (
+from beaminfer.studies.straylight.bodies import (
     default_bodies,
     disc_solid_angle_sr,
     l2_position_km,
     view_bodies,
 )
-from beaminfer.science.straylight.pattern import ParametricPattern
-from beaminfer.science.straylight.scan_simple import SimpleScan
+from beaminfer.studies.straylight.pattern import ParametricPattern
+from beaminfer.studies.straylight.scan_simple import SimpleScan
 
 X_STAR, Y_STAR = -5.76035e-2, 7.91971e-2
 SIGMA = np.deg2rad(33.0 / 60.0) / np.sqrt(8 * np.log(2))

@@ -9,7 +9,7 @@ from astropy.time import Time
 
 from beaminfer.constants import AU_KM
 from beaminfer.errors import ScenarioError
-from beaminfer.science.straylight.bodies import (
+from beaminfer.studies.straylight.bodies import (
     Body,
     default_bodies,
     disc_solid_angle_sr,

@@ -11,10 +11,10 @@ from astropy.io import fits
 from beaminfer.cli import straylight as cli_straylight
 from beaminfer.errors import OutputExistsError, ScenarioError
 from beaminfer.formats.grasp import write_cut_file
-from beaminfer.science.straylight.config import load_straylight, parse_straylight
-from beaminfer.science.straylight.grasp_cut import CutPattern, polar_cuts_from_gain
-from beaminfer.science.straylight.pattern import ParametricPattern
-from beaminfer.science.straylight.run import run_straylight
+from beaminfer.studies.straylight.config import load_straylight, parse_straylight
+from beaminfer.studies.straylight.grasp_cut import CutPattern, polar_cuts_from_gain
+from beaminfer.studies.straylight.pattern import ParametricPattern
+from beaminfer.studies.straylight.run import run_straylight
 
 SCENARIO = """\
 [instrument]  # other tables belong to the main scenario loader and are ignored here

@@ -5,8 +5,8 @@ import pytest
 
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.grasp import CutFileError, GraspCut, read_cut_file, write_cut_file
-from beaminfer.science.straylight.grasp_cut import CutPattern, polar_cuts_from_gain
-from beaminfer.science.straylight.pattern import ParametricPattern
+from beaminfer.studies.straylight.grasp_cut import CutPattern, polar_cuts_from_gain
+from beaminfer.studies.straylight.pattern import ParametricPattern
 
 # Two polar cuts (phi = 0 and 90 deg), theta from -180 to 180 in 90 deg steps,
 # E_theta and E_phi (ICOMP 1), far field (NCOMP 2). One number in Fortran style

@@ -5,7 +5,7 @@ import pytest
 from scipy.integrate import quad
 
 from beaminfer.errors import BeamInferError
-from beaminfer.science.straylight.pattern import ParametricPattern, PatternError, SpilloverLobe
+from beaminfer.studies.straylight.pattern import ParametricPattern, PatternError, SpilloverLobe
 
 SIGMA = np.deg2rad(33.0 / 60.0) / np.sqrt(8 * np.log(2))
 

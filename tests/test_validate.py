@@ -14,11 +14,12 @@ import pytest
 from helpers import MODELS
 from scipy import stats
 
-from beaminfer.report.validation import analyse, write_report
-from beaminfer.science.validate import ranks as rk
-from beaminfer.science.validate.config import EnsembleConfig
-from beaminfer.science.validate.ensemble import run_ensemble
-from beaminfer.science.validate.simulation import rank_statistics
+from beaminfer.products.calibration import ranks as rk
+from beaminfer.products.calibration.analysis import analyse
+from beaminfer.products.calibration.config import EnsembleConfig
+from beaminfer.report.validation import write_report
+from beaminfer.workflow.validate.ensemble import run_ensemble
+from beaminfer.workflow.validate.simulation import rank_statistics
 
 TINY_PRIORS = """
 [priors]
@@ -327,7 +328,7 @@ def test_dashboard_switched_off_still_listens_on_loopback_only():
     port (not 0.0.0.0, not the fixed 8787 two ensembles would fight over)."""
     import psutil
 
-    from beaminfer.science.validate.ensemble import local_cluster
+    from beaminfer.workflow.validate.ensemble import local_cluster
 
     with local_cluster(1, dashboard_address=None) as cluster:
         me = psutil.Process()
@@ -345,8 +346,8 @@ import sys
 sys.path[:0] = {sys.path!r}
 from distributed import LocalCluster
 from beaminfer.errors import BeamInferError
-from beaminfer.science.validate.config import EnsembleConfig
-from beaminfer.science.validate.ensemble import run_ensemble
+from beaminfer.products.calibration.config import EnsembleConfig
+from beaminfer.workflow.validate.ensemble import run_ensemble
 text = open({str(tmp_path / "s.toml")!r}).read()
 cfg = EnsembleConfig(text, mode="sbc", model="circular", n_sims=2, chains=2, draws=50,
                      warmup=50, n_ranks=19)

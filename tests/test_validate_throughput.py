@@ -11,9 +11,9 @@ import pytest
 from test_validate import tiny_config
 
 from beaminfer.infer.first_use import FirstUse
-from beaminfer.science.dask_tasks import collect
-from beaminfer.science.validate.ensemble import block_layout, blocks, tail_sizes
-from beaminfer.science.validate.simulation import SimulationRunner
+from beaminfer.workflow.dask_tasks import collect
+from beaminfer.workflow.validate.ensemble import block_layout, blocks, tail_sizes
+from beaminfer.workflow.validate.simulation import SimulationRunner
 
 #: (rank, u) per simulation, for each of PARAMS, of ``tiny_config(n_sims=4)`` (circular model,
 #: digest 74cf23db558eb6fb), run as one block of 4 at commit 60421ec, before the
@@ -116,7 +116,7 @@ def test_tail_blocks_cover_small_ensembles(n):
 def test_two_task_threads_in_one_worker_give_the_recorded_ranks(tmp_path):
     """One worker process, two task threads sharing its runner and programs: every
     simulation once, with the ranks recorded before (blocks of 2, then the tail of 1, 1)."""
-    from beaminfer.science.validate.ensemble import run_ensemble
+    from beaminfer.workflow.validate.ensemble import run_ensemble
 
     cfg = tiny_config(n_sims=4)
     res = run_ensemble(cfg, tmp_path, n_workers=1, threads_per_worker=2, progress=False, batch=2)

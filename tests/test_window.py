@@ -13,7 +13,7 @@ from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR, RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError, OutputExistsError
 from beaminfer.instrument.beams import GaussianBeam, sigma_pm_rad
 from beaminfer.instrument.grid_beam import GridBeam
-from beaminfer.science.window.compute import (
+from beaminfer.products.window.compute import (
     beam_window,
     eigenmodes,
     gaussian_window,
@@ -23,8 +23,8 @@ from beaminfer.science.window.compute import (
     window_stats,
     with_sidelobes,
 )
-from beaminfer.science.window.output import OUTPUT_NAMES
-from beaminfer.science.window.products import window_products, window_result
+from beaminfer.products.window.output import OUTPUT_NAMES
+from beaminfer.products.window.products import window_products, window_result
 
 
 # -- the closed form against independent computations --------------------------------------------

@@ -16,9 +16,9 @@ import pytest
 
 from beaminfer.constants import RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
-from beaminfer.science.window.compute import BANDS, simultaneous_band, window_stats
-from beaminfer.science.window.envelope import envelope_window_products, envelope_window_result
-from beaminfer.science.window.products import truth_check, window_result
+from beaminfer.products.combine.envelope import envelope_window_products, envelope_window_result
+from beaminfer.products.window.compute import BANDS, simultaneous_band, window_stats
+from beaminfer.products.window.products import truth_check, window_result
 
 LMAX = 520
 QS = {"median": 0.5} | {f"{s}{n}": q for n, lo, hi in BANDS for s, q in (("lo", lo), ("hi", hi))}
@@ -145,7 +145,7 @@ def test_window_products_carry_the_simultaneous_band(tmp_path):
     draws at every l, c in window.json, and the truth check lists l outside it."""
     from astropy.io import fits
 
-    from beaminfer.science.window.products import window_products
+    from beaminfer.products.window.products import window_products
 
     pa, ia = _posterior(tmp_path, "a", 20.0, draws=300, seed=3)
     out = tmp_path / "w"

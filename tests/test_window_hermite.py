@@ -9,17 +9,17 @@ import numpy as np
 import pytest
 from helpers import MODELS, healpy_window, simulate_one
 
+from beaminfer.beams import shapelets
 from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR, RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
-from beaminfer.infer import shapelets
 from beaminfer.infer.physics import hermite_response
-from beaminfer.science.window.compute import (
+from beaminfer.products.window.compute import (
     gaussian_window,
     grid_window,
     shape_coordinates,
     sky_sigmas,
 )
-from beaminfer.science.window.hermite import (
+from beaminfer.products.window.hermite import (
     centroid_offsets,
     coefficient_matrix,
     coefficient_square,
@@ -146,7 +146,7 @@ def test_window_matches_ducc_transform_of_the_offaxis_beam():
     ducc0's exact spherical transform of the direction-cosine beam about its centroid (found
     on a grid; the strong coefficients make the beam dip below zero, which a GridBeam refuses,
     so the response goes to the transform directly)."""
-    from beaminfer.science.cmb.beam_alm import blm_from_offsets
+    from beaminfer.beams.harmonics import blm_from_offsets
 
     sigma, r, eps, lmax = 14.0, 1.35, 20.0, 1000
     resp = _response(sigma, r, eps, COEFFS4, 4)
@@ -203,9 +203,9 @@ def _hermite_posterior(path, order=4, n=(2, 100), drop=(), model=None, seed=0, a
 def test_hermite_posterior_window_products_with_sidelobes(tmp_path):
     import json
 
-    from beaminfer.science.window.compute import draw_windows
-    from beaminfer.science.window.products import window_products
-    from beaminfer.science.window.read import read_window_draws
+    from beaminfer.products.window.compute import draw_windows
+    from beaminfer.products.window.products import window_products
+    from beaminfer.products.window.read import read_window_draws
 
     post = _hermite_posterior(tmp_path / "posterior_hermite4.nc")
     draws = read_window_draws([post])
@@ -236,7 +236,7 @@ def test_hermite_posterior_window_products_with_sidelobes(tmp_path):
 
 
 def test_incomplete_or_mislabelled_hermite_posterior_is_refused(tmp_path):
-    from beaminfer.science.window.products import window_products
+    from beaminfer.products.window.products import window_products
 
     bad = _hermite_posterior(tmp_path / "p1.nc", drop=("a40",))
     with pytest.raises(BeamInferError, match="a40"):
@@ -288,7 +288,7 @@ def test_grid_truth_found_through_the_sampled_tods_record(realistic_tod, tmp_pat
     from beaminfer.config.scenario import load
     from beaminfer.formats.tod import read_tod
     from beaminfer.instrument.realistic import load_grid_beam
-    from beaminfer.science.window.products import window_result
+    from beaminfer.products.window.products import window_result
 
     tattrs = read_tod(realistic_tod).attrs
     # scenarios read from a file anchor their paths (config.paths): an embedded copy made

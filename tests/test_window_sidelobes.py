@@ -2,7 +2,7 @@
 
 B_l = (1 - f_sl) B_l(main, truncated at the budget's boundary) + f_sl B_l(sidelobes), with
 B_l(sidelobes) the window of the beam model's power beyond the boundary
-(science/window/sidelobes.py), against independent transforms of the whole beam.
+(products/window/sidelobes.py), against independent transforms of the whole beam.
 """
 
 from __future__ import annotations
@@ -34,10 +34,10 @@ def test_ring_beyond_the_boundary_is_counted_once(tmp_path):
     """Main beam (the Gaussian's closed form) plus the window of the grid's power beyond
     2.5 FWHM equals the Hankel transform of the whole beam to 1e-4; the old (1 - f_sl) form,
     which puts that power at window 0, misses by > 1e-3 at l ~ 30-100."""
+    from beaminfer.beams.sidelobe import grid_sidelobe_fraction
     from beaminfer.instrument.grid_beam import GridBeam
-    from beaminfer.science.budget.sidelobe import grid_sidelobe_fraction
-    from beaminfer.science.window.compute import gaussian_window, with_sidelobes
-    from beaminfer.science.window.sidelobes import model_sidelobes
+    from beaminfer.products.window.compute import gaussian_window, with_sidelobes
+    from beaminfer.products.window.sidelobes import model_sidelobes
 
     s = SIGMA_ARCMIN * RAD_PER_ARCMIN
     rho0, width, amp = 110.0 * RAD_PER_ARCMIN, 8.0 * RAD_PER_ARCMIN, 1e-3
@@ -76,9 +76,9 @@ def test_truncated_hermite_window_is_the_transform_of_the_truncated_beam():
     (infer.physics.hermite_response) inside R about the beam's numerical centroid."""
     from scipy.special import j0
 
-    from beaminfer.infer import shapelets
+    from beaminfer.beams import shapelets
     from beaminfer.infer.physics import hermite_response
-    from beaminfer.science.window.hermite import hermite_windows
+    from beaminfer.products.window.hermite import hermite_windows
 
     order, s = 4, SIGMA_ARCMIN * RAD_PER_ARCMIN
     g1, g2 = 0.15, -0.05
@@ -133,16 +133,16 @@ def test_physical_optics_window_counts_the_grid_wings_once(realistic_tod, tmp_pa
     0) the band covers that whole beam, and sits low against the grid alone by twice it."""
     from helpers import MODELS, map_fit
 
+    from beaminfer.beams.sidelobe import (
+        beam_model_from_tod_attrs,
+        sidelobe_from_beam_model,
+    )
     from beaminfer.config.scenario import load
     from beaminfer.formats.posterior import write_posterior
     from beaminfer.formats.tod import read_tod
     from beaminfer.instrument.realistic import load_grid_beam
-    from beaminfer.science.budget.sidelobe import (
-        beam_model_from_tod_attrs,
-        sidelobe_from_beam_model,
-    )
-    from beaminfer.science.window.compute import grid_window
-    from beaminfer.science.window.products import window_result
+    from beaminfer.products.window.compute import grid_window
+    from beaminfer.products.window.products import window_result
     from beaminfer.workflow.select import laplace_posterior
 
     model, fit = map_fit(realistic_tod, "hermite8")
@@ -191,8 +191,8 @@ def test_a_number_only_keeps_the_far_approximation_and_a_foreign_fsl_is_not_matc
     """--sidelobe-fraction alone: B_l = (1 - f_sl) B_l(main); an f_sl that is not the beam
     model's falls back to that, with a note."""
     from beaminfer.instrument.grid_beam import GridBeam
-    from beaminfer.science.window.compute import with_sidelobes
-    from beaminfer.science.window.sidelobes import sidelobe_treatment
+    from beaminfer.products.window.compute import with_sidelobes
+    from beaminfer.products.window.sidelobes import sidelobe_treatment
 
     side, note = sidelobe_treatment(0.02, 50)
     assert side.treatment == "far" and note is None and side.radius_rad is None

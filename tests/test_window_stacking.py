@@ -10,13 +10,13 @@ import pytest
 
 from beaminfer.constants import RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
-from beaminfer.science.window.compute import BANDS
-from beaminfer.science.window.products import window_result
-from beaminfer.science.window.stacking import (
+from beaminfer.products.combine.stacking import (
     mixture_counts,
     stack_windows,
     stacked_window_result,
 )
+from beaminfer.products.window.compute import BANDS
+from beaminfer.products.window.products import window_result
 
 LMAX = 520
 
@@ -99,7 +99,7 @@ def test_counts_and_subsets_are_deterministic():
 def test_cli_stack_weights_by_loo_and_records_them(tmp_path, capsys):
     """``--stack``: the weights are arviz's stacking weights of the two posteriors."""
     from beaminfer.cli import main
-    from beaminfer.science.compare import compare_posteriors
+    from beaminfer.products.compare import compare_posteriors
 
     pa, ia = _posterior(tmp_path, "a", 20.0, 0.0, seed=1)
     pb, ib = _posterior(tmp_path, "b", 20.8, 0.02, seed=2)
@@ -129,7 +129,7 @@ def test_cli_stack_weights_by_loo_and_records_them(tmp_path, capsys):
     ],
 )
 def test_bad_input_is_refused_and_nothing_is_written(tmp_path, case, match):
-    from beaminfer.science.window.stacking import stacked_window_products
+    from beaminfer.products.combine.stacking import stacked_window_products
 
     pa, _ = _posterior(tmp_path, "a", 20.0, 0.0, seed=1)
     other = ("other_tod.nc",) if case == "files" else ("tod.nc",)
@@ -152,8 +152,8 @@ def test_bad_input_is_refused_and_nothing_is_written(tmp_path, case, match):
 def test_stacked_window_in_a_run_directory_and_the_report_says_so(tmp_path):
     """The stacked window's products and the report's window section naming the weights
     (``run --model auto`` writes the envelope instead: tests/test_window_envelope.py)."""
+    from beaminfer.products.combine.stacking import stacked_window_products
     from beaminfer.report.results import window_section
-    from beaminfer.science.window.stacking import stacked_window_products
 
     pa, ia = _posterior(tmp_path, "a", 20.0, 0.0, seed=1)
     pb, _ = _posterior(tmp_path, "b", 20.8, 0.01, seed=2)

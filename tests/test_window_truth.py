@@ -12,7 +12,7 @@ import pytest
 from astropy.io import fits
 
 from beaminfer.config.scenario import load, loads
-from beaminfer.science.window.truth import TRUE_WINDOW_NAMES, default_lmax, write_true_window
+from beaminfer.products.window.truth import TRUE_WINDOW_NAMES, default_lmax, write_true_window
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 

@@ -4,7 +4,7 @@ These few functions are what a script uses; they are re-exported at the top leve
 (``beaminfer.fit``, ...) and imported only when first used, so ``import beaminfer``
 stays fast and changes no global state. Each wraps the library functions the
 commands use (:mod:`beaminfer.simulate`, :mod:`beaminfer.infer`,
-:mod:`beaminfer.science.budget`) and gives the same numbers for the same inputs and
+:mod:`beaminfer.products.budget`) and gives the same numbers for the same inputs and
 seeds. Everything else in the package is internal and may change.
 
 The JAX functions switch JAX to 64-bit floats first
@@ -23,15 +23,12 @@ import math
 import tempfile
 from pathlib import Path
 
+from beaminfer.beams import registry
+
 #: the beam models :func:`fit`, :func:`sample` and :func:`numpyro_model` take
 #: (``hermite<n>``: the elliptical Gaussian times a Gauss-Hermite series of order n;
 #: ``hermite<n>w``: plus a free radial wing profile)
-MODELS = (
-    "elliptical",
-    "circular",
-    *(f"hermite{n}" for n in range(3, 9)),
-    *(f"hermite{n}w" for n in range(3, 9)),
-)
+MODELS = registry.KINDS
 
 
 def _scenario(scenario):
@@ -317,12 +314,12 @@ def numpyro_model(
 def _beam_draws(posterior, tmp: Path):
     """BeamDraws of a posterior file, or of an InferenceData (written to ``tmp`` first)."""
     from beaminfer.formats.posterior import write_posterior
-    from beaminfer.science.budget import draws_from_posterior
+    from beaminfer.products.budget import draws_from_posterior
 
     if isinstance(posterior, str | Path):
         return draws_from_posterior(posterior)
     if not hasattr(posterior, "posterior"):
-        from beaminfer.science.budget import BudgetError
+        from beaminfer.products.budget import BudgetError
 
         raise BudgetError(
             f"expected an InferenceData or a posterior file, got {type(posterior).__name__}"
@@ -344,7 +341,7 @@ def tb_budget(posteriors, **options) -> dict:
     posteriors : InferenceData, path-like, or a sequence of them
         Posteriors of :func:`sample` or posterior files of ``beaminfer sample``.
     **options
-        As :func:`beaminfer.science.budget.tb_budget` takes them:
+        As :func:`beaminfer.products.budget.tb_budget` takes them:
         ``calibration`` (1-sigma relative error of the temperature scale, 0.01 by
         default), ``calibration_factor``, ``sidelobe_fraction`` (f_sl) and
         ``sidelobe_rel_error``, ``radius_error_scale``, ``distance_error_km``,
@@ -357,14 +354,14 @@ def tb_budget(posteriors, **options) -> dict:
         ``t_b_k`` (``central``, ``mean``, ``median``, ``sd``, ``ci68``, ``ci95``, in
         K), ``relative_error`` (sd of ln T_b) and ``rows`` (each source's share of
         var(ln T_b)); ``inputs``, ``posteriors``, ``notes``. Print it with
-        :func:`beaminfer.science.budget.format_budget`.
+        :func:`beaminfer.products.budget.format_budget`.
 
     Raises
     ------
     BudgetError
         A posterior without r_k or sigma, or a bad option.
     """
-    from beaminfer.science.budget import tb_budget as _budget
+    from beaminfer.products.budget import tb_budget as _budget
 
     single = isinstance(posteriors, str | Path) or hasattr(posteriors, "posterior")
     items = [posteriors] if single else list(posteriors)
@@ -426,7 +423,7 @@ def window(
         ``truth`` (the input beam's B_l where the posterior embeds its scenario, else
         None), ``truth_check``, ``settings``, ``n_draws``, ``notes``.
     """
-    from beaminfer.science.window.products import window_result
+    from beaminfer.products.window.products import window_result
 
     with tempfile.TemporaryDirectory(prefix="beaminfer-window-") as tmp:
         return window_result(
@@ -448,15 +445,15 @@ def compare(posteriors):
 
     Returns
     -------
-    beaminfer.science.compare.compute.Comparison
+    beaminfer.products.compare.compute.Comparison
         ``table`` (ArviZ's comparison: elpd_loo, se, d_loo, dse, weight, p_loo),
         the Pareto k's per ring and ``selected``: among the models within 2 dse of the
-        best, the richest (:func:`beaminfer.science.compare.select_model`; whether the
+        best, the richest (:func:`beaminfer.products.compare.select_model`; whether the
         simpler ones' window and r_k Omega_sphere agree with its is recorded).
-        ``beaminfer.science.compare.compute.format_table`` prints it.
+        ``beaminfer.products.compare.compute.format_table`` prints it.
     """
-    from beaminfer.science.compare.compute import compare_posteriors
-    from beaminfer.science.compare.read import read_posteriors
+    from beaminfer.products.compare.compute import compare_posteriors
+    from beaminfer.products.compare.read import read_posteriors
 
     with tempfile.TemporaryDirectory(prefix="beaminfer-compare-") as tmp:
         named = read_posteriors(_posterior_paths(posteriors, Path(tmp)))

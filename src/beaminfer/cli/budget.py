@@ -28,7 +28,7 @@ PRESET_CHOICES = {"paper": ("paper",), "planck": ("planck",), "all": ("paper", "
 
 def add_parser(subparsers) -> None:
     """Register ``beaminfer budget``."""
-    from beaminfer.science.budget import DEFAULTS, DISCS, SOURCES
+    from beaminfer.products.budget import DEFAULTS, DISCS, SOURCES
 
     p = subparsers.add_parser(
         "budget",
@@ -76,7 +76,7 @@ def out_folder(args: argparse.Namespace) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``beaminfer budget``."""
-    from beaminfer.science.budget import budget_command
+    from beaminfer.products.budget import budget_command
 
     options = {name: getattr(args, name) for name, _, _ in NUMBERS}
     options.update(disc=args.disc, same_tb=args.same_tb, exclude=args.exclude)

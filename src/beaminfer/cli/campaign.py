@@ -7,6 +7,8 @@ import argparse
 
 def add_parser(sub) -> None:
     """Register ``beaminfer campaign``."""
+    from beaminfer.beams import registry
+
     p = sub.add_parser(
         "campaign",
         help="every detector of a focal plane: simulate its transits, fit them jointly, NUTS, "
@@ -29,7 +31,7 @@ def add_parser(sub) -> None:
     p.add_argument("--workers", type=int, default=0, help="LocalCluster workers (0: one per core)")
     p.add_argument("--batch", type=int, default=8, help="detectors per Dask task (fitted together)")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--model", choices=("elliptical", "circular"), default="elliptical")
+    p.add_argument("--model", choices=registry.choices(hermite=False), default="elliptical")
     p.add_argument(
         "--noise",
         choices=("auto", "white", "correlated"),
@@ -57,7 +59,12 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     """Run the campaign of ``args`` and print its summary; exit code 0."""
-    from beaminfer.workflow.campaign import campaign, make_config, summary_text, write_scenarios
+    from beaminfer.workflow.campaign.command import (
+        campaign,
+        make_config,
+        summary_text,
+        write_scenarios,
+    )
 
     keys = ("detectors", "chains", "draws", "warmup", "model", "seed", "noise", "tods")
     cfg = make_config(args.focalplane, args.scenario, **{k: getattr(args, k) for k in keys})

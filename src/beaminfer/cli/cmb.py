@@ -41,7 +41,7 @@ def add_parser(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``cmb-tod``; returns the exit status."""
-    from beaminfer.science.cmb.run import run_cmb_study
+    from beaminfer.studies.cmb.run import run_cmb_study
 
     products = run_cmb_study(
         args.scenario,

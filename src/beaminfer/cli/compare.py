@@ -30,7 +30,7 @@ def out_dir(args) -> Path:
 
 def run(args) -> int:
     """Run ``beaminfer compare``."""
-    from beaminfer.science.compare import compare_files, format_table
+    from beaminfer.products.compare import compare_files, format_table
 
     comparison, paths = compare_files(args.posteriors, out_dir(args), force=args.force)
     print(format_table(comparison), end="")

@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from beaminfer.beams import registry
 from beaminfer.cli.noise_options import add_noise_options, noise_kwargs
-from beaminfer.infer.params import BEAM_NAMES
 
 #: The beam models ``--model`` offers (hermite<n>: the Gaussian times a Gauss-Hermite series).
-MODELS = tuple(BEAM_NAMES)
+MODELS = registry.KINDS
 
 
 def add_common(p) -> None:

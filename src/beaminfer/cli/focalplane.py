@@ -26,7 +26,7 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     """Write the synthetic plane; prints its path."""
-    from beaminfer.science.campaign.synthetic import write_synthetic
+    from beaminfer.workflow.campaign.synthetic import write_synthetic
 
     print(write_synthetic(args.out, args.n, seed=args.seed, force=args.force))
     return 0

@@ -33,7 +33,7 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``beaminfer noise`` with parsed arguments; the exit code."""
-    from beaminfer.science.noise import format_noise, make_noise
+    from beaminfer.products.noise import format_noise, make_noise
 
     for path, est in make_noise(
         args.tods, args.out, radius_arcmin=args.radius_arcmin, force=args.force

@@ -28,7 +28,7 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     """Run ``beaminfer paper``."""
-    from beaminfer.science.paper.run import paper_products
+    from beaminfer.workflow.paper.run import paper_products
 
     def progress(line: str) -> None:
         print(f"beaminfer paper: {line}", file=sys.stderr, flush=True)

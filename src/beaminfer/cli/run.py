@@ -7,9 +7,9 @@ import argparse
 
 def add_parser(sub) -> None:
     """Register ``beaminfer run``."""
+    from beaminfer.beams import registry
     from beaminfer.cli.noise_options import add_noise_options
     from beaminfer.cli.sample import add_nuts_options
-    from beaminfer.infer.shapelets import KINDS, WING_KINDS
 
     p = sub.add_parser(
         "run",
@@ -33,7 +33,7 @@ def add_parser(sub) -> None:
     p.add_argument("--out", required=True, help="run directory")
     p.add_argument(
         "--model",
-        choices=("elliptical", "circular", *KINDS, *WING_KINDS, "auto"),
+        choices=registry.choices(auto=True),
         default="elliptical",
         metavar="MODEL",
         help="beam model: elliptical, circular, hermite3 ... hermite8, hermite3w ... hermite8w "

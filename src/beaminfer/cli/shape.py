@@ -48,7 +48,7 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``beaminfer shape`` with parsed arguments; the exit code."""
-    from beaminfer.science.shape import format_shape, make_shape
+    from beaminfer.products.shape import format_shape, make_shape
 
     result, paths = make_shape(
         args.tods,

@@ -31,7 +31,7 @@ def add_parser(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the straylight simulation described by ``args`` (see :func:`add_parser`)."""
-    from beaminfer.science.straylight.run import run_straylight
+    from beaminfer.studies.straylight.run import run_straylight
 
     products = run_straylight(
         args.scenario,

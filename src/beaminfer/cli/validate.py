@@ -7,8 +7,8 @@ import argparse
 
 def add_parser(sub) -> None:
     """Add the ``validate`` command to the ``sub`` subparsers."""
+    from beaminfer.beams import registry
     from beaminfer.cli.noise_options import add_noise_options
-    from beaminfer.infer.shapelets import KINDS
 
     p = sub.add_parser(
         "validate",
@@ -25,7 +25,7 @@ def add_parser(sub) -> None:
     p.add_argument("--scheduler", default=None, help="Dask scheduler address tcp://HOST:PORT")
     p.add_argument("--workers", type=int, default=0, help="LocalCluster workers (0: one per core)")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--model", choices=("elliptical", "circular", *KINDS), default="elliptical")
+    p.add_argument("--model", choices=registry.choices(wings=False), default="elliptical")
     p.add_argument("--chains", type=int, default=2)
     p.add_argument("--draws", type=int, default=500, help="draws per chain")
     p.add_argument("--warmup", type=int, default=300)
@@ -55,8 +55,8 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     """Run the ensemble of ``args``, write its report and print the verdicts; exit code 0."""
     from beaminfer.config.scenario import load
-    from beaminfer.report.validation import summary_text, validate
-    from beaminfer.science.validate.config import EnsembleConfig
+    from beaminfer.products.calibration.config import EnsembleConfig
+    from beaminfer.workflow.validate.command import summary_text, validate
 
     cfg = EnsembleConfig(
         scenario_toml=load(args.scenario).text,

@@ -55,9 +55,9 @@ def add_parser(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``beaminfer window``."""
-    from beaminfer.science.window.envelope import envelope_window_products
-    from beaminfer.science.window.products import window_products
-    from beaminfer.science.window.stacking import stacked_window_products
+    from beaminfer.products.combine.envelope import envelope_window_products
+    from beaminfer.products.combine.stacking import stacked_window_products
+    from beaminfer.products.window.products import window_products
 
     products = window_products
     if args.stack or args.envelope:

@@ -3,7 +3,7 @@
 This is the file format only: records, one tokenizer with the Fortran-float rule,
 readers whose errors name the file and line, and atomic writers. What the numbers mean
 as a beam (`beaminfer.instrument.grid_beam.GridBeam`, the straylight
-`~beaminfer.science.straylight.grasp_cut.CutPattern`) is built on top of it.
+`~beaminfer.studies.straylight.grasp_cut.CutPattern`) is built on top of it.
 
 Grid files (see ``docs/beams.md``)::
 

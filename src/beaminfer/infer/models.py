@@ -38,11 +38,12 @@ import numpy as np
 import numpyro
 import numpyro.distributions as dist
 
+from beaminfer.beams import registry, shapelets, wings
 from beaminfer.config.scenario import Priors
 from beaminfer.constants import PLANETS, RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.tod import TransitData
-from beaminfer.infer import noise_cov, shapelets, wings
+from beaminfer.infer import noise_cov
 from beaminfer.infer.params import BEAM_NAMES, GAUSSIAN_NAMES, reported
 from beaminfer.infer.physics import transit_model
 
@@ -390,7 +391,7 @@ class BeamModel:
     @property
     def order(self) -> int:
         """The Gauss-Hermite order n of a ``hermite<n>`` model; 0 for a Gaussian one."""
-        return shapelets.order_of(self.kind)
+        return registry.order_of(self.kind)
 
     @property
     def smear_nodes(self):

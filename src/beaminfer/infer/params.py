@@ -5,9 +5,9 @@ Natural coordinates, all O(1) and unconstrained:
 ``log_sigma`` (ln of sigma in arcmin), ``g1``, ``g2`` (ln r times cos 2 eps,
 sin 2 eps: no wall at r = 1 and epsilon's 180 deg period built in), and
 ``log_r_k`` (ln of r_k in mK, one per transit); the ``hermite<n>`` models add the
-Gauss-Hermite coefficients ``a<i><j>`` (:mod:`beaminfer.infer.shapelets`), the
+Gauss-Hermite coefficients ``a<i><j>`` (:mod:`beaminfer.beams.shapelets`), the
 ``hermite<n>w`` models also the standardised wing amplitudes ``wing<k>``
-(:mod:`beaminfer.infer.wings`).
+(:mod:`beaminfer.beams.wings`).
 Reported (paper convention): sigma_arcmin, r = exp(sqrt(g1^2 + g2^2)) >= 1,
 eps_deg = 1/2 atan2(g2, g1) in (-90, 90], x_star, y_star, r_k_mk.
 
@@ -15,16 +15,16 @@ eps_deg = 1/2 atan2(g2, g1) in (-90, 90], x_star, y_star, r_k_mk.
 module that converts (the models, the MAP fit, the validation ensembles) calls them.
 
 epsilon is an axis angle (period 180 deg): draws of it are summarised with
-:func:`axis_mean_deg` and :func:`axis_centred`, not by linear moments of the
-wrapped values (which fail for a posterior straddling +-90 deg).
+:func:`~beaminfer.beams.axes.axis_mean_deg` and :func:`~beaminfer.beams.axes.axis_centred`,
+not by linear moments of the wrapped values (which fail for a posterior straddling +-90 deg).
 """
 
 from __future__ import annotations
 
 import math
 
+from beaminfer.beams import registry, shapelets
 from beaminfer.constants import RAD_PER_ARCMIN
-from beaminfer.infer import shapelets
 
 #: The Gaussian part's natural parameters of the elliptical beam.
 GAUSSIAN_NAMES = ("dx_arcmin", "dy_arcmin", "log_sigma", "g1", "g2")
@@ -36,7 +36,7 @@ BEAM_NAMES = {
     "circular": ("dx_arcmin", "dy_arcmin", "log_sigma"),
     **{
         kind: GAUSSIAN_NAMES + shapelets.shape_names(kind)
-        for kind in shapelets.KINDS + shapelets.WING_KINDS
+        for kind in registry.HERMITE_KINDS + registry.WING_KINDS
     },
 }
 REPORTED = ("sigma_arcmin", "r", "eps_deg", "x_star", "y_star", "r_k_mk")
@@ -109,50 +109,3 @@ def natural(rep: dict, x_star_nominal: float, y_star_nominal: float) -> dict:
         out["g1"] = eta * math.cos(2 * math.radians(rep["eps_deg"]))
         out["g2"] = eta * math.sin(2 * math.radians(rep["eps_deg"]))
     return out
-
-
-def axis_mean_deg(eps_deg) -> float:
-    """Circular mean of axis angles (period 180 deg), by the doubled-angle method.
-
-    Parameters
-    ----------
-    eps_deg : array_like
-        Angles in degrees (any range).
-
-    Returns
-    -------
-    float
-        ``1/2 atan2(<sin 2 eps>, <cos 2 eps>)`` in degrees, in (-90, 90]; NaN for
-        no angles.
-    """
-    import numpy as np
-
-    two = np.radians(2.0 * np.asarray(eps_deg, dtype=float).ravel())
-    if two.size == 0:
-        return math.nan
-    mean = 0.5 * math.degrees(math.atan2(float(np.mean(np.sin(two))), float(np.mean(np.cos(two)))))
-    return 90.0 if mean == -90.0 else mean
-
-
-def axis_centred(eps_deg, centre_deg: float):
-    """Axis angles moved by multiples of 180 deg to within 90 deg of ``centre_deg``.
-
-    Parameters
-    ----------
-    eps_deg : array_like
-        Angles in degrees.
-    centre_deg : float
-        The centre (e.g. :func:`axis_mean_deg` of the draws, or the MAP's angle).
-
-    Returns
-    -------
-    numpy.ndarray
-        ``eps + 180 k`` with the integer k that brings each angle within 90 deg of
-        the centre: the same axes on one continuous branch, so that linear moments
-        and intervals mean something. Angles already within 90 deg are returned
-        unchanged, bit for bit.
-    """
-    import numpy as np
-
-    eps = np.asarray(eps_deg, dtype=float)
-    return eps + 180.0 * np.rint((centre_deg - eps) / 180.0)

@@ -11,8 +11,8 @@ import re
 
 import jax.numpy as jnp
 
+from beaminfer.beams import shapelets, wings
 from beaminfer.constants import RAD_PER_ARCMIN
-from beaminfer.infer import shapelets, wings
 
 
 def _cosh_sinhc(eta2, xp=jnp):
@@ -41,9 +41,9 @@ def hermite_order(nat) -> int:
 def hermite_response(u1, u2, sigma_rad, g1, g2, coeffs, order, xp=jnp):
     """J(u) of the ``hermite<order>`` beam: the Gaussian times its Gauss-Hermite series.
 
-    See :mod:`beaminfer.infer.shapelets`; ``coeffs`` maps ``a<i><j>`` to coefficients.
+    See :mod:`beaminfer.beams.shapelets`; ``coeffs`` maps ``a<i><j>`` to coefficients.
     Where it also holds ``wing<k>`` (the ``hermite<n>w`` models), the radial wing
-    profile of :mod:`beaminfer.infer.wings` is added:
+    profile of :mod:`beaminfer.beams.wings` is added:
     ``J = exp(-|w|^2/2) (1 + S(w)) + sum c_k g_k(|w|)``.
     """
     w1, w2 = shapelets.whitened(u1, u2, sigma_rad, g1, g2, _cosh_sinhc, xp)
@@ -63,7 +63,7 @@ def transit_model(
     ``smear_nodes`` fractions of a sample over which to average (rotation smearing);
     ``xp`` the array module (jax.numpy for the models, numpy for quick evaluations).
     ``nat`` with coefficients ``a<i><j>`` (the ``hermite<n>`` models) multiplies the
-    Gaussian by its Gauss-Hermite series (:mod:`beaminfer.infer.shapelets`); with
+    Gaussian by its Gauss-Hermite series (:mod:`beaminfer.beams.shapelets`); with
     ``wing<k>`` too (``hermite<n>w``) the radial wing profile is added.
     """
     x = data["x_t"]

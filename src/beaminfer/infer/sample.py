@@ -22,19 +22,18 @@ from functools import partial
 import jax
 import numpy as np
 
+from beaminfer.beams.axes import axis_centred, axis_mean_deg
 from beaminfer.constants import (
-    ESS_MIN,
     NUTS_CHAINS,
     NUTS_DRAWS,
     NUTS_WARMUP,
-    R_HAT_MAX,
     RAD_PER_ARCMIN,
 )
 from beaminfer.formats.provenance import version_attrs
 from beaminfer.infer.checks import chi2_check, contraction, unconstrained_message, warn
 from beaminfer.infer.fit import fit_map
 from beaminfer.infer.models import BeamModel
-from beaminfer.infer.params import REPORTED, axis_centred, axis_mean_deg, reported
+from beaminfer.infer.params import REPORTED, reported
 from beaminfer.infer.programs import STAT_NAMES, ProgramCache
 
 DIAG_VARS = ("sigma_arcmin", "r", "eps_deg", "x_star", "y_star", "r_k_mk")
@@ -351,7 +350,7 @@ def summarize(idata, *, quiet: bool = False) -> tuple:
 
     epsilon is an axis angle (period 180 deg): its row takes circular statistics.
     The draws are centred on their doubled-angle circular mean
-    (:func:`~beaminfer.infer.params.axis_mean_deg`), i.e. each is moved by a
+    (:func:`~beaminfer.beams.axes.axis_mean_deg`), i.e. each is moved by a
     multiple of 180 deg to within 90 deg of it, before the moments, HDI, R-hat
     and ESS; the row is then shifted by 180 deg where needed so that its mean lies
     in (-90, 90] (the HDI may then reach past +-90 deg: it is an arc through +-90).
@@ -437,34 +436,4 @@ def _checks(attrs) -> dict:
     return out
 
 
-def converged(diag: dict, r_hat: float = R_HAT_MAX, ess: float = ESS_MIN) -> bool:
-    """The convergence bar: R-hat <= ``r_hat``, ESS bulk and tail >= ``ess``, no divergence.
-
-    Parameters
-    ----------
-    diag : dict
-        ``max_r_hat``, ``min_ess_bulk``, ``min_ess_tail`` and ``divergences``, as
-        :func:`summarize` gives them.
-    r_hat : float
-        Largest split R-hat allowed (:data:`beaminfer.constants.R_HAT_MAX`).
-    ess : float
-        Smallest bulk and tail ESS allowed (:data:`beaminfer.constants.ESS_MIN`).
-
-    Returns
-    -------
-    bool
-        Whether the chains meet the bar (a NaN or missing R-hat, as one chain gives,
-        does not).
-    """
-    values = [diag.get(k) for k in ("max_r_hat", "min_ess_bulk", "min_ess_tail")]
-    if any(v is None or not np.isfinite(v) for v in values):
-        return False
-    return bool(
-        diag["max_r_hat"] <= r_hat
-        and diag["min_ess_bulk"] >= ess
-        and diag["min_ess_tail"] >= ess
-        and diag["divergences"] == 0
-    )
-
-
-__all__ = ["run_nuts", "to_inference_data", "summarize", "converged", "REPORTED"]
+__all__ = ["run_nuts", "to_inference_data", "summarize", "REPORTED"]

@@ -84,7 +84,7 @@ def agreement_pairs(agreement: dict) -> list[tuple[str, str]]:
     Parameters
     ----------
     agreement : dict
-        :func:`beaminfer.science.compare.compute.choose`'s record (empty: no rows).
+        :func:`beaminfer.products.compare.compute.choose`'s record (empty: no rows).
 
     Returns
     -------
@@ -94,7 +94,7 @@ def agreement_pairs(agreement: dict) -> list[tuple[str, str]]:
     ref = agreement.get("reference")
     if not ref:
         return []
-    from beaminfer.science.compare.agreement import describe
+    from beaminfer.products.compare.agreement import describe
 
     rows = [("reference (richest model within 2 dse)", ref)]
     for name, rec in agreement.get("models", {}).items():

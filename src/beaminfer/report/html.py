@@ -82,7 +82,7 @@ _fmt, _td, _table, _kv_table, _img = fmt, td, table, kv_table, img
 
 def _same_branch(centre, *angles):
     """Axis angles (deg) moved by multiples of 180 deg to within 90 deg of ``centre``."""
-    from beaminfer.infer.params import axis_centred
+    from beaminfer.beams.axes import axis_centred
 
     return tuple(None if a is None else float(axis_centred(a, float(centre))) for a in angles)
 
@@ -230,7 +230,7 @@ def shown_posterior(idata, post: dict):
     arviz.InferenceData
         ``idata`` itself when nothing moves, else a copy with ``eps_deg`` centred.
     """
-    from beaminfer.infer.params import axis_centred
+    from beaminfer.beams.axes import axis_centred
 
     centre = post.get("eps_deg", {}).get("mean")
     if "eps_deg" not in idata.posterior or centre is None:
@@ -334,7 +334,7 @@ def build_report(run_dir, *, manifest: dict | None = None) -> list[Path]:
     list of Path
         The PNG figures, then ``report.html``.
     """
-    from beaminfer.infer.sample import converged
+    from beaminfer.formats.diagnostics import converged
 
     d = Path(run_dir)
     manifest = manifest if manifest is not None else read_json(d / MANIFEST)

@@ -426,14 +426,14 @@ def window_section(d: Path) -> str:
         ),
     ]
     stack = s.get("stacking")
-    if stack:  # a mixture of alternative beam models (science.window.stacking)
+    if stack:  # a mixture of alternative beam models (products.combine.stacking)
         weights = ", ".join(
             f"{m} {w:.3f}" for m, w in zip(stack["models"], stack["weights"], strict=True)
         )
         how = "by LOO stacking" if str(stack.get("weights_from", "")).startswith("LOO") else ""
         parts.insert(0, f'<p id="window-stacking">Model-averaged {how}: weights {weights}.</p>')
     env = s.get("envelope")
-    if env:  # the run's window for --model auto (science.window.envelope)
+    if env:  # the run's window for --model auto (products.combine.envelope)
         parts.insert(
             0,
             '<p id="window-envelope">Envelope of the LOO-equivalent models\' windows: '

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -10,73 +9,9 @@ from scipy import stats
 
 from beaminfer.formats.files import atomic_path, write_text_atomic
 from beaminfer.formats.provenance import version_attrs
-from beaminfer.science.validate import ranks as rk
-from beaminfer.science.validate.config import INTERVALS, EnsembleConfig, param_names
-
-P_FAIL = 0.01  # a parameter fails when its chi2 p-value or its 95 % coverage test is below this
-
-
-def analyse(cfg: EnsembleConfig, results: list[dict]) -> dict:
-    """Per-parameter uniformity tests, ECDF band checks and coverages of the ensemble.
-
-    Every simulation that ran enters the statistics, converged or not; the
-    counts of unconverged and failed simulations are reported beside them.
-    """
-    ok = [r for r in results if r["status"] == "ok"]
-    out = {
-        "n_sims": len(results),
-        "n_ok": len(ok),
-        "n_failed": len(results) - len(ok),
-        "n_unconverged": sum(1 for r in ok if not r["converged"]),
-        "params": {},
-    }
-    chi2_sum, dof_sum = 0.0, 0
-    tail_sum, tail_dof = 0.0, 0
-    cov95 = []
-    for name in param_names(cfg.model):
-        r = np.array([s["params"][name]["rank"] for s in ok], dtype=int)
-        u2 = rk.chi2_uniformity(r, cfg.n_ranks)
-        chi2_sum += u2["chi2"] if r.size else 0.0
-        dof_sum += u2["dof"] if r.size else 0
-        tails = rk.chi2_uniformity(r, cfg.n_ranks, edges=rk.tail_edges(cfg.n_ranks))
-        tail_sum += tails["chi2"] if r.size else 0.0
-        tail_dof += tails["dof"] if r.size else 0
-        cov95 += [s["params"][name]["inside"]["0.95"] for s in ok]
-        cov = {}
-        for p in INTERVALS:
-            c = rk.coverage([s["params"][name]["inside"][f"{p:.2f}"] for s in ok])
-            c["p_value"] = rk.coverage_p_value(c["k"], c["n"], p)
-            cov[f"{p:.2f}"] = c
-        outside = rk.outside_band(r, cfg.n_ranks) if r.size else False
-        passed = (
-            r.size > 0
-            and u2["p_value"] >= P_FAIL
-            and cov["0.95"]["p_value"] >= P_FAIL
-            and not outside
-        )
-        out["params"][name] = {
-            "chi2": u2,
-            "tail_chi2": tails,
-            "outside_ecdf_band": outside,
-            "coverage": cov,
-            "verdict": "calibrated" if passed else "miscalibrated",
-        }
-    out["pooled_chi2"] = {
-        "chi2": chi2_sum,
-        "dof": dof_sum,
-        "p_value": float(stats.chi2.sf(chi2_sum, dof_sum)) if dof_sum else math.nan,
-    }
-    out["pooled_tail_chi2"] = {
-        "chi2": tail_sum,
-        "dof": tail_dof,
-        "p_value": float(stats.chi2.sf(tail_sum, tail_dof)) if tail_dof else math.nan,
-    }
-    c = rk.coverage(cov95)
-    c["p_value"] = rk.coverage_p_value(c["k"], c["n"], 0.95)
-    out["pooled_coverage_95"] = c
-    wall = [r["wall_s"] for r in results]
-    out["mean_wall_s_per_sim"] = float(np.mean(wall)) if wall else math.nan
-    return out
+from beaminfer.products.calibration import ranks as rk
+from beaminfer.products.calibration.analysis import analyse
+from beaminfer.products.calibration.config import INTERVALS, EnsembleConfig, param_names
 
 
 def to_dataset(cfg: EnsembleConfig, results: list[dict], summary: dict):
@@ -250,50 +185,6 @@ def write_report(cfg: EnsembleConfig, results: list[dict], out_dir) -> dict:
 
 #: the files :func:`write_report` writes in the ensemble's folder
 REPORT_FILES = ("validation.nc", "validation.png", "validation.md")
-
-
-def validate(
-    cfg: EnsembleConfig,
-    out_dir,
-    *,
-    scheduler: str | None = None,
-    n_workers: int | None = None,
-    progress: bool = True,
-    force: bool = False,
-    **cluster,
-) -> dict:
-    """Run (or finish) an ensemble on Dask and write its report.
-
-    Parameters
-    ----------
-    cfg : EnsembleConfig
-        The ensemble.
-    out_dir : path-like
-        Its folder: results in ``sims/``, the report in :data:`REPORT_FILES`.
-    scheduler, n_workers, progress, force
-        As :func:`~beaminfer.science.validate.ensemble.run_ensemble` takes them.
-    **cluster
-        ``dashboard_address``, ``worker_timeout_s``, ``retries``, ``threads_per_worker``:
-        passed on to
-        :func:`~beaminfer.science.validate.ensemble.run_ensemble`.
-
-    Returns
-    -------
-    dict
-        The summary of :func:`analyse`.
-    """
-    from beaminfer.science.validate.ensemble import run_ensemble
-
-    results = run_ensemble(
-        cfg,
-        out_dir,
-        scheduler=scheduler,
-        n_workers=n_workers,
-        progress=progress,
-        force=force,
-        **cluster,
-    )
-    return write_report(cfg, results, out_dir)
 
 
 def summary_text(summary: dict, out_dir) -> str:

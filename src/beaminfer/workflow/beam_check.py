@@ -6,7 +6,7 @@ centre beside the scenario's input beam (the simulator's own: Eq. 1 or the grid
 beam), both normalised to their peak. The record holds the difference map (as a
 fraction of the peak), its largest value inside the input's -20 dB contour, and the
 main-beam solid angles on the sphere of both (the model's by
-:func:`beaminfer.infer.shapelets.sphere_solid_angle_sr`, per unit peak; the input's
+:func:`beaminfer.beams.shapelets.sphere_solid_angle_sr`, per unit peak; the input's
 from the simulator, :func:`beaminfer.instrument.solid_angle.main_beam_solid_angle_sr`).
 """
 
@@ -16,8 +16,8 @@ import math
 
 import numpy as np
 
+from beaminfer.beams import registry, shapelets
 from beaminfer.constants import RAD_PER_ARCMIN
-from beaminfer.infer import shapelets
 
 #: Name of the product.
 BEAM_MODEL_JSON = "beam_model.json"
@@ -44,7 +44,7 @@ def mean_beam(post) -> dict:
         ``sigma_rad``, ``g1``, ``g2``, ``x_star``, ``y_star``, ``order``, ``coeffs``.
     """
     kind = str(post.attrs.get("model", ""))
-    order = shapelets.order_of(kind)
+    order = registry.order_of(kind)
 
     def m(name, default=0.0):
         return float(post[name].mean()) if name in post else default

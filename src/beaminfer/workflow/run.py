@@ -12,6 +12,7 @@ import time
 from dataclasses import asdict, replace
 from pathlib import Path
 
+from beaminfer.beams.registry import order_of
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.files import write_text_atomic
 from beaminfer.formats.products import (
@@ -24,8 +25,7 @@ from beaminfer.formats.products import (
     sample_paths,
 )
 from beaminfer.formats.provenance import sha256_text, version_record
-from beaminfer.infer.shapelets import order_of
-from beaminfer.science.compare import OUTPUT_NAMES as COMPARE_NAMES
+from beaminfer.products.compare import OUTPUT_NAMES as COMPARE_NAMES
 from beaminfer.workflow.beam_check import BEAM_MODEL_JSON, write_beam_record
 from beaminfer.workflow.interrupt import Interrupt
 from beaminfer.workflow.rundir import RunDir, now

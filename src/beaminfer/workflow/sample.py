@@ -33,7 +33,7 @@ def noise_estimates(tods, files=None) -> list | None:
         The TOD files.
     files : sequence of path-like or None
         Estimate files, one per TOD (in order); None looks beside each TOD
-        (:func:`~beaminfer.science.noise.noise_path`) and takes the TOD's attributes
+        (:func:`~beaminfer.products.noise.noise_path`) and takes the TOD's attributes
         where there is none.
 
     Returns
@@ -49,7 +49,7 @@ def noise_estimates(tods, files=None) -> list | None:
     """
     from beaminfer.errors import BeamInferError
     from beaminfer.formats.files import sha256_file
-    from beaminfer.science.noise import noise_path, read_noise
+    from beaminfer.products.noise import noise_path, read_noise
 
     if files and len(files) != len(tods):
         raise BeamInferError(f"{len(files)} --noise-estimate files for {len(tods)} TOD files")
@@ -183,10 +183,11 @@ def sample_products(
         A NUTS setting is out of range (it names ``chains``, ``draws``, ``warmup`` or
         ``seed``).
     """
+    from beaminfer.formats.diagnostics import converged
     from beaminfer.infer.fisher import fisher_bounds
     from beaminfer.infer.fit import fit_map, format_table, truth_from_attrs
     from beaminfer.infer.products import build_model, enable_compile_cache
-    from beaminfer.infer.sample import converged, run_nuts, summarize, to_inference_data
+    from beaminfer.infer.sample import run_nuts, summarize, to_inference_data
 
     require_at_least(chains=(chains, 1), draws=(draws, 10), warmup=(warmup, 10), seed=(seed, 0))
     paths = sample_paths(out_dir, stem or product_stem(kind, pointing, smearing))

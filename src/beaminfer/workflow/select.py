@@ -2,14 +2,14 @@
 
 The sequence is the elliptical Gaussian, then ``hermite3``, ``hermite4``, ... up to
 :data:`ORDER_CAP`. Each candidate is sampled (its full set of products), then all the
-candidates so far are compared (:func:`beaminfer.science.compare.compare_posteriors`,
+candidates so far are compared (:func:`beaminfer.products.compare.compare_posteriors`,
 leave one ring out). A candidate *improves* when its elpd_loo beats the best earlier
-candidate's by more than :data:`~beaminfer.science.compare.DSE_FACTOR` (2) standard
+candidate's by more than :data:`~beaminfer.products.compare.DSE_FACTOR` (2) standard
 errors of their pointwise difference. Stopping rule: the sequence stops after
 :data:`PATIENCE` (2) successive candidates that do not improve, or at the cap (one
 order that gains little is not the end: on the physical-optics beam hermite5 gains
 little over hermite4 and hermite6 much over both). The model kept is
-:func:`~beaminfer.science.compare.select_model`'s choice from the final comparison: among
+:func:`~beaminfer.products.compare.select_model`'s choice from the final comparison: among
 the models within 2 dse of the best, the richest (most beam parameters); compare.csv and
 compare.json record the table, each ring's Pareto k, whether the simpler ones' derived
 products (window B_l^2, r_k Omega_sphere) agree with the kept one's, and the choice. The
@@ -23,17 +23,17 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from beaminfer.infer import shapelets
+from beaminfer.beams import registry
 
 #: ``beaminfer run --model auto``.
 AUTO = "auto"
 #: Highest Gauss-Hermite order ``--model auto`` tries (the models go to
-#: :data:`~beaminfer.infer.shapelets.MAX_ORDER`).
-ORDER_CAP = shapelets.MAX_ORDER
+#: :data:`~beaminfer.beams.registry.MAX_ORDER`).
+ORDER_CAP = registry.MAX_ORDER
 #: Successive candidates without improvement after which the sequence stops.
 PATIENCE = 2
 #: The model families a sequence can run after the elliptical Gaussian: ``hermite<n>``, or
-#: ``hermite<n>w`` (the series plus the free radial wing profile, :mod:`beaminfer.infer.wings`).
+#: ``hermite<n>w`` (the series plus the free radial wing profile, :mod:`beaminfer.beams.wings`).
 FAMILIES = ("hermite", "wings")
 #: The family ``--model auto`` runs.
 FAMILY = "hermite"
@@ -45,26 +45,29 @@ def candidates(cap: int = ORDER_CAP, family: str = FAMILY) -> list[str]:
     Parameters
     ----------
     cap : int
-        The highest Gauss-Hermite order (3 ... :data:`~beaminfer.infer.shapelets.MAX_ORDER`).
+        The highest Gauss-Hermite order (3 ... :data:`~beaminfer.beams.registry.MAX_ORDER`).
     family : {"hermite", "wings"}
         The models after the elliptical Gaussian (:data:`FAMILIES`).
 
     Returns
     -------
     list of str
-        ``["elliptical", "hermite3", ..., "hermite<cap>"]`` (``hermite3w`` ... for
+        elliptical, then hermite3 ... hermite<cap> (hermite3w ... for
         ``"wings"``).
     """
     from beaminfer.errors import BeamInferError
 
-    if not shapelets.MIN_ORDER <= cap <= shapelets.MAX_ORDER:
+    if not registry.MIN_ORDER <= cap <= registry.MAX_ORDER:
         raise BeamInferError(
-            f"order cap must be in {shapelets.MIN_ORDER}..{shapelets.MAX_ORDER}, got {cap}"
+            f"order cap must be in {registry.MIN_ORDER}..{registry.MAX_ORDER}, got {cap}"
         )
     if family not in FAMILIES:
         raise BeamInferError(f"model family must be one of {FAMILIES}, got {family!r}")
-    tail = "w" if family == "wings" else ""
-    return ["elliptical", *(f"hermite{n}{tail}" for n in range(shapelets.MIN_ORDER, cap + 1))]
+    wings = family == "wings"
+    return [
+        "elliptical",
+        *(registry.hermite_kind(n, wings) for n in range(registry.MIN_ORDER, cap + 1)),
+    ]
 
 
 @dataclass
@@ -115,7 +118,7 @@ def select_sequence(
     Selection
         The choice, the final table and the stopping reason.
     """
-    from beaminfer.science.compare import DSE_FACTOR, compare_posteriors
+    from beaminfer.products.compare import DSE_FACTOR, compare_posteriors
 
     name = names or (lambda kind: kind)
     fitted, history, stop, comparison = [], [], "", None
@@ -178,7 +181,7 @@ def pair_dse(posteriors, a: str, b: str) -> float:
     import arviz as az
     import numpy as np
 
-    from beaminfer.science.compare.read import POINTWISE_VAR, loo_data, pointwise
+    from beaminfer.products.compare.read import POINTWISE_VAR, loo_data, pointwise
 
     by_name = dict(posteriors)
     pts = {n: pointwise(by_name[n]) for n in (a, b)}
@@ -249,7 +252,7 @@ def selection_record(selection: Selection, stems: dict) -> dict:
         ``selected`` (kind), ``selected_stem``, ``fitted``, ``stop``, ``history``,
         ``order`` (the Gauss-Hermite order, 0 for the elliptical Gaussian) and
         ``candidates`` (kind -> stem): the models the run's window is made of, every model
-        within 2 dse of the best LOO (:func:`~beaminfer.science.compare.compute.choose`'s
+        within 2 dse of the best LOO (:func:`~beaminfer.products.compare.compute.choose`'s
         ``loo_equivalent``; the kept model alone when no other is).
     """
     kind_of = {stems[k]: k for k in selection.fitted}
@@ -258,7 +261,7 @@ def selection_record(selection: Selection, stems: dict) -> dict:
     return {
         "selected": selection.selected,
         "selected_stem": stems[selection.selected],
-        "order": shapelets.order_of(selection.selected),
+        "order": registry.order_of(selection.selected),
         "fitted": list(selection.fitted),
         "candidates": {k: stems[k] for k in window},
         "stop": selection.stop,
@@ -290,7 +293,7 @@ def run_selection(sample: Callable, out_dir, stem: Callable, cap: int = ORDER_CA
     import json
 
     from beaminfer.formats.posterior import read_posterior
-    from beaminfer.science.compare import write_compare
+    from beaminfer.products.compare import write_compare
 
     paths, written = {}, []
 

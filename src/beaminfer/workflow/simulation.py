@@ -29,9 +29,9 @@ def simulate_products(
     -------
     list of Path
         The TOD files (``<planet>_<n>.nc``), then ``beam_window_true.fits`` and
-        ``beam_window_true.csv`` (:mod:`beaminfer.science.window.truth`).
+        ``beam_window_true.csv`` (:mod:`beaminfer.products.window.truth`).
     """
-    from beaminfer.science.window.truth import write_true_window
+    from beaminfer.products.window.truth import write_true_window
     from beaminfer.simulate.run import simulate
 
     tods = simulate(sc, out_dir, seed=seed, force=force, progress=progress, check=check)

@@ -38,7 +38,7 @@ def simulate_step(sc, out_dir, seed: int, progress: bool, check=None) -> list[Pa
 
 
 def budget_step(posterior_path, out_dir, options: dict) -> list[Path]:
-    """The T_b budget of a posterior (:mod:`beaminfer.science.budget`).
+    """The T_b budget of a posterior (:mod:`beaminfer.products.budget`).
 
     Parameters
     ----------
@@ -54,7 +54,7 @@ def budget_step(posterior_path, out_dir, options: dict) -> list[Path]:
     list of Path
         ``budget.json``, ``budget.csv``, ``budget_shares.png``.
     """
-    from beaminfer.science.budget import budget_from_posteriors, write_budget
+    from beaminfer.products.budget import budget_from_posteriors, write_budget
 
     result = budget_from_posteriors([str(posterior_path)], **options)
     return [Path(p) for p in write_budget(result, out_dir, force=True)]
@@ -73,7 +73,7 @@ def window_lmax(fit: dict) -> int:
     """The window's lmax for a run: where the MAP beam's B_l^2 falls to 1e-4, rounded up.
 
     The MAP sigma, r and centre (``r`` = 1 for a circular fit) give the beam's sky
-    dispersions (:func:`~beaminfer.science.window.compute.sky_sigmas`); the
+    dispersions (:func:`~beaminfer.products.window.compute.sky_sigmas`); the
     multipole where that Gaussian's window reaches :data:`WINDOW_LMAX_LEVEL` is
     rounded up to a multiple of :data:`WINDOW_LMAX_STEP`. For paper Jupiter I
     (sigma = 14.0 arcmin, r = 1.3) that is 800 (B_l^2 = 1e-4 at l = 759).
@@ -89,7 +89,7 @@ def window_lmax(fit: dict) -> int:
     int
         lmax.
     """
-    from beaminfer.science.window.compute import needed_lmax, sky_sigmas
+    from beaminfer.products.window.compute import needed_lmax, sky_sigmas
 
     p = fit["params"]
 
@@ -119,7 +119,7 @@ def window_params(fit: dict, budget: dict, seed: int) -> dict:
         The budget product (its ``inputs.sidelobe_fraction`` and
         ``inputs.sidelobe_rel_error``, and the beam model its posteriors name,
         ``posteriors[i].beam_model``, read from the TODs' attributes by
-        :func:`beaminfer.science.budget.sidelobe.beam_model_from_tod_attrs`).
+        :func:`beaminfer.beams.sidelobe.beam_model_from_tod_attrs`).
     seed : int
         Seed of the f_sl draws.
 
@@ -130,7 +130,7 @@ def window_params(fit: dict, budget: dict, seed: int) -> dict:
         ``n_modes``, ``seed`` (keyword arguments of ``window_products``). ``sidelobe_beam``
         is the beam model every posterior names (None if none or several): the window
         counts the sidelobe power once, with the budget's boundary, where f_sl is that
-        model's (:mod:`beaminfer.science.window.sidelobes`; checked there, else far
+        model's (:mod:`beaminfer.products.window.sidelobes`; checked there, else far
         sidelobes).
     """
     inputs = budget.get("inputs", {})
@@ -149,7 +149,7 @@ def window_params(fit: dict, budget: dict, seed: int) -> dict:
 
 
 def window_step(posterior_path, out_dir, params: dict, candidates=None) -> list[Path]:
-    """The beam window function of the posterior (:mod:`beaminfer.science.window`).
+    """The beam window function of the posterior (:mod:`beaminfer.products.window`).
 
     Parameters
     ----------
@@ -162,7 +162,7 @@ def window_step(posterior_path, out_dir, params: dict, candidates=None) -> list[
     candidates : sequence of path-like, optional
         With two or more (``--model auto``: the LOO-equivalent models, every model within
         2 dse of the best elpd_loo), the window is their envelope
-        (:func:`~beaminfer.science.window.envelope.envelope_window_products`: the union of
+        (:func:`~beaminfer.products.combine.envelope.envelope_window_products`: the union of
         their bands) instead of ``posterior_path``'s alone.
 
     Returns
@@ -172,13 +172,13 @@ def window_step(posterior_path, out_dir, params: dict, candidates=None) -> list[
         ``window.json``.
     """
     if candidates is not None and len(candidates) > 1:
-        from beaminfer.science.window.envelope import envelope_window_products
+        from beaminfer.products.combine.envelope import envelope_window_products
 
         paths = [str(p) for p in candidates]
         what = "LOO-equivalent models"
         outs = envelope_window_products(paths, out_dir, force=True, what=what, **params)
         return [Path(p) for p in outs]
-    from beaminfer.science.window.products import window_products
+    from beaminfer.products.window.products import window_products
 
     return [Path(p) for p in window_products([str(posterior_path)], out_dir, force=True, **params)]
 

@@ -1,0 +1,1 @@
+"""Posterior products: T_b budget, window, model comparison, beam shape, noise, calibration."""

@@ -1,0 +1,1 @@
+"""Calibration of posteriors: rank statistics, coverage, and ensemble analysis (SBC)."""

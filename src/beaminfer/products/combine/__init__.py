@@ -1,0 +1,1 @@
+"""Combining beam models' windows: LOO stacking weights, the envelope of equivalent models."""

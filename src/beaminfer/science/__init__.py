@@ -1,1 +1,0 @@
-"""Science products: planet brightness temperature budgets, direct beam-shape maps."""

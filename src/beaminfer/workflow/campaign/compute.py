@@ -1,0 +1,417 @@
+"""One detector of a campaign: simulate its transits, fit them jointly, sample, summarise.
+
+A detector's result is a pure function of the :class:`CampaignConfig` and the detector:
+the noise seed and the sampler seed derive from ``(config.seed, crc32(name))``, so a
+retried task (a killed worker) or a rerun reproduces it, whatever the other detectors.
+Each detector's transits (every planet and transit number of the scenario's
+``[targets]``) are fitted jointly: one beam, one r_k per transit
+(:class:`~beaminfer.infer.models.BeamModel`). The result is a JSON-able dict holding the
+truth, the posterior summary, the convergence verdict and thinned joint draws of sigma
+and r_k for the channel's T_b budget.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from beaminfer.beams import registry
+from beaminfer.config.focalplane import Detector, detector_digest
+from beaminfer.config.focalplane import loads as load_focal_plane
+from beaminfer.config.scenario import loads as load_scenario
+from beaminfer.constants import ESS_MIN, R_HAT_MAX
+from beaminfer.errors import BeamInferError
+from beaminfer.workflow.campaign.detector import PATCH_SIGMAS, channel_tb_k, detector_scenario
+from beaminfer.workflow.campaign.engine import NutsSettings, fit_batch, sample_batch
+from beaminfer.workflow.campaign.tods import NOMINAL_CENTRE, read_detector_tods, tod_hashes
+
+#: Reported parameters of every detector, in table order.
+PARAMS = ("sigma_arcmin", "r", "eps_deg", "x_star", "y_star")
+#: Joint posterior draws kept per detector for the channel budget.
+KEPT_DRAWS = 1000
+#: The noise models a campaign takes (``--noise``): white simulates and fits white noise
+#: only; auto and correlated simulate each detector's 1/f noise and fit it with the
+#: correlated likelihood (auto: where f_knee > 0). With imported TODs only the fit's.
+NOISE_CHOICES = ("auto", "white", "correlated")
+
+__all__ = ["NOMINAL_CENTRE", "CampaignConfig", "DetectorRunner", "summarise"]
+
+
+@dataclass(frozen=True)
+class CampaignConfig:
+    """Everything that fixes a campaign's results: the plane, the scenario, the settings.
+
+    Parameters
+    ----------
+    focal_plane_toml, scenario_toml : str
+        The texts of the focal-plane and scenario files.
+    detectors : tuple of str
+        Detector (or channel) names to run; empty: all.
+    nuts : NutsSettings
+        Every detector's NUTS settings.
+    model : str
+        The beam model (``"elliptical"`` or ``"circular"``).
+    seed : int
+        Campaign seed.
+    patch_sigmas : float
+        Patch half-width in major-axis beam sigmas.
+    noise : {"auto", "white", "correlated"}
+        The noise model (:data:`NOISE_CHOICES`).
+    tod_dir : str
+        A folder of imported TODs, ``tod_dir/NAME/<planet>_<n>.nc``
+        (:mod:`beaminfer.workflow.campaign.tods`); empty: simulate them.
+    """
+
+    focal_plane_toml: str
+    scenario_toml: str
+    detectors: tuple = ()
+    nuts: NutsSettings = field(default_factory=NutsSettings)
+    model: str = "elliptical"
+    seed: int = 0
+    patch_sigmas: float = PATCH_SIGMAS
+    noise: str = "auto"
+    tod_dir: str = ""
+
+    def __post_init__(self):
+        if self.model not in registry.GAUSSIAN_KINDS:
+            raise BeamInferError(
+                f"model must be one of {', '.join(registry.GAUSSIAN_KINDS)}, got {self.model!r}"
+            )
+        if self.noise not in NOISE_CHOICES:
+            raise BeamInferError(f"noise must be one of {', '.join(NOISE_CHOICES)}: {self.noise!r}")
+        if self.tod_dir and not Path(self.tod_dir).is_dir():
+            raise BeamInferError(f"TOD folder not found: {self.tod_dir}")
+        for key in ("chains", "draws", "warmup"):
+            if getattr(self.nuts, key) < (1 if key == "chains" else 10):
+                raise BeamInferError(f"{key} too small: {getattr(self.nuts, key)}")
+        if self.seed < 0:
+            raise BeamInferError(f"seed must be >= 0, got {self.seed}")
+
+    @property
+    def focal_plane(self):
+        """The parsed focal plane, restricted to :attr:`detectors`."""
+        return load_focal_plane(self.focal_plane_toml, "<focal plane>").select(self.detectors)
+
+    @property
+    def scenario(self):
+        """The parsed campaign scenario."""
+        return load_scenario(self.scenario_toml, "<campaign scenario>")
+
+    def settings(self) -> dict:
+        """The settings that enter every detector's input hash."""
+        return {
+            "scenario_sha256": hashlib.sha256(self.scenario_toml.encode()).hexdigest(),
+            "nuts": self.nuts.to_dict(),
+            "model": self.model,
+            "seed": self.seed,
+            "patch_sigmas": self.patch_sigmas,
+            "noise": self.noise,
+            "tods": "imported" if self.tod_dir else "simulated",
+        }
+
+    def input_hash(self, det: Detector) -> str:
+        """SHA-256 of one detector's inputs: a rerun skips a result carrying the same."""
+        rec = {"detector": detector_digest(det), **self.settings()}
+        if self.tod_dir:
+            rec["tods_sha256"] = tod_hashes(self.tod_dir, det.name, self.scenario)
+        return hashlib.sha256(json.dumps(rec, sort_keys=True).encode()).hexdigest()
+
+    def detector_seed(self, name: str, stream: int) -> int:
+        """A seed for ``name`` (stream 0: noise, 1: sampler), independent of the others."""
+        return int(
+            np.random.default_rng([self.seed, zlib.crc32(name.encode()), stream]).integers(2**31)
+        )
+
+
+def _thin(x: np.ndarray, n: int) -> np.ndarray:
+    idx = np.round(np.linspace(0, x.shape[0] - 1, min(n, x.shape[0]))).astype(int)
+    return x[idx]
+
+
+def _param_stats(x: np.ndarray, truth: float, axial: bool = False) -> dict:
+    """Mean, sd, R-hat, ESS and z = (mean - truth)/sd of (chain, draw) draws."""
+    import arviz as az
+
+    from beaminfer.beams.axes import axis_centred, axis_mean_deg
+
+    if axial:
+        centre = axis_mean_deg(x)
+        x = axis_centred(x, centre)
+        truth = float(axis_centred(np.asarray(truth), centre))
+    mean, sd = float(np.mean(x)), float(np.std(x, ddof=1))
+    return {
+        "truth": float(truth),
+        "mean": mean,
+        "sd": sd,
+        "z": (mean - truth) / sd if sd > 0 else math.inf,
+        "r_hat": float(az.rhat(x)),
+        "ess_bulk": float(az.ess(x, method="bulk")),
+        "ess_tail": float(az.ess(x, method="tail")),
+    }
+
+
+class DetectorRunner:
+    """Runs the detectors of one campaign, keeping the mission geometry and the programs.
+
+    One runner lives in each Dask worker (:mod:`beaminfer.workflow.campaign.run`) or in the
+    calling process. It pickles without its state.
+
+    Parameters
+    ----------
+    cfg : CampaignConfig
+        The campaign.
+    """
+
+    def __init__(self, cfg: CampaignConfig):
+        self.cfg = cfg
+        self._sc = None
+        self._geometry = None
+        self._detectors = None
+        self._program_cache = None
+
+    def __getstate__(self):
+        return {"cfg": self.cfg}
+
+    def __setstate__(self, state):
+        self.__init__(state["cfg"])
+
+    @property
+    def detectors(self) -> dict[str, Detector]:
+        """The campaign's detectors by name."""
+        if self._detectors is None:
+            self._detectors = {d.name: d for d in self.cfg.focal_plane.detectors}
+        return self._detectors
+
+    def geometry(self, sc):
+        """The mission geometry, built once (every detector shares mission and scan law)."""
+        if self._geometry is None:
+            from beaminfer.simulate.mission import build_geometry
+
+            self._geometry = build_geometry(sc)
+        return self._geometry
+
+    def scenario(self, det: Detector):
+        """The detector's scenario (1/f noise simulated unless the campaign's is white)."""
+        base = self._sc = self._sc or self.cfg.scenario
+        return detector_scenario(
+            base, det, patch_sigmas=self.cfg.patch_sigmas, one_over_f=self.cfg.noise != "white"
+        )
+
+    def transits(self, det: Detector) -> tuple:
+        """The detector's scenario and its transits' TODs: read if imported, else simulated."""
+        if self.cfg.tod_dir:
+            sc = self.scenario(det)
+            return sc, read_detector_tods(self.cfg.tod_dir, det, sc)
+        return self.simulate(det)
+
+    def simulate(self, det: Detector) -> tuple:
+        """The detector's scenario and its transits' TOD Datasets (in memory)."""
+        from beaminfer.simulate.run import simulate_transit
+        from beaminfer.simulate.transits import find_transits
+
+        sc = self.scenario(det)
+        base = self._sc
+        geom = self.geometry(sc)
+        h = math.radians(sc.scanning.patch_half_width_deg)
+        seed = self.cfg.detector_seed(det.name, 0)
+        out = []
+        for planet in sc.targets.planets:
+            found = find_transits(geom, planet, sc.beam.x_star, h)
+            for k in sc.targets.transits:
+                if k > len(found):
+                    raise BeamInferError(
+                        f"{det.name}: {planet} has only {len(found)} transit(s), {k} asked for"
+                    )
+                ds = simulate_transit(sc, geom, planet, k, found[k - 1], seed)
+                ds.attrs.update(
+                    x_star_nominal=NOMINAL_CENTRE[0],
+                    y_star_nominal=NOMINAL_CENTRE[1],
+                    radiometer=det.name,
+                    channel=det.channel,
+                    frequency_ghz=det.frequency_ghz,
+                    t_b_source=channel_tb_k(base, planet, det.frequency_ghz)[1],
+                )
+                out.append(ds)
+        return sc, out
+
+    def run(self, names) -> list[dict]:
+        """Simulate, fit and sample detectors ``names``; one result dict each, never raising.
+
+        Parameters
+        ----------
+        names : sequence of str
+            Detector names of the campaign.
+
+        Returns
+        -------
+        list of dict
+            JSON-able results, in the order of ``names``.
+        """
+        from beaminfer.runtime import enable_float64
+
+        enable_float64()  # a Dask worker does not go through the command entry point
+        if self._program_cache is None:
+            from beaminfer.infer.products import enable_compile_cache
+
+            self._program_cache = enable_compile_cache()
+        from beaminfer.formats.tod import load_transit
+        from beaminfer.infer.models import BeamModel
+
+        recs, built = {}, []
+        for name in names:
+            det = self.detectors[name]
+            t0 = time.perf_counter()
+            rec = {
+                "name": name,
+                "channel": det.channel,
+                "frequency_ghz": det.frequency_ghz,
+                "input_hash": self.cfg.input_hash(det),
+                "x_star_nominal": det.centre[0],
+                "y_star_nominal": det.centre[1],
+            }
+            recs[name] = rec
+            try:
+                sc, datasets = self.transits(det)
+                model = BeamModel(
+                    self.cfg.model,
+                    [load_transit(ds) for ds in datasets],
+                    priors=sc.priors,
+                    noise=self.cfg.noise,
+                )
+                rec["timing_s"] = {"simulate": time.perf_counter() - t0}
+                rec["noise"] = model.noise
+                built.append((name, sc, model))
+            except (BeamInferError, np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:
+                rec.update(status="failed", converged=False, error=f"{type(exc).__name__}: {exc}")
+                rec["wall_s"] = time.perf_counter() - t0
+        ready = []
+        if built:
+            t_map = time.perf_counter()
+            try:
+                fits = fit_batch([b[2] for b in built], self._program_cache)
+            except (np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:
+                fits = [exc] * len(built)
+            share = (time.perf_counter() - t_map) / len(built)
+            for (name, sc, model), fit in zip(built, fits, strict=True):
+                rec = recs[name]
+                rec["timing_s"]["map"] = share
+                if isinstance(fit, Exception):
+                    rec.update(
+                        status="failed", converged=False, error=f"{type(fit).__name__}: {fit}"
+                    )
+                    rec["wall_s"] = sum(rec["timing_s"].values())
+                else:
+                    ready.append((name, sc, model, fit, None))
+        if ready:
+            seeds = [self.cfg.detector_seed(name, 1) for name, *_ in ready]
+            t_nuts = time.perf_counter()
+            try:
+                outs = sample_batch(
+                    [r[2] for r in ready],
+                    [r[3] for r in ready],
+                    seeds,
+                    self.cfg.nuts,
+                    self._program_cache,
+                )
+            except (BeamInferError, FloatingPointError, ValueError) as exc:
+                outs = [exc] * len(ready)
+            share = (time.perf_counter() - t_nuts) / len(ready)
+            for (name, sc, model, fit, _), out in zip(ready, outs, strict=True):
+                rec = recs[name]
+                rec["timing_s"]["nuts"] = share
+                if isinstance(out, Exception):
+                    rec.update(
+                        status="failed", converged=False, error=f"{type(out).__name__}: {out}"
+                    )
+                else:
+                    rec.update(summarise(model, fit, out[0], sc))
+                    rec["nuts_batch_size"] = int(out[1].get("batch_size", 1))
+                rec["wall_s"] = sum(rec["timing_s"].values())
+        return [recs[n] for n in names]
+
+
+def summarise(model, fit: dict, draws, sc) -> dict:
+    """The result fields of one sampled detector: truth, posterior, verdict, kept draws.
+
+    Parameters
+    ----------
+    model : BeamModel
+        The detector's model.
+    fit : dict
+        Its MAP fit.
+    draws : NutsDraws
+        Its NUTS draws.
+    sc : Scenario
+        The detector's scenario (the simulated truth).
+
+    Returns
+    -------
+    dict
+        JSON-able.
+    """
+    from beaminfer.formats.diagnostics import converged
+    from beaminfer.infer.sample import posterior_draws
+    from beaminfer.products.budget.draws import sphere_factor
+
+    post = posterior_draws(model, draws)
+    b, first = sc.beam, model.transits[0].attrs
+    # a simulated TOD's own truth (an imported one's: the simulator's); else the plane's
+    truth = {
+        n: float(first.get(f"true_{n}", getattr(b, n)))
+        for n in ("sigma_arcmin", "r", "eps_deg", "x_star", "y_star")
+    }
+    names = PARAMS if model.kind == "elliptical" else ("sigma_arcmin", "x_star", "y_star")
+    params = {n: _param_stats(np.asarray(post[n]), truth[n], n == "eps_deg") for n in names}
+    transits = []
+    for k, t in enumerate(model.transits):
+        a = t.attrs
+        st = _param_stats(np.asarray(post["r_k_mk"])[..., k], float(a.get("true_r_k_mk", math.nan)))
+        transits.append(
+            {
+                "event": str(a.get("event", t.event)),
+                "planet": t.planet,
+                "t_b_k": float(a.get("t_b_k", sc.targets.brightness_k(t.planet))),
+                "t_b_source": str(a.get("t_b_source", "")),
+                "mean_distance_km": t.mean_distance_km,
+                "sub_latitude_deg": float(a.get("sub_latitude_deg", math.nan)),
+                "n_samples": int(t.n),
+                "r_k_mk": st,
+            }
+        )
+    every = list(params.values()) + [t["r_k_mk"] for t in transits]
+    diag = {
+        "max_r_hat": max(p["r_hat"] for p in every),
+        "min_ess_bulk": min(p["ess_bulk"] for p in every),
+        "min_ess_tail": min(p["ess_tail"] for p in every),
+        "divergences": int(np.asarray(draws.stats["diverging"]).sum()),
+    }
+    n = post["sigma_arcmin"].size
+    flat = {k: np.asarray(post[k]).reshape(n, *np.shape(post[k])[2:]) for k in post}
+    keep = {k: _thin(flat[k], KEPT_DRAWS) for k in ("sigma_arcmin", "r_k_mk", *names)}
+    shape = {k: keep[k] for k in ("x_star", "y_star", "r", "eps_deg") if k in keep}
+    factor = sphere_factor(keep["sigma_arcmin"], **shape)
+    return {
+        "status": "ok",
+        "model": model.kind,
+        "disc": str(model.transits[0].attrs.get("disc", "")),
+        "sidelobe_fraction": float(model.transits[0].attrs.get("sidelobe_fraction", 0.0)),
+        "ephemeris": sc.mission.ephemeris,
+        "params": params,
+        "transits": transits,
+        **diag,
+        "converged": converged(diag, R_HAT_MAX, ESS_MIN),
+        "max_abs_z": max((abs(p["z"]) for p in every if not math.isnan(p["z"])), default=0.0),
+        "chi2_dof_map": float(fit["chi2_dof"]),
+        "draws": {
+            "sigma_arcmin": keep["sigma_arcmin"].tolist(),
+            "r_k_mk": keep["r_k_mk"].tolist(),
+            "sphere_factor": factor.tolist(),
+        },
+    }
