@@ -54,7 +54,7 @@ def _run(cfg, out, workers: int, batch: int) -> tuple[list, float, dict]:
     from distributed import Client
 
     from beaminfer.workflow.campaign.run import run_campaign
-    from beaminfer.workflow.validate.ensemble import local_cluster
+    from beaminfer.workflow.dask_session import local_cluster
 
     cluster = local_cluster(workers, dashboard_address=None)
     try:

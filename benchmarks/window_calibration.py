@@ -568,12 +568,12 @@ def _print_summary(s: dict) -> None:
 
 
 def _diagnose(scenario: Path, work: Path, settings: dict, args) -> int:
+    from beaminfer.beams.scenario import scenario_beam
     from beaminfer.config.scenario import load
     from beaminfer.formats.provenance import version_record
     from beaminfer.products.window.compute import beam_window
-    from beaminfer.simulate.run import make_beam
 
-    truth = beam_window(make_beam(load(scenario)), args.lmax) ** 2
+    truth = beam_window(scenario_beam(load(scenario)), args.lmax) ** 2
     records = []
     for seed in range(args.first_seed, args.first_seed + args.n_seeds):
         path = work / f"diagnose_{seed:05d}.json"
@@ -650,11 +650,11 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     from beaminfer.beams import shapelets
+    from beaminfer.beams.scenario import scenario_beam
     from beaminfer.config.scenario import load
     from beaminfer.formats.provenance import version_record
     from beaminfer.products.window.compute import beam_window
     from beaminfer.runtime import configure
-    from beaminfer.simulate.run import make_beam
 
     if args.tau3 is not None:
         shapelets.TAU_3 = args.tau3
@@ -678,7 +678,7 @@ def main(argv=None) -> int:
     if args.diagnose:
         return _diagnose(scenario, work, settings, args)
     if not args.summarize:
-        truth = beam_window(make_beam(load(scenario)), args.lmax)[: args.l_check + 1] ** 2
+        truth = beam_window(scenario_beam(load(scenario)), args.lmax)[: args.l_check + 1] ** 2
         for seed in range(args.first_seed, args.first_seed + args.n_seeds):
             path = work / f"seed_{seed:05d}.json"
             if path.exists():

@@ -56,12 +56,12 @@ def main(argv=None) -> int:
             path = Path(tmp) / f"posterior_{seed}.nc"
             write_posterior(idata, path, force=True)
             res = window_result([path], lmax=args.lmax)
-            q, truth = res["stats"].bl2, res["truth"] ** 2
+            q, truth = res.stats.bl2, res.truth**2
             row = {"seed": seed}
             for name in ("68", "95"):
                 lo, hi = q[f"lo{name}"][args.ell], q[f"hi{name}"][args.ell]
                 row[f"covered{name}_at_ell"] = bool(lo <= truth[args.ell] <= hi)
-                row[f"outside{name}_count"] = len(res["truth_check"][f"outside_{name}"])
+                row[f"outside{name}_count"] = len(res.truth_check[f"outside_{name}"])
             rows.append(row)
             print(json.dumps(row), flush=True)
     n = len(rows)

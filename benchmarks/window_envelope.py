@@ -43,9 +43,9 @@ def summary(result: dict) -> dict:
         ``checked_up_to_l``, ``outside_*`` (count and first/last l), ``half_width95_pct``,
         ``half_width_sim95_pct`` per l of :data:`AT_L`.
     """
-    st, t = result["stats"], result["truth_check"]
+    st, t = result.stats, result.truth_check
     q = st.bl2
-    out = {"model": result["settings"]["model"], "checked_up_to_l": t.get("checked_up_to_l")}
+    out = {"model": result.settings["model"], "checked_up_to_l": t.get("checked_up_to_l")}
     for key in ("outside_68", "outside_95", "outside_simultaneous_95"):
         miss = t.get(key, [])
         out[key] = {"count": len(miss), "first_last": [miss[0], miss[-1]] if miss else []}
@@ -113,8 +113,8 @@ def main(argv=None) -> int:
             "selected": comp.selected,
             "loo_equivalent": equiv,
             "envelope": summary(env),
-            "edges": env["settings"]["envelope"]["edges"],
-            "simultaneous_c": env["settings"]["envelope"]["simultaneous_c"],
+            "edges": env.settings["envelope"]["edges"],
+            "simultaneous_c": env.settings["envelope"]["simultaneous_c"],
             "kept_model": summary(kept),
             "envelope_s": round(t_env, 2),
             "seed_s": round(time.perf_counter() - t0, 1),

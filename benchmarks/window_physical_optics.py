@@ -167,7 +167,7 @@ def _stacked(table, bls: dict, paths: list, truth_bl: np.ndarray, args) -> tuple
         prod = stacked_window_result(paths, lmax=args.lmax)
     except BeamInferError as exc:
         return res, {"error": str(exc)}
-    st, t = prod["settings"]["stacking"], prod["truth_check"]
+    st, t = prod.settings["stacking"], prod.truth_check
     out = {"models": st["models"], "weights": st["weights"], "truth_source": t.get("source")}
     if t.get("available"):
         out |= {"checked_up_to_l": t["checked_up_to_l"], "outside_95": len(t["outside_95"])}
@@ -243,6 +243,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     import beaminfer
+    from beaminfer.beams.scenario import scenario_beam
     from beaminfer.config.scenario import load
     from beaminfer.formats.posterior import write_posterior
     from beaminfer.formats.provenance import version_record
@@ -251,13 +252,12 @@ def main(argv=None) -> int:
     from beaminfer.products.window.compute import beam_window, grid_centre_offset, grid_window
     from beaminfer.products.window.read import read_window_draws
     from beaminfer.runtime import configure
-    from beaminfer.simulate.run import make_beam
     from beaminfer.workflow.select import FAMILY, laplace_posterior, select_sequence
 
     configure()
     t0 = time.perf_counter()
     scenario = Path(args.scenario).resolve()
-    beam = make_beam(load(scenario))
+    beam = scenario_beam(load(scenario))
     is_grid = hasattr(beam, "power")
     truth_centroid = beam_window(beam, args.lmax)
     cu, cv = grid_centre_offset(beam, "centroid") if is_grid else (0.0, 0.0)

@@ -72,7 +72,7 @@ def coverage(res: dict, truth2: np.ndarray) -> dict:
         ``l_floor``, ``outside_95``/``outside_68`` (counts and ranges), ``grid_over_median``
         and ``half_width_95`` at :data:`L_SHOW`.
     """
-    st = res["stats"]
+    st = res.stats
     q, top = st.bl2, st.l_floor
     out = {"l_floor": int(top)}
     for name in ("95", "68"):

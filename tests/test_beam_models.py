@@ -15,6 +15,25 @@ from beaminfer.infer.params import BEAM_NAMES
 from beaminfer.infer.physics import beam_response, hermite_response
 
 
+@pytest.mark.parametrize(("r", "eps_deg"), [(1.0, 0.0), (1.3, 0.0), (1.3, 37.0), (2.5, -80.0)])
+def test_the_two_forms_of_eq1_are_one_function(r, eps_deg):
+    """The simulator's principal-axis form and the inference's shape-coordinate form
+    (numpy and JAX) of beams/gaussian.py agree to rounding, r = 1 included."""
+    from beaminfer.beams import gaussian
+
+    sigma = 14.0 * math.pi / 180 / 60
+    sp, sm = sigma * math.sqrt(r), sigma / math.sqrt(r)
+    rng = np.random.default_rng(3)
+    u1, u2 = rng.normal(0.0, 2 * sigma, (2, 200))
+    axes = gaussian.axes_response(u1, u2, sp, sm, math.radians(eps_deg), np)
+    s, g1, g2 = gaussian.shape_of_axes(sp, sm, math.radians(eps_deg))
+    assert s == pytest.approx(sigma, rel=1e-14)
+    np.testing.assert_allclose(gaussian.response(u1, u2, s, g1, g2, np), axes, rtol=1e-12)
+    jx = gaussian.response(jnp.asarray(u1), jnp.asarray(u2), s, g1, g2, jnp)
+    np.testing.assert_allclose(np.asarray(jx), axes, rtol=1e-6)
+    assert axes.min() < 0.1 < 0.9 < axes.max()  # the draws reach into the wings
+
+
 def test_normalised_hermite_polynomials_match_numpy():
     x = np.linspace(-5, 5, 41)
     h = shapelets.hermite_values(x, 8)

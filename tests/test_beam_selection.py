@@ -258,10 +258,10 @@ def test_gaussian_input_keeps_the_richest_equivalent_beam_and_the_extra_modes_ar
     # the richest LOO-equivalent model is kept; it reports the elliptical's window and flux;
     # the run's window is made from every LOO-equivalent model, and each of them covers the
     # input beam's B_l^2 (its closed form) up to B_l^2 = 1e-3
+    from beaminfer.beams.scenario import scenario_beam
     from beaminfer.config.scenario import load
     from beaminfer.formats.posterior import read_posterior
     from beaminfer.products.window.compute import beam_window
-    from beaminfer.simulate.run import make_beam
 
     agree = saved["agreement"]
     assert agree["reference"] in ("hermite3", "hermite4")
@@ -270,7 +270,7 @@ def test_gaussian_input_keeps_the_richest_equivalent_beam_and_the_extra_modes_ar
     assert agree["models"]["elliptical"]["agrees"]
     assert sorted(rec["candidates"]) == sorted(agree["loo_equivalent"])
     assert "elliptical" in rec["candidates"] and agree["reference"] in rec["candidates"]
-    truth = beam_window(make_beam(load(MODELS / "paper_jupiter1_elliptical.toml")), 800) ** 2
+    truth = beam_window(scenario_beam(load(MODELS / "paper_jupiter1_elliptical.toml")), 800) ** 2
     l_floor = int(np.argmax(truth <= 1e-3))
     for kind in rec["candidates"]:
         idata = read_posterior(tmp_path / f"posterior_{kind}.nc")
@@ -342,11 +342,11 @@ def test_physical_optics_beam_chosen_model_fits_and_recovers_beam_and_tb(
 ):
     from helpers import MODELS
 
+    from beaminfer.beams.scenario import scenario_beam
     from beaminfer.config.scenario import load
     from beaminfer.infer.ppc import ppc
     from beaminfer.products.budget import tb_budget
     from beaminfer.products.budget.draws import laplace_draws
-    from beaminfer.simulate.run import make_beam
     from beaminfer.workflow.beam_check import beam_record
     from beaminfer.workflow.select import pair_dse
 
@@ -363,7 +363,7 @@ def test_physical_optics_beam_chosen_model_fits_and_recovers_beam_and_tb(
     p = ppc(model, idata.posterior, n=100, seed=2)["p_value"]
     assert 0.05 < p < 0.95
     # the beam against the grid the simulator used: its own sum of power / z (independent)
-    grid = make_beam(load(MODELS / "paper_realistic_alpha80.toml"))
+    grid = scenario_beam(load(MODELS / "paper_realistic_alpha80.toml"))
     rec = beam_record(idata.posterior, grid)
     assert rec["input"]["omega_sphere_sr"] == pytest.approx(grid.omega_sky_sr(), rel=1e-12)
     assert abs(rec["omega_sphere_rel_diff"]) < 0.002

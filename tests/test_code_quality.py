@@ -11,6 +11,7 @@ import re
 import shutil
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,7 +39,10 @@ def test_imports_only_go_down_the_layers():
         [_tool("lint-imports"), "--no-cache"], cwd=ROOT, capture_output=True, text=True
     )
     assert res.returncode == 0, res.stdout[-4000:] + res.stderr[-2000:]
-    assert "4 kept, 0 broken" in res.stdout
+    # every contract of pyproject.toml ran and none broke
+    doc = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    n = len(doc["tool"]["importlinter"]["contracts"])
+    assert n >= 5 and f"{n} kept, 0 broken" in res.stdout
 
 
 #: Spellings of the model-kind grammar and of the kind lists, allowed only in the registry.

@@ -149,11 +149,11 @@ def test_grasp_gaussian_grid_simulates_like_eq1(tmp_path):
     ],
 )
 def test_bad_grid_file_is_a_scenario_error(tmp_path, grid_file, content, match):
-    from beaminfer.simulate.run import make_beam
+    from beaminfer.beams.scenario import scenario_beam
 
     if content is not None:
         (tmp_path / grid_file).write_text(content)
     scen = tmp_path / "s.toml"
     scen.write_text(_gaussian_scenario(grid_file))
     with pytest.raises(ScenarioError, match=match):
-        make_beam(load(scen))
+        scenario_beam(load(scen))

@@ -281,6 +281,29 @@ def test_report_command_rebuilds(run_dir):
     assert shas["report.html"] == hashlib.sha256((run_dir / "report.html").read_bytes()).hexdigest()
 
 
+#: ``beaminfer ARGS``, then the heavy packages the command loaded (one line, ``HEAVY [...]``)
+HEAVY_RUNNER = (
+    "import sys\nfrom beaminfer.cli import main\nrc = main(sys.argv[1:])\n"
+    "print('HEAVY', sorted(m for m in ('jax', 'numpyro', 'dask', 'distributed') "
+    "if m in sys.modules))\nsys.exit(rc)\n"
+)
+
+
+def test_report_command_builds_the_pages_without_jax_or_dask(run_dir):
+    """``beaminfer report DIR`` reads products only: JAX, NumPyro and Dask never load."""
+    (run_dir / "trace.png").unlink()
+    res = subprocess.run(
+        [sys.executable, "-c", HEAVY_RUNNER, "report", str(run_dir)],
+        capture_output=True,
+        text=True,
+        env=_env(),
+        timeout=600,
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert (run_dir / "trace.png").is_file()
+    assert "HEAVY []" in res.stdout, res.stdout[-500:]
+
+
 def test_default_scenario_is_package_data_equal_to_models_copy():
     from beaminfer.workflow.settings import RunSettings, default_scenario
 

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from beaminfer.beams.scenario import scenario_beam
 from beaminfer.config.scenario import load, with_overrides
 from beaminfer.geometry.frames import (
     direction_cosines,
@@ -15,7 +16,6 @@ from beaminfer.geometry.frames import (
     telescope_frame,
 )
 from beaminfer.simulate.mission import build_geometry
-from beaminfer.simulate.run import make_beam
 from beaminfer.simulate.transits import (
     find_transits,
     phase_step_rad,
@@ -39,7 +39,7 @@ def test_samples_match_per_sample_formulas(models_dir, overrides):
     geom = build_geometry(sc, planets=["jupiter"])
     h = math.radians(sc.scanning.patch_half_width_deg)
     ring_ids = find_transits(geom, "jupiter", sc.beam.x_star, h)[0]
-    beam = make_beam(sc)
+    beam = scenario_beam(sc)
     smp = sample_transit(sc, geom, "jupiter", ring_ids, beam, np.random.default_rng(7))
     assert smp.jd.size > 0 and np.all(np.diff(smp.jd) > 0)  # time order
 

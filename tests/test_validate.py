@@ -328,7 +328,7 @@ def test_dashboard_switched_off_still_listens_on_loopback_only():
     port (not 0.0.0.0, not the fixed 8787 two ensembles would fight over)."""
     import psutil
 
-    from beaminfer.workflow.validate.ensemble import local_cluster
+    from beaminfer.workflow.dask_session import local_cluster
 
     with local_cluster(1, dashboard_address=None) as cluster:
         me = psutil.Process()

@@ -192,10 +192,10 @@ def test_coverage_paper_jupiter1(jupiter1_posterior):
     """The 95 % band covers the input beam's B_l^2 at every l up to B_l^2 = 1e-3."""
     path, _, _ = jupiter1_posterior
     res = window_result([path], lmax=1000)
-    t = res["truth_check"]
+    t = res.truth_check
     assert t["available"] and t["checked_up_to_l"] > 600
     assert t["outside_95"] == []
-    assert res["n_draws"] == 600
+    assert res.n_draws == 600
 
 
 def test_products_files(jupiter1_posterior, tmp_path):
@@ -293,7 +293,7 @@ def test_circular_posterior_is_r_one(jupiter1_posterior, tmp_path):
     sig = np.median(idata.posterior["sigma_arcmin"].values) * RAD_PER_ARCMIN
     z = math.sqrt(1 - DESIGN_X_STAR**2 - DESIGN_Y_STAR**2)
     ref = np.exp(-np.arange(1001) * np.arange(1, 1002) * sig**2 / (2 * z))
-    assert np.max(np.abs(res["stats"].bl["median"] / ref - 1)[:700]) < 1e-3
+    assert np.max(np.abs(res.stats.bl["median"] / ref - 1)[:700]) < 1e-3
 
 
 def test_gauss_hermite_posterior_is_windowed_with_its_series(tmp_path):
@@ -317,7 +317,7 @@ def test_gauss_hermite_posterior_is_windowed_with_its_series(tmp_path):
     idata.posterior.attrs["model"] = "hermite3"
     path = write_posterior(idata, tmp_path / "posterior_hermite3.nc")
     res = window_result([path], lmax=800)
-    assert res["settings"]["model"] == "hermite3"
+    assert res.settings["model"] == "hermite3"
     sp, sm = sky_sigmas(14.0, 1.3, 0.0, DESIGN_X_STAR, DESIGN_Y_STAR)
     gauss = gaussian_window(sp, sm, 800)
-    assert np.max(np.abs(res["stats"].bl["median"] / gauss - 1)[:600]) > 1e-3
+    assert np.max(np.abs(res.stats.bl["median"] / gauss - 1)[:600]) > 1e-3

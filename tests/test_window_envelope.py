@@ -18,7 +18,8 @@ from beaminfer.constants import RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
 from beaminfer.products.combine.envelope import envelope_window_products, envelope_window_result
 from beaminfer.products.window.compute import BANDS, simultaneous_band, window_stats
-from beaminfer.products.window.products import truth_check, window_result
+from beaminfer.products.window.pipeline import truth_check
+from beaminfer.products.window.products import window_result
 
 LMAX = 520
 QS = {"median": 0.5} | {f"{s}{n}": q for n, lo, hi in BANDS for s, q in (("lo", lo), ("hi", hi))}
@@ -58,7 +59,7 @@ def test_envelope_edges_are_the_models_quantiles_min_maxed(tmp_path):
     pa, ia = _posterior(tmp_path, "a", 20.0, draws=100, seed=1)
     pb, ib = _posterior(tmp_path, "b", 20.3, draws=50, seed=2)
     res = envelope_window_result([pa, pb], lmax=LMAX, n_modes=3)
-    q = res["stats"].bl2
+    q = res.stats.bl2
     xa, xb = _bl2(ia), _bl2(ib)
     for key, level in QS.items():
         if key == "median":
@@ -70,7 +71,7 @@ def test_envelope_edges_are_the_models_quantiles_min_maxed(tmp_path):
     np.testing.assert_allclose(q["median"], np.median(mix, axis=0), rtol=1e-12)
     with np.errstate(invalid="ignore", divide="ignore"):
         frac = mix.std(axis=0, ddof=1) / np.median(mix, axis=0)
-    np.testing.assert_allclose(res["stats"].frac_err_bl2[1:], frac[1:], rtol=1e-9)
+    np.testing.assert_allclose(res.stats.frac_err_bl2[1:], frac[1:], rtol=1e-9)
     (la, ha), (lb, hb) = _sim_band(xa), _sim_band(xb)
     np.testing.assert_allclose(q["slo95"], np.minimum(la, lb), rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(q["shi95"], np.maximum(ha, hb), rtol=1e-9, atol=1e-15)
@@ -79,26 +80,26 @@ def test_envelope_edges_are_the_models_quantiles_min_maxed(tmp_path):
     for x in (xa, xb):
         assert q["lo95"][at] <= np.quantile(x, 0.025, axis=0)[at]
         assert np.quantile(x, 0.975, axis=0)[at] <= q["hi95"][at]
-    env = res["settings"]["envelope"]
-    assert res["settings"]["model"] == "envelope: a + b"
+    env = res.settings["envelope"]
+    assert res.settings["model"] == "envelope: a + b"
     assert env["models"] == ["a", "b"] and env["n_draws_per_model"] == [200, 100]
-    assert env["mixture_draws_per_model"] == 200 and res["n_draws"] == 400
+    assert env["mixture_draws_per_model"] == 200 and res.n_draws == 400
     for rec, path in zip(env["posteriors"], (pa, pb), strict=True):
         assert rec["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
-    upto = res["stats"].l_floor
+    upto = res.stats.l_floor
     edges = env["edges"]
     # b (wider beam) is below a at every l >= 1: it sets every lower edge, a every upper one
     assert edges[1]["lowest_lo95"] == upto and edges[0]["highest_hi95"] == upto
     assert all(sum(e[k] for e in edges) == upto for k in edges[0] if k != "model")
-    assert any("envelope of the alternative beam models' windows: a, b" in n for n in res["notes"])
+    assert any("envelope of the alternative beam models' windows: a, b" in n for n in res.notes)
 
 
 def test_one_model_envelope_is_exactly_its_own_window(tmp_path):
     """With f_sl drawn per draw (seeded) too: every band, the median, the modes."""
     pa, _ = _posterior(tmp_path, "a", 20.0, seed=1)
     opts = {"lmax": LMAX, "sidelobe_fraction": 0.01, "sidelobe_rel_error": 0.3, "seed": 7}
-    one = window_result([pa], **opts)["stats"]
-    env = envelope_window_result([pa], **opts)["stats"]
+    one = window_result([pa], **opts).stats
+    env = envelope_window_result([pa], **opts).stats
     for attr in ("bl", "bl2"):
         a, b = getattr(one, attr), getattr(env, attr)
         assert set(a) == set(b)

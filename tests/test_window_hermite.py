@@ -298,10 +298,10 @@ def test_grid_truth_found_through_the_sampled_tods_record(realistic_tod, tmp_pat
     attrs = {"scenario_toml": toml, "files": [str(realistic_tod)]}
     post = _hermite_posterior(tmp_path / "posterior_hermite4.nc", attrs=attrs)
     res = window_result([post], lmax=700)
-    assert res["truth_check"]["available"], res["notes"]
-    assert "sha256 checked" in res["truth_check"]["source"]
+    assert res.truth_check["available"], res.notes
+    assert "sha256 checked" in res.truth_check["source"]
     beam = load_grid_beam(load(MODELS / "paper_realistic_alpha80.toml"))
-    np.testing.assert_allclose(res["truth"], grid_window(beam, 700), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(res.truth, grid_window(beam, 700), rtol=0, atol=1e-12)
 
 
 def test_physical_optics_bands_cover_the_grid_window_with_hermite8(realistic_tod):

@@ -158,30 +158,30 @@ def test_physical_optics_window_counts_the_grid_wings_once(realistic_tod, tmp_pa
 
     def band(f_sl, **kw):
         res = window_result([post], lmax=lmax, sidelobe_fraction=f_sl, **kw)
-        q = res["stats"].bl2
-        return res, q["lo95"], q["hi95"], q["median"], res["stats"].l_floor
+        q = res.stats.bl2
+        return res, q["lo95"], q["hi95"], q["median"], res.stats.l_floor
 
     def outside(t2, lo, hi, top):
         return np.nonzero(((t2 < lo) | (t2 > hi))[1 : top + 1])[0] + 1
 
     rel = budget.rel_err
     old, lo, hi, _, top = band(budget.f_sl, sidelobe_rel_error=rel)
-    assert old["settings"]["sidelobes"]["treatment"] == "far"
+    assert old.settings["sidelobes"]["treatment"] == "far"
     assert outside(truth2, lo, hi, top)[:10].tolist() == list(range(1, 11))
 
     new, lo, hi, med, top = band(budget.f_sl, sidelobe_rel_error=rel, sidelobe_beam=beam_model)
-    rec = new["settings"]["sidelobes"]
+    rec = new.settings["sidelobes"]
     assert rec["treatment"] == "beam model" and rec["radius_arcmin"] == pytest.approx(82.36, 1e-3)
     assert abs(rec["f_beyond_grid"]) < 1e-12  # all of f_sl lies on the grid
     assert top > 600
     assert outside(truth2, lo, hi, top).size == 0
-    assert new["truth_check"]["outside_95"] == []
+    assert new.truth_check["outside_95"] == []
 
     # the physical optics' whole pattern (Parseval): the off-grid part at window 0
     real = {**beam_model, "whole_pattern": "model"}
     f_real = sidelobe_from_beam_model(real)
     res, lo, hi, med, top = band(f_real.f_sl, sidelobe_rel_error=rel, sidelobe_beam=real)
-    assert res["settings"]["sidelobes"]["f_beyond_grid"] == pytest.approx(remainder, rel=1e-6)
+    assert res.settings["sidelobes"]["f_beyond_grid"] == pytest.approx(remainder, rel=1e-6)
     whole_model2 = truth2 * np.where(np.arange(lmax + 1) > 0, (1.0 - remainder) ** 2, 1.0)
     assert outside(whole_model2, lo, hi, top).size == 0
     assert np.median(truth2[1:21] / med[1:21] - 1) == pytest.approx(2 * remainder, rel=0.1)

@@ -61,14 +61,14 @@ def test_mixture_quantiles_equal_an_independent_numpy_mixture(tmp_path):
     pb, ib = _posterior(tmp_path, "b", 20.8, 0.0, draws=50, seed=2)
     res = stacked_window_result([pa, pb], [0.5, 0.5], lmax=LMAX, n_total=400)
     ref = np.concatenate([_bl(ia), _bl(ib), _bl(ib)])
-    np.testing.assert_allclose(_bl2_bands(res["stats"]), _numpy_quantiles(ref), rtol=1e-12)
-    assert res["n_draws"] == 400
-    st = res["settings"]["stacking"]
+    np.testing.assert_allclose(_bl2_bands(res.stats), _numpy_quantiles(ref), rtol=1e-12)
+    assert res.n_draws == 400
+    st = res.settings["stacking"]
     assert st["weights"] == [0.5, 0.5] and st["mixture_draws_per_model"] == [200, 200]
     # the mixture's 95 % band spans both models' medians, wider than either alone
-    alone = [window_result([p], lmax=LMAX)["stats"].bl2 for p in (pa, pb)]
+    alone = [window_result([p], lmax=LMAX).stats.bl2 for p in (pa, pb)]
     at = 400
-    lo, hi = res["stats"].bl2["lo95"][at], res["stats"].bl2["hi95"][at]
+    lo, hi = res.stats.bl2["lo95"][at], res.stats.bl2["hi95"][at]
     assert lo < min(a["median"][at] for a in alone) < max(a["median"][at] for a in alone) < hi
     assert hi - lo > 2 * max(a["hi95"][at] - a["lo95"][at] for a in alone)
 
@@ -76,8 +76,8 @@ def test_mixture_quantiles_equal_an_independent_numpy_mixture(tmp_path):
 def test_weight_one_gives_exactly_the_single_model(tmp_path):
     pa, _ = _posterior(tmp_path, "a", 20.0, 0.0, seed=1)
     pb, _ = _posterior(tmp_path, "b", 20.8, 0.0, seed=2)
-    one = window_result([pb], lmax=LMAX)["stats"]
-    res = stacked_window_result([pa, pb], [0.0, 1.0], lmax=LMAX)["stats"]
+    one = window_result([pb], lmax=LMAX).stats
+    res = stacked_window_result([pa, pb], [0.0, 1.0], lmax=LMAX).stats
     np.testing.assert_array_equal(_bl2_bands(res), _bl2_bands(one))
     np.testing.assert_array_equal(res.bl["median"], one.bl["median"])
     np.testing.assert_allclose(res.eigenvalues, one.eigenvalues, rtol=1e-10)

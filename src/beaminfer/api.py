@@ -418,10 +418,11 @@ def window(
 
     Returns
     -------
-    dict
-        ``stats`` (``bl`` and ``bl2`` quantiles per l, ``frac_err_bl2``, eigenmodes),
-        ``truth`` (the input beam's B_l where the posterior embeds its scenario, else
-        None), ``truth_check``, ``settings``, ``n_draws``, ``notes``.
+    WindowResult
+        :class:`~beaminfer.products.window.pipeline.WindowResult`: ``stats`` (``bl`` and
+        ``bl2`` quantiles per l, ``frac_err_bl2``, eigenmodes), ``truth`` (the input beam's
+        B_l where the posterior embeds its scenario, else None), ``truth_check``,
+        ``settings``, ``n_draws``, ``notes``.
     """
     from beaminfer.products.window.products import window_result
 

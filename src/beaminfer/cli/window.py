@@ -55,16 +55,15 @@ def add_parser(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``beaminfer window``."""
-    from beaminfer.products.combine.envelope import envelope_window_products
-    from beaminfer.products.combine.stacking import stacked_window_products
+    from beaminfer.products.combine.envelope import EnvelopeModels
+    from beaminfer.products.combine.stacking import StackedModels
     from beaminfer.products.window.products import window_products
 
-    products = window_products
-    if args.stack or args.envelope:
-        products = stacked_window_products if args.stack else envelope_window_products
-    paths = products(
+    step = StackedModels() if args.stack else EnvelopeModels() if args.envelope else None
+    paths = window_products(
         args.posteriors,
         args.out,
+        step,
         lmax=args.lmax,
         sidelobe_fraction=args.sidelobe_fraction,
         sidelobe_rel_error=args.sidelobe_rel_error,

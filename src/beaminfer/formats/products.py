@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -111,7 +112,7 @@ def jsonable(obj):
     object
         The same structure with plain Python values.
     """
-    if isinstance(obj, dict):
+    if isinstance(obj, Mapping):
         return {k: jsonable(v) for k, v in obj.items() if not k.startswith("_")}
     if isinstance(obj, list | tuple):
         return [jsonable(v) for v in obj]
@@ -122,15 +123,16 @@ def jsonable(obj):
     return obj
 
 
-def write_fit(path, result: dict, inputs: list[dict], table: str, *, force=True) -> Path:
+def write_fit(path, result, inputs: list[dict], table: str, *, force=True) -> Path:
     """Write a MAP fit (``fit_map``'s result) with its inputs and text table.
 
     Parameters
     ----------
     path : path-like
         The fit JSON.
-    result : dict
-        The fit (``_``-prefixed entries are not written).
+    result : Mapping
+        The fit (:class:`beaminfer.infer.record.FitRecord`; ``_``-prefixed entries are
+        not written).
     inputs : list of dict
         :func:`~beaminfer.formats.provenance.inputs_record` of its transits.
     table : str

@@ -26,9 +26,10 @@ import numpy as np
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.provenance import version_record
 from beaminfer.infer.batched import bucket_length, check_structure, pad_likelihood
-from beaminfer.infer.fit import _checks, delta_method, fit_map, reported_vector_fn
+from beaminfer.infer.fit import delta_method, fit_map, reported_vector_fn
 from beaminfer.infer.models import BeamModel
 from beaminfer.infer.programs import ProgramCache, structure
+from beaminfer.infer.record import fit_record
 
 #: Levenberg-Marquardt iterations at most, and its relative tolerances on step and cost
 MAX_ITER = 100
@@ -199,44 +200,27 @@ def _record(model: BeamModel, res: dict, i: int, strict: bool, stamp: dict, wall
     cov = np.asarray(res["cov"][i], dtype=float)
     if not (np.all(np.isfinite(vec)) and np.all(np.isfinite(cov))):
         return BeamInferError("MAP fit diverged (non-finite parameters)")
-    chi2 = float(res["chi2"][i])
-    p_eff = float(res["p_eff"][i])
-    dof = model.n_data - p_eff
-    params = delta_method(
-        {k: v[i] for k, v in res["values"].items()},
-        {k: v[i] for k, v in res["jacobian"].items()},
-        cov,
-    )
     try:
-        checks = _checks(model, params, cov, chi2 / dof, dof, strict)
+        return fit_record(
+            model,
+            vec=vec,
+            cov=cov,
+            chi2=float(res["chi2"][i]),
+            p_eff=float(res["p_eff"][i]),
+            params=delta_method(
+                {k: v[i] for k, v in res["values"].items()},
+                {k: v[i] for k, v in res["jacobian"].items()},
+                cov,
+            ),
+            converged=res["converged"][i],
+            n_evaluations=res["n_iter"][i],
+            wall_time_s=wall,
+            strict=strict,
+            stamp=stamp,
+            engine="lm-batched",
+        )
     except BeamInferError as exc:
         return exc
-    return {
-        **stamp,
-        "model": model.kind,
-        "pointing": model.pointing,
-        "smearing": model.smearing,
-        "noise": model.noise_record(),
-        "noise_line": model.noise_line(),
-        "files": [t.path for t in model.transits],
-        "events": [t.event for t in model.transits],
-        "n_data": model.n_data,
-        "n_params": model.n_params,
-        "p_eff": p_eff,
-        "dof": dof,
-        "chi2": chi2,
-        "chi2_dof": chi2 / dof,
-        "params": params,
-        "natural": {"names": [n for n, _ in model.layout()], "vector": vec.tolist()},
-        "covariance": cov.tolist() if model.n_params <= 64 else None,
-        "converged": bool(res["converged"][i]),
-        "n_evaluations": int(res["n_iter"][i]),
-        "wall_time_s": wall,
-        "map_engine": "lm-batched",
-        **checks,
-        "_cov": cov,
-        "_vec": vec,
-    }
 
 
 __all__ = ["fit_map_batched"]

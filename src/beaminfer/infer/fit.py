@@ -16,18 +16,9 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from beaminfer.errors import BeamInferError
-from beaminfer.formats.provenance import version_record
-from beaminfer.infer.checks import (
-    PatchTooSmallError,
-    UnconstrainedError,
-    chi2_check,
-    contraction,
-    patch_check,
-    unconstrained_message,
-    warn,
-)
 from beaminfer.infer.models import BeamModel
 from beaminfer.infer.params import REPORTED, natural, reported
+from beaminfer.infer.record import FitRecord, fit_record
 
 
 def reported_vector_fn(model: BeamModel):
@@ -87,7 +78,7 @@ def delta_method(vals: dict, jac: dict, cov) -> dict:
     return out
 
 
-def fit_map(model: BeamModel, *, max_nfev: int = 200, strict: bool = True) -> dict:
+def fit_map(model: BeamModel, *, max_nfev: int = 200, strict: bool = True) -> FitRecord:
     """MAP estimate, Hessian errors and chi2/DOF of a :class:`BeamModel`, checked.
 
     The checks of :mod:`beaminfer.infer.checks` are recorded in the result:
@@ -142,70 +133,22 @@ def fit_map(model: BeamModel, *, max_nfev: int = 200, strict: bool = True) -> di
     hess = jm.T @ jm
     cov = np.linalg.inv(hess)
     chi2 = float(np.sum(np.asarray(model.data_residuals(jnp.asarray(vec))) ** 2))
-    n_free = model.n_params
     jd = jm[: model.n_data]
     # effective number of parameters tr(F_data C_post): 1 for a parameter the data fix,
     # less for one (a far ring's pointing offset) that mostly its prior holds
     p_eff = float(np.trace(jd.T @ jd @ cov))
-    dof = model.n_data - p_eff
-    params = propagate(model, vec, cov)
-    checks = _checks(model, params, cov, chi2 / dof, dof, strict)
-    return {
-        **version_record(),
-        "model": model.kind,
-        "pointing": model.pointing,
-        "smearing": model.smearing,
-        "noise": model.noise_record(),
-        "noise_line": model.noise_line(),
-        "files": [t.path for t in model.transits],
-        "events": [t.event for t in model.transits],
-        "n_data": model.n_data,
-        "n_params": n_free,
-        "p_eff": p_eff,
-        "dof": dof,
-        "chi2": chi2,
-        "chi2_dof": chi2 / dof,
-        "params": params,
-        "natural": {"names": [n for n, _ in model.layout()], "vector": vec.tolist()},
-        "covariance": cov.tolist() if n_free <= 64 else None,
-        "converged": bool(sol.success),
-        "n_evaluations": int(sol.nfev),
-        "wall_time_s": time.perf_counter() - t0,
-        **checks,
-        "_cov": cov,
-        "_vec": vec,
-    }
-
-
-def _checks(model: BeamModel, params: dict, cov, chi2_dof: float, dof: float, strict: bool):
-    """The fit's checks (:mod:`beaminfer.infer.checks`): raise, or warn, and record."""
-    _, sd = model.prior_vectors()
-    contr = contraction(model.layout(), np.diag(cov), sd)
-    patches = [patch_check(params, t.attrs) for t in model.transits]
-    patches = [p for p in patches if p is not None]
-    patch = min(patches, key=lambda p: p["patch_half_width_deg"]) if patches else None
-    chi2 = chi2_check(chi2_dof, dof)
-    messages = []
-    for error, message in (
-        (UnconstrainedError, unconstrained_message(contr, "MAP fit")),
-        (PatchTooSmallError, patch["message"] if patch and patch["too_small"] else None),
-    ):
-        if message is None:
-            continue
-        if strict:
-            raise error(message)
-        messages.append(message)
-    messages += [chi2["message"]] if chi2["outside"] else []
-    for message in messages:
-        warn(message)
-    return {
-        "contraction": contr,
-        "constrained": unconstrained_message(contr, "MAP fit") is None,
-        "chi2_band": chi2["band"],
-        "chi2_outside_band": chi2["outside"],
-        "patch": patch,
-        "warnings": messages,
-    }
+    return fit_record(
+        model,
+        vec=vec,
+        cov=cov,
+        chi2=chi2,
+        p_eff=p_eff,
+        params=propagate(model, vec, cov),
+        converged=sol.success,
+        n_evaluations=sol.nfev,
+        wall_time_s=time.perf_counter() - t0,
+        strict=strict,
+    )
 
 
 def format_table(result: dict, truth: dict | None = None) -> str:

@@ -1,8 +1,8 @@
 """The transit signal model in JAX: Eq. 1 in (sigma, g1, g2) coordinates, and Eq. 2 scaled by r_k.
 
-With eta = ln r and G = [[g1, g2], [g2, -g1]] (G^2 = eta^2 I), the beam
-precision matrix is sigma^-2 expm(-G) = sigma^-2 (cosh(eta) I - sinh(eta)/eta G),
-an entire function of (g1, g2): no pole or wall at r = 1.
+The beam responses are the families' own (:mod:`beaminfer.beams.gaussian` for Eq. 1,
+:mod:`beaminfer.beams.shapelets` and :mod:`beaminfer.beams.wings` for the Gauss-Hermite
+series and its wings), evaluated here with ``xp = jax.numpy``.
 """
 
 from __future__ import annotations
@@ -11,25 +11,13 @@ import re
 
 import jax.numpy as jnp
 
-from beaminfer.beams import shapelets, wings
+from beaminfer.beams import gaussian, shapelets, wings
 from beaminfer.constants import RAD_PER_ARCMIN
 
 
-def _cosh_sinhc(eta2, xp=jnp):
-    """cosh(eta) and sinh(eta)/eta from eta^2, smooth (and differentiable) at 0."""
-    small = eta2 < 1e-8
-    safe = xp.where(small, 1.0, eta2)
-    eta = xp.sqrt(safe)
-    cosh = xp.where(small, 1.0 + eta2 / 2.0, xp.cosh(eta))
-    sinhc = xp.where(small, 1.0 + eta2 / 6.0, xp.sinh(eta) / eta)
-    return cosh, sinhc
-
-
 def beam_response(u1, u2, sigma_rad, g1, g2, xp=jnp):
-    """J(u) for offsets u = (x - x*, y - y*) from the beam centre."""
-    cosh, sinhc = _cosh_sinhc(g1**2 + g2**2, xp)
-    q = cosh * (u1**2 + u2**2) - sinhc * (g1 * (u1**2 - u2**2) + 2.0 * g2 * u1 * u2)
-    return xp.exp(-0.5 * q / sigma_rad**2)
+    """J(u) for offsets u = (x - x*, y - y*): Eq. 1, :func:`beaminfer.beams.gaussian.response`."""
+    return gaussian.response(u1, u2, sigma_rad, g1, g2, xp)
 
 
 def hermite_order(nat) -> int:
@@ -46,7 +34,7 @@ def hermite_response(u1, u2, sigma_rad, g1, g2, coeffs, order, xp=jnp):
     profile of :mod:`beaminfer.beams.wings` is added:
     ``J = exp(-|w|^2/2) (1 + S(w)) + sum c_k g_k(|w|)``.
     """
-    w1, w2 = shapelets.whitened(u1, u2, sigma_rad, g1, g2, _cosh_sinhc, xp)
+    w1, w2 = shapelets.whitened(u1, u2, sigma_rad, g1, g2, gaussian.cosh_sinhc, xp)
     j = xp.exp(-0.5 * (w1**2 + w2**2)) * shapelets.series(w1, w2, coeffs, order)
     if wings.names_in(coeffs):
         j = j + wings.profile(w1, w2, coeffs, xp)

@@ -4,10 +4,12 @@ J(x, y) = exp(-1/2 (R u)^T diag(sigma_+^-2, sigma_-^-2) (R u)), u = (x - x*, y -
 R = [[cos e, sin e], [-sin e, cos e]]: the major axis (sigma_+) lies at angle e
 from x_T towards y_T. sigma = sqrt(sigma_+ sigma_-), r = sigma_+ / sigma_- >= 1.
 
-`gaussian_response` is the one numpy implementation of Eq. 1: the simulator evaluates
-it through `GaussianBeam`, and the tabulated beams (`GridBeam.elliptical_gaussian`,
-the main-lobe fit), the CMB beam coefficients and the shape command's fitted beam call
-it. The inference has its own JAX form of the beam (`beaminfer.infer.physics`).
+`gaussian_response` is Eq. 1 in this principal-axis form: the simulator evaluates it
+through `GaussianBeam`, and the tabulated beams (`GridBeam.elliptical_gaussian`, the
+main-lobe fit), the CMB beam coefficients and the shape command's fitted beam call it.
+It evaluates the Gaussian family's principal-axis form,
+:func:`beaminfer.beams.gaussian.axes_response`, with numpy; the inference evaluates the
+family's shape-coordinate form of the same Eq. 1 with JAX (`beaminfer.infer.physics`).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from beaminfer.beams import gaussian
 from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR, RAD_PER_ARCMIN
 
 
@@ -39,12 +42,9 @@ def gaussian_response(x, y, x_star, y_star, sigma_plus_rad, sigma_minus_rad, eps
     ndarray
         J at (x, y), peak 1.
     """
-    u1 = x - x_star
-    u2 = y - y_star
-    c, s = np.cos(eps_rad), np.sin(eps_rad)
-    a = c * u1 + s * u2
-    b = -s * u1 + c * u2
-    return np.exp(-0.5 * ((a / sigma_plus_rad) ** 2 + (b / sigma_minus_rad) ** 2))
+    return gaussian.axes_response(
+        x - x_star, y - y_star, sigma_plus_rad, sigma_minus_rad, eps_rad, np
+    )
 
 
 def sigma_pm_rad(sigma_arcmin: float, r: float) -> tuple[float, float]:

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from beaminfer import __version__
+from beaminfer.beams.scenario import scenario_beam
 from beaminfer.config.scenario import Scenario
 from beaminfer.constants import PLANETS, SATURN_RING_TB_K
 from beaminfer.errors import BeamInferError
@@ -15,7 +16,6 @@ from beaminfer.formats.files import atomic_group, refuse_existing
 from beaminfer.formats.provenance import SCENARIO_ATTR
 from beaminfer.formats.tod import make_dataset, write_tod
 from beaminfer.geometry.planets import sub_observer_latitude_rad
-from beaminfer.instrument.beams import GaussianBeam
 from beaminfer.instrument.noise import (
     default_f_min_hz,
     one_over_f_noise,
@@ -36,16 +36,6 @@ from beaminfer.simulate.transits import (
 
 PLANET_ORDER = {name: i for i, name in enumerate(PLANETS)}
 ROMAN = {1: "I", 2: "II", 3: "III", 4: "IV", 5: "V", 6: "VI"}
-
-
-def make_beam(sc: Scenario):
-    """The true beam of a scenario (Gaussian or a tabulated grid beam)."""
-    b = sc.beam
-    if b.kind == "gaussian":
-        return GaussianBeam(b.sigma_arcmin, b.r, b.eps_deg, b.x_star, b.y_star)
-    from beaminfer.instrument.realistic import load_grid_beam
-
-    return load_grid_beam(sc)
 
 
 def noise_sigma_mk(sc: Scenario, sample_rate_hz: float, circles_per_ring: int) -> float:
@@ -130,7 +120,7 @@ def simulate_transit(
     sc: Scenario, geom: MissionGeometry, planet: str, number: int, ring_ids, seed: int
 ):
     """Simulate one transit; returns its TOD Dataset."""
-    beam = make_beam(sc)
+    beam = scenario_beam(sc)
     rng_point = np.random.default_rng([seed, PLANET_ORDER[planet], number, 0])
     rng_noise = np.random.default_rng([seed, PLANET_ORDER[planet], number, 1])
     smp = sample_transit(sc, geom, planet, ring_ids, beam, rng_point)
@@ -282,4 +272,4 @@ def simulate(
     return list(paths.values())
 
 
-__all__ = ["simulate", "simulate_transit", "make_beam", "transit_name", "__version__"]
+__all__ = ["simulate", "simulate_transit", "transit_name", "__version__"]

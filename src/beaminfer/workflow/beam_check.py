@@ -86,7 +86,8 @@ def beam_record(posterior_path, true_beam) -> dict:
     posterior_path : path-like or xarray.Dataset
         The run's posterior file, or its posterior group.
     true_beam : GaussianBeam or GridBeam or None
-        The scenario's input beam (``simulate.run.make_beam``); None: no comparison.
+        The scenario's input beam (:func:`beaminfer.beams.scenario.scenario_beam`); None:
+        no comparison.
 
     Returns
     -------
@@ -170,10 +171,10 @@ def write_beam_record(posterior_path, sc, out_dir) -> list:
     """
     from pathlib import Path
 
+    from beaminfer.beams.scenario import scenario_beam
     from beaminfer.formats.files import write_json_atomic
     from beaminfer.formats.products import jsonable
     from beaminfer.formats.provenance import version_record
-    from beaminfer.simulate.run import make_beam
 
-    record = {**version_record(), **jsonable(beam_record(posterior_path, make_beam(sc)))}
+    record = {**version_record(), **jsonable(beam_record(posterior_path, scenario_beam(sc)))}
     return [write_json_atomic(Path(out_dir) / BEAM_MODEL_JSON, record, force=True)]

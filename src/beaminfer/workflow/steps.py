@@ -162,8 +162,8 @@ def window_step(posterior_path, out_dir, params: dict, candidates=None) -> list[
     candidates : sequence of path-like, optional
         With two or more (``--model auto``: the LOO-equivalent models, every model within
         2 dse of the best elpd_loo), the window is their envelope
-        (:func:`~beaminfer.products.combine.envelope.envelope_window_products`: the union of
-        their bands) instead of ``posterior_path``'s alone.
+        (:class:`~beaminfer.products.combine.envelope.EnvelopeModels`: the union of their
+        bands) instead of ``posterior_path``'s alone.
 
     Returns
     -------
@@ -171,16 +171,14 @@ def window_step(posterior_path, out_dir, params: dict, candidates=None) -> list[
         ``window.fits``, ``window.csv``, ``window.png``, ``window_eigenmodes.csv``,
         ``window.json``.
     """
-    if candidates is not None and len(candidates) > 1:
-        from beaminfer.products.combine.envelope import envelope_window_products
-
-        paths = [str(p) for p in candidates]
-        what = "LOO-equivalent models"
-        outs = envelope_window_products(paths, out_dir, force=True, what=what, **params)
-        return [Path(p) for p in outs]
+    from beaminfer.products.combine.envelope import EnvelopeModels
     from beaminfer.products.window.products import window_products
 
-    return [Path(p) for p in window_products([str(posterior_path)], out_dir, force=True, **params)]
+    if candidates is not None and len(candidates) > 1:
+        paths, step = [str(p) for p in candidates], EnvelopeModels(label="LOO-equivalent models")
+    else:
+        paths, step = [str(posterior_path)], None
+    return [Path(p) for p in window_products(paths, out_dir, step, force=True, **params)]
 
 
 def ppc_step(settings, tods, posterior_path, scenario_path, out_path) -> Path:

@@ -20,17 +20,20 @@ at every l <= 600 on more simulations than the stacked mixture or any one model.
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from beaminfer.products.combine.stacking import alternatives_settings, mixture_indices
-from beaminfer.products.window.compute import (
-    BANDS,
-    draw_windows,
-    sidelobe_draws,
-    window_stats,
+from beaminfer.products.combine.stacking import Alternatives, mixture_indices
+from beaminfer.products.window.compute import BANDS, window_stats
+from beaminfer.products.window.pipeline import (
+    Combined,
+    WindowResult,
+    centroid,
+    model_windows,
+    window_pipeline,
 )
+from beaminfer.products.window.products import window_products
 
 #: What the envelope is (window.json's ``settings.envelope.rule``).
 ENVELOPE_RULE = (
@@ -104,161 +107,112 @@ def edge_counts(stats_by_model, l_floor: int) -> list[dict]:
     return out
 
 
+#: How an envelope's simultaneous 95 % band is formed (window.json's ``simultaneous_95``).
+ENVELOPE_SIMULTANEOUS_RULE = (
+    "the union of the models' simultaneous 95 % bands (each: median_l +- c_k sd_l over "
+    "model k's draws, c_k in settings.envelope)"
+)
+
+
+@dataclass(frozen=True)
+class EnvelopeModels(Alternatives):
+    """The combine step of an envelope window: the union of the models' bands.
+
+    Attributes
+    ----------
+    label : str
+        What the notes call the models ("LOO-equivalent models" for ``run --model auto``).
+    """
+
+    least: int = 1
+    option: str = "--envelope"
+    label: str = "alternative beam models"
+
+    def combine(self, paths: list, draws: list, weighting, options, side) -> Combined:
+        """Each model's window as its own, their band edges min/max'd."""
+        bls = [model_windows(d, options, side) for d in draws]
+        per_model = [window_stats(b, options.n_modes) for b in bls]
+        n_each = max(b.shape[0] for b in bls)
+        seed = options.seed
+        mix = np.concatenate(
+            [b[mixture_indices(b.shape[0], n_each, seed, k)] for k, b in enumerate(bls)], axis=0
+        )
+        stats = envelope_stats(per_model, window_stats(mix, options.n_modes))
+        centres = [centroid(d) for d in draws]
+        models = [d.inputs[0]["model"] for d in draws]
+        counts = edge_counts(per_model, stats.l_floor)
+        envelope = {
+            "models": models,
+            "posteriors": [
+                {"path": p, "sha256": d.inputs[0]["sha256"]}
+                for p, d in zip(paths, draws, strict=True)
+            ],
+            "n_draws_per_model": [int(d.n_draws) for d in draws],
+            "mixture_draws_per_model": n_each,
+            "simultaneous_c": [float(s.simultaneous_c) for s in per_model],
+            "centroids": [[float(c[0]), float(c[1])] for c in centres],
+            "edges_counted_over": f"l = 1 to {stats.l_floor}",
+            "edges": [{"model": m, **c} for m, c in zip(models, counts, strict=True)],
+            "rule": ENVELOPE_RULE,
+        }
+        note = (
+            f"envelope of the {self.label}' windows: {', '.join(models)} (68/95 % and "
+            "simultaneous 95 % bands: the lowest lower and highest upper edge of the models' "
+            f"bands; median, sd and eigenmodes: their equal-weight mixture, {n_each} draws "
+            "per model)"
+        )
+        return Combined(
+            stats=stats,
+            n_draws=int(mix.shape[0]),
+            model="envelope: " + " + ".join(models),
+            centroid=tuple(np.mean(np.array(centres), axis=0)),
+            centre="per model; the mean of the models' centroids here",
+            block={"envelope": envelope},
+            notes=[note],
+            per_model=tuple(per_model),
+            simultaneous_rule=ENVELOPE_SIMULTANEOUS_RULE,
+        )
+
+
 def envelope_window_result(
-    posterior_paths,
-    *,
-    lmax: int,
-    sidelobe_fraction: float | None = None,
-    sidelobe_rel_error: float | None = None,
-    n_modes: int = 5,
-    seed: int = 0,
-    sidelobe_beam=None,
-    what: str = "alternative beam models",
-) -> dict:
+    posterior_paths, *, what: str = "alternative beam models", **options
+) -> WindowResult:
     """The envelope window of alternative models' posteriors (nothing written).
 
     Parameters
     ----------
     posterior_paths : sequence of path-like
         One posterior file per model (one or more), all of the same TODs.
-    lmax, sidelobe_fraction, sidelobe_rel_error, n_modes, seed, sidelobe_beam
-        As :func:`~beaminfer.products.window.products.window_result` (each model's
-        window exactly as its own); ``seed`` also seeds the mixture's subsets.
     what : str
         What the notes call the models ("LOO-equivalent models" for ``run --model auto``).
+    **options
+        ``lmax`` and the other keywords of
+        :func:`~beaminfer.products.window.pipeline.window_pipeline` (each model's window
+        exactly as its own); ``seed`` also seeds the mixture's subsets.
 
     Returns
     -------
-    dict
-        As :func:`~beaminfer.products.window.products.window_result`, with
-        ``settings["envelope"]``: models, posteriors (sha256), draws per model, the
-        mixture's draws per model, each model's c and where it sets the edges; the
-        truth check also per model (``truth_check["models"]``).
+    WindowResult
+        With ``settings["envelope"]``: models, posteriors (sha256), draws per model, the
+        mixture's draws per model, each model's c and where it sets the edges; the truth
+        check also per model (``truth_check["models"]``).
 
     Raises
     ------
     BeamInferError
         No posterior, posteriors of different TODs, a TOD, or as
-        :func:`~beaminfer.products.window.products.window_result`.
+        :func:`~beaminfer.products.window.pipeline.window_pipeline`.
     """
-    from beaminfer.products.combine.stacking import read_alternatives
-    from beaminfer.products.window.products import (
-        _centroid,
-        input_truth,
-        require_lmax,
-        sidelobe_setup,
-        truth_check,
-    )
-
-    lmax, paths, draws = read_alternatives(
-        posterior_paths,
-        lmax=lmax,
-        n_modes=n_modes,
-        sidelobe_fraction=sidelobe_fraction,
-        sidelobe_rel_error=sidelobe_rel_error,
-        least=1,
-        what="--envelope",
-    )
-    for d in draws:
-        require_lmax(d, lmax)
-    side, side_settings, side_notes = sidelobe_setup(
-        draws, lmax, sidelobe_fraction, sidelobe_rel_error, sidelobe_beam
-    )
-    bls = []
-    for d in draws:  # each model's window as window_result computes it
-        f_sl = None
-        if sidelobe_fraction is not None:
-            rel = 0.0 if sidelobe_rel_error is None else sidelobe_rel_error
-            f_sl = sidelobe_draws(d.n_draws, sidelobe_fraction, rel, seed)
-        bls.append(
-            draw_windows(
-                d,
-                lmax,
-                f_sl,
-                radius_rad=None if side is None else side.radius_rad,
-                bl_sidelobes=None if side is None else side.bl,
-            )
-        )
-    per_model = [window_stats(b, n_modes) for b in bls]
-    n_each = max(b.shape[0] for b in bls)
-    mix = np.concatenate(
-        [b[mixture_indices(b.shape[0], n_each, seed, k)] for k, b in enumerate(bls)], axis=0
-    )
-    stats = envelope_stats(per_model, window_stats(mix, n_modes))
-    centres = [_centroid(d) for d in draws]
-    truth, note, notes = input_truth(draws[0].attrs, lmax, sidelobe_fraction, side)
-    notes = notes + side_notes
-    models = [d.inputs[0]["model"] for d in draws]
-    counts = edge_counts(per_model, stats.l_floor)
-    envelope = {
-        "models": models,
-        "posteriors": [
-            {"path": p, "sha256": d.inputs[0]["sha256"]} for p, d in zip(paths, draws, strict=True)
-        ],
-        "n_draws_per_model": [int(d.n_draws) for d in draws],
-        "mixture_draws_per_model": n_each,
-        "simultaneous_c": [float(s.simultaneous_c) for s in per_model],
-        "centroids": [[float(c[0]), float(c[1])] for c in centres],
-        "edges_counted_over": f"l = 1 to {stats.l_floor}",
-        "edges": [{"model": m, **c} for m, c in zip(models, counts, strict=True)],
-        "rule": ENVELOPE_RULE,
-    }
-    settings = alternatives_settings(
-        draws,
-        model="envelope: " + " + ".join(models),
-        centre="per model; the mean of the models' centroids here",
-        centroid=tuple(np.mean(np.array(centres), axis=0)),
-        lmax=lmax,
-        sidelobe_fraction=sidelobe_fraction,
-        sidelobe_rel_error=sidelobe_rel_error,
-        n_modes=n_modes,
-        seed=seed,
-        **side_settings,
-        envelope=envelope,
-    )
-    notes.append(
-        f"envelope of the {what}' windows: {', '.join(models)} (68/95 % and simultaneous "
-        "95 % bands: the lowest lower and highest upper edge of the models' bands; median, "
-        f"sd and eigenmodes: their equal-weight mixture, {n_each} draws per model)"
-    )
-    check = truth_check(truth, stats) | {"source": note}
-    if truth is not None:
-        check["models"] = {
-            str(k): {
-                "model": m,
-                **{
-                    f"n_{key}": len(v)
-                    for key, v in truth_check(truth, s).items()
-                    if key.startswith("outside_")
-                },
-            }
-            for k, (m, s) in enumerate(zip(models, per_model, strict=True))
-        }
-    return {
-        "stats": stats,
-        "truth": truth,
-        "truth_check": check,
-        "inputs": tuple(r for d in draws for r in d.inputs),
-        "settings": settings,
-        "n_draws": int(mix.shape[0]),
-        "notes": notes,
-        "simultaneous_rule": "the union of the models' simultaneous 95 % bands (each: "
-        "median_l +- c_k sd_l over model k's draws, c_k in settings.envelope)",
-    }
+    return window_pipeline(posterior_paths, EnvelopeModels(label=what), **options)
 
 
 def envelope_window_products(
     posterior_paths,
     out_dir,
     *,
-    lmax: int,
-    sidelobe_fraction: float | None = None,
-    sidelobe_rel_error: float | None = None,
-    sidelobe_beam=None,
-    n_modes: int = 5,
-    seed: int = 0,
     force: bool = False,
     what: str = "alternative beam models",
+    **options,
 ) -> list:
     """Compute the envelope window of alternative models and write the window products.
 
@@ -268,33 +222,16 @@ def envelope_window_products(
         One posterior per model, same TODs.
     out_dir : path-like
         Output folder.
-    lmax, sidelobe_fraction, sidelobe_rel_error, sidelobe_beam, n_modes, seed, what
-        See :func:`envelope_window_result`.
     force : bool
         Overwrite existing outputs (refused before any work otherwise).
+    what, **options
+        See :func:`envelope_window_result`.
 
     Returns
     -------
     list of Path
         The files of :data:`~beaminfer.products.window.output.OUTPUT_NAMES`.
-
-    Raises
-    ------
-    BeamInferError
-        As :func:`envelope_window_result`, an existing output without ``force``, or
-        ``out_dir`` not a folder; nothing is written then.
     """
-    from beaminfer.products.window.output import check_out, write_window
-
-    out = check_out(out_dir, force)
-    result = envelope_window_result(
-        posterior_paths,
-        lmax=lmax,
-        sidelobe_fraction=sidelobe_fraction,
-        sidelobe_rel_error=sidelobe_rel_error,
-        n_modes=n_modes,
-        seed=seed,
-        sidelobe_beam=sidelobe_beam,
-        what=what,
+    return window_products(
+        posterior_paths, out_dir, EnvelopeModels(label=what), force=force, **options
     )
-    return write_window(result, out, force=force)

@@ -20,18 +20,24 @@ fractional error of :func:`~beaminfer.products.window.compute.window_stats`.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from beaminfer.products.window.compute import (
-    BANDS,
     WindowError,
-    check_lmax,
     draw_windows,
-    sidelobe_draws,
     window_stats,
     with_sidelobes,
 )
+from beaminfer.products.window.pipeline import (
+    Combined,
+    Weighting,
+    WindowResult,
+    centroid,
+    window_pipeline,
+)
+from beaminfer.products.window.products import window_products
 from beaminfer.products.window.read import read_window_draws
 
 #: How far from 1 the sum of the weights may be (ArviZ's are 1 to rounding).
@@ -168,110 +174,127 @@ def stack_windows(bl_by_model, weights, n_total: int | None = None, seed: int = 
     return np.concatenate(parts, axis=0), counts
 
 
-def _same_data(draws, paths, what: str = "--stack") -> None:
+def _same_data(draws, paths, option: str = "--stack") -> None:
     """Refuse posteriors whose recorded TODs differ (not alternative models of one data set)."""
     files = [tuple(np.atleast_1d(d.attrs.get("files", [])).astype(str)) for d in draws]
     known = {f for f in files if f}
     if len(known) > 1:
         listed = "; ".join(f"{p}: {', '.join(f) or '?'}" for p, f in zip(paths, files, strict=True))
-        raise WindowError(f"{what} needs posteriors of the same TODs, got {listed}")
+        raise WindowError(f"{option} needs posteriors of the same TODs, got {listed}")
 
 
-def read_alternatives(
-    posterior_paths,
-    *,
-    lmax,
-    n_modes,
-    sidelobe_fraction,
-    sidelobe_rel_error,
-    least: int = 2,
-    what: str = "--stack",
-) -> tuple[int, list[str], list]:
-    """Check the options and read one posterior per alternative beam model of one data set.
+@dataclass(frozen=True)
+class Alternatives:
+    """Reading alternative beam models of one data set: one posterior per model.
 
-    Parameters
+    Attributes
     ----------
-    posterior_paths : sequence of path-like
-        One posterior file per model.
-    lmax, n_modes, sidelobe_fraction, sidelobe_rel_error
-        As :func:`~beaminfer.products.window.products.window_result` (checked here).
     least : int
         The fewest posteriors accepted.
-    what : str
+    option : str
         The option error messages name.
-
-    Returns
-    -------
-    tuple
-        (lmax as an int, the paths as str, one
-        :class:`~beaminfer.products.window.read.WindowDraws` per path).
-
-    Raises
-    ------
-    BeamInferError
-        Too few posteriors, bad options, an unreadable posterior (a TOD, say), or
-        posteriors of different TODs.
     """
-    lmax = check_lmax(lmax)
-    paths = [str(p) for p in posterior_paths]
-    if len(paths) < least:
-        raise WindowError(
-            f"{what} needs at least {'two posteriors' if least == 2 else least} "
-            "(alternative beam models)"
-        )
-    if isinstance(n_modes, bool) or not isinstance(n_modes, int) or n_modes < 1:
-        raise WindowError(f"n_modes must be an integer >= 1, got {n_modes!r}")
-    if sidelobe_fraction is None and sidelobe_rel_error is not None:
-        raise WindowError("sidelobe_rel_error needs sidelobe_fraction")
-    draws = [read_window_draws([p]) for p in paths]
-    _same_data(draws, paths, what)
-    return lmax, paths, draws
+
+    least: int = 2
+    option: str = "--stack"
+
+    def check_count(self, paths: list) -> None:
+        """Refuse fewer than :attr:`least` posteriors.
+
+        Raises
+        ------
+        WindowError
+            Too few posteriors.
+        """
+        if len(paths) < self.least:
+            raise WindowError(
+                f"{self.option} needs at least "
+                f"{'two posteriors' if self.least == 2 else self.least} "
+                "(alternative beam models)"
+            )
+
+    def read(self, paths: list) -> list:
+        """One :class:`~beaminfer.products.window.read.WindowDraws` per posterior.
+
+        Raises
+        ------
+        BeamInferError
+            An unreadable posterior (a TOD, say), or posteriors of different TODs.
+        """
+        draws = [read_window_draws([p]) for p in paths]
+        _same_data(draws, paths, self.option)
+        return draws
+
+    def weigh(self, paths: list, draws: list) -> Weighting | None:
+        """Every model enters (no weights)."""
+        return None
 
 
-def alternatives_settings(draws, *, model: str, centre: str, centroid, **common) -> dict:
-    """The ``settings`` of a window of several models' draws (stacked or envelope).
+@dataclass(frozen=True)
+class StackedModels(Alternatives):
+    """The combine step of a model-averaged window: the weighted mixture of B_l draws.
 
-    Parameters
+    Attributes
     ----------
-    draws : sequence of WindowDraws
-        The models' draws (their methods are listed).
-    model : str
-        ``settings["model"]``.
-    centre : str
-        How the centroid below was formed from the models'.
-    centroid : tuple of float
-        (x*, y*) recorded.
-    **common
-        ``lmax``, ``sidelobe_fraction``, ``sidelobe_rel_error``, ``n_modes``, ``seed``,
-        then the sidelobe entries and the rule's own block, in that order.
-
-    Returns
-    -------
-    dict
-        The settings, keys in the order of a single posterior's.
+    weights : sequence of float or None
+        w_k in the posteriors' order; None: LOO stacking weights (:func:`loo_weights`).
+    n_total : int or None
+        Mixture draws (:func:`stack_windows`).
     """
-    from beaminfer.products.window.products import CENTRE, DEFINITION, METHODS, PROJECTION
 
-    f_sl, rel = common.pop("sidelobe_fraction"), common.pop("sidelobe_rel_error")
-    head = {k: common.pop(k) for k in ("lmax", "n_modes", "seed")}
-    methods = sorted({METHODS["hermite" if d.order else "gaussian"] for d in draws})
-    return {
-        "lmax": head["lmax"],
-        "sidelobe_fraction": f_sl,
-        "sidelobe_rel_error": None if f_sl is None else float(rel or 0.0),
-        "n_modes": head["n_modes"],
-        "seed": head["seed"],
-        "definition": DEFINITION,
-        "centre": f"{CENTRE} ({centre})",
-        "centroid_x_star": float(centroid[0]),
-        "centroid_y_star": float(centroid[1]),
-        "model": model,
-        "method": "; ".join(methods),
-        "projection": PROJECTION,
-        **{k: common.pop(k) for k in ("sidelobe_approximation", "sidelobes")},
-        "bands": {name: [lo, hi] for name, lo, hi in BANDS},
-        **common,
-    }
+    weights: tuple | None = None
+    n_total: int | None = None
+
+    def weigh(self, paths: list, draws: list) -> Weighting:
+        """The given weights (checked), or the LOO stacking weights of the posteriors."""
+        if self.weights is None:
+            names, w = loo_weights(paths)
+            return Weighting(names, w, STACKING)
+        w = check_weights(self.weights, len(paths))
+        return Weighting([d.inputs[0]["model"] for d in draws], w, "given")
+
+    def combine(self, paths: list, draws: list, weighting: Weighting, options, side) -> Combined:
+        """The mixture's window; f_sl drawn per mixture draw."""
+        w, lmax = weighting.weights, options.lmax
+        radius = None if side is None else side.radius_rad
+        bls = [
+            draw_windows(d, lmax, radius_rad=radius) if wk > 0 else np.zeros((1, lmax + 1))
+            for d, wk in zip(draws, w, strict=True)
+        ]
+        bl, counts = stack_windows(bls, w, self.n_total, options.seed)
+        f_sl = options.f_sl(bl.shape[0])
+        if f_sl is not None:
+            bl = with_sidelobes(bl, f_sl, side.bl)
+        live = [(d, wk) for d, wk in zip(draws, w, strict=True) if wk > 0]
+        centres = [
+            centroid(d) if wk > 0 else (math.nan, math.nan) for d, wk in zip(draws, w, strict=True)
+        ]
+        # the weighted mean of the centroids of the models with w_k > 0
+        cx = float(sum(wk * centroid(d)[0] for d, wk in live))
+        cy = float(sum(wk * centroid(d)[1] for d, wk in live))
+        models = [d.inputs[0]["model"] for d in draws]
+        names, how = weighting.names, weighting.how
+        stacking = {
+            "weights_from": how,
+            "models": names,
+            "weights": [float(x) for x in w],
+            "posteriors": paths,
+            "n_draws_per_model": [int(d.n_draws) for d in draws],
+            "mixture_draws_per_model": [int(c) for c in counts],
+            "centroids": [[float(c[0]), float(c[1])] for c in centres],
+            "rule": "mixture sum_k w_k p(B_l | d, M_k), n_k draws of model k (docs/window.md)",
+        }
+        listed = ", ".join(f"{n} {x:.3f}" for n, x in zip(names, w, strict=True))
+        lead = "model-averaged by LOO stacking: weights " if how == STACKING else "given weights: "
+        return Combined(
+            stats=window_stats(bl, options.n_modes),
+            n_draws=int(bl.shape[0]),
+            model="stacked: " + " + ".join(f"{m} {x:.3f}" for m, x in zip(models, w, strict=True)),
+            centroid=(cx, cy),
+            centre="per model; the weighted mean of the models' centroids here",
+            block={"stacking": stacking},
+            notes=[f"{lead}{listed}"],
+        )
 
 
 def loo_weights(posterior_paths) -> tuple[list[str], np.ndarray]:
@@ -298,17 +321,8 @@ def loo_weights(posterior_paths) -> tuple[list[str], np.ndarray]:
 
 
 def stacked_window_result(
-    posterior_paths,
-    weights=None,
-    *,
-    lmax: int,
-    sidelobe_fraction: float | None = None,
-    sidelobe_rel_error: float | None = None,
-    n_modes: int = 5,
-    seed: int = 0,
-    n_total: int | None = None,
-    sidelobe_beam=None,
-) -> dict:
+    posterior_paths, weights=None, *, n_total: int | None = None, **options
+) -> WindowResult:
     """The model-averaged window of alternative models' posteriors (nothing written).
 
     Parameters
@@ -318,112 +332,30 @@ def stacked_window_result(
     weights : sequence of float, optional
         w_k in the order of ``posterior_paths``; None: LOO stacking weights
         (:func:`loo_weights`).
-    lmax, sidelobe_fraction, sidelobe_rel_error, n_modes, seed
-        As :func:`~beaminfer.products.window.products.window_result`; ``seed`` also
-        seeds the mixture's subsets.
     n_total : int, optional
         Mixture draws (:func:`stack_windows`).
-    sidelobe_beam : mapping, optional
-        As :func:`~beaminfer.products.window.products.window_result`.
+    **options
+        ``lmax`` and the other keywords of
+        :func:`~beaminfer.products.window.pipeline.window_pipeline`; ``seed`` also
+        seeds the mixture's subsets.
 
     Returns
     -------
-    dict
-        As :func:`~beaminfer.products.window.products.window_result`, with
-        ``settings["stacking"]``: models, weights, draws per model, how weighted.
+    WindowResult
+        With ``settings["stacking"]``: models, weights, draws per model, how weighted.
 
     Raises
     ------
     BeamInferError
         Fewer than two posteriors, posteriors of different TODs, bad weights, or as
-        :func:`~beaminfer.products.window.products.window_result`.
+        :func:`~beaminfer.products.window.pipeline.window_pipeline`.
     """
-    from beaminfer.products.window.products import (
-        _centroid,
-        input_truth,
-        require_lmax,
-        sidelobe_setup,
-        truth_check,
-    )
-
-    lmax, paths, draws = read_alternatives(
-        posterior_paths,
-        lmax=lmax,
-        n_modes=n_modes,
-        sidelobe_fraction=sidelobe_fraction,
-        sidelobe_rel_error=sidelobe_rel_error,
-    )
-    if weights is None:
-        names, w = loo_weights(paths)
-        how = STACKING
-    else:
-        names, w = [d.inputs[0]["model"] for d in draws], check_weights(weights, len(paths))
-        how = "given"
-    live = [(d, wk) for d, wk in zip(draws, w, strict=True) if wk > 0]
-    for d, _ in live:
-        require_lmax(d, lmax)
-    side, side_settings, side_notes = sidelobe_setup(
-        [d for d, _ in live], lmax, sidelobe_fraction, sidelobe_rel_error, sidelobe_beam
-    )
-    radius = None if side is None else side.radius_rad
-    bls = [
-        draw_windows(d, lmax, radius_rad=radius) if wk > 0 else np.zeros((1, lmax + 1))
-        for d, wk in zip(draws, w, strict=True)
-    ]
-    bl, counts = stack_windows(bls, w, n_total, seed)
-    if sidelobe_fraction is not None:
-        rel = 0.0 if sidelobe_rel_error is None else sidelobe_rel_error
-        f_sl = sidelobe_draws(bl.shape[0], sidelobe_fraction, rel, seed)
-        bl = with_sidelobes(bl, f_sl, side.bl)
-    stats = window_stats(bl, n_modes)
-    centres = [
-        _centroid(d) if wk > 0 else (math.nan, math.nan) for d, wk in zip(draws, w, strict=True)
-    ]
-    # the weighted mean of the centroids of the models with w_k > 0
-    cx = float(sum(wk * _centroid(d)[0] for d, wk in live))
-    cy = float(sum(wk * _centroid(d)[1] for d, wk in live))
-    truth, note, notes = input_truth(draws[0].attrs, lmax, sidelobe_fraction, side)
-    notes = notes + side_notes
-    models = [d.inputs[0]["model"] for d in draws]
-    stacking = {
-        "weights_from": how,
-        "models": names,
-        "weights": [float(x) for x in w],
-        "posteriors": paths,
-        "n_draws_per_model": [int(d.n_draws) for d in draws],
-        "mixture_draws_per_model": [int(c) for c in counts],
-        "centroids": [[float(c[0]), float(c[1])] for c in centres],
-        "rule": "mixture sum_k w_k p(B_l | d, M_k), n_k draws of model k (docs/window.md)",
-    }
-    settings = alternatives_settings(
-        draws,
-        model="stacked: " + " + ".join(f"{m} {x:.3f}" for m, x in zip(models, w, strict=True)),
-        centre="per model; the weighted mean of the models' centroids here",
-        centroid=(cx, cy),
-        lmax=lmax,
-        sidelobe_fraction=sidelobe_fraction,
-        sidelobe_rel_error=sidelobe_rel_error,
-        n_modes=n_modes,
-        seed=seed,
-        **side_settings,
-        stacking=stacking,
-    )
-    listed = ", ".join(f"{n} {x:.3f}" for n, x in zip(names, w, strict=True))
-    lead = "model-averaged by LOO stacking: weights " if how == STACKING else "given weights: "
-    notes.append(f"{lead}{listed}")
-    return {
-        "stats": stats,
-        "truth": truth,
-        "truth_check": truth_check(truth, stats) | {"source": note},
-        "inputs": tuple(r for d in draws for r in d.inputs),
-        "settings": settings,
-        "n_draws": int(bl.shape[0]),
-        "notes": notes,
-    }
+    step = StackedModels(weights=None if weights is None else tuple(weights), n_total=n_total)
+    return window_pipeline(posterior_paths, step, **options)
 
 
 def stacked_window_products(
-    posterior_paths, out_dir, weights=None, *, force: bool = False, **options
+    posterior_paths, out_dir, weights=None, *, force: bool = False, n_total=None, **options
 ) -> list:
     """Compute the model-averaged window and write the window products.
 
@@ -433,7 +365,7 @@ def stacked_window_products(
         One posterior per model, same TODs.
     out_dir : path-like
         Output folder.
-    weights : sequence of float, optional
+    weights, n_total
         See :func:`stacked_window_result`.
     force : bool
         Overwrite existing outputs (refused before any work otherwise).
@@ -444,15 +376,6 @@ def stacked_window_products(
     -------
     list of Path
         The files of :data:`~beaminfer.products.window.output.OUTPUT_NAMES`.
-
-    Raises
-    ------
-    BeamInferError
-        As :func:`stacked_window_result`, an existing output without ``force``, or
-        ``out_dir`` not a folder; nothing is written then.
     """
-    from beaminfer.products.window.output import check_out, write_window
-
-    out = check_out(out_dir, force)
-    result = stacked_window_result(posterior_paths, weights, **options)
-    return write_window(result, out, force=force)
+    step = StackedModels(weights=None if weights is None else tuple(weights), n_total=n_total)
+    return window_products(posterior_paths, out_dir, step, force=force, **options)

@@ -189,9 +189,9 @@ def true_grid_beam(attrs: dict):
     """
     import dataclasses
 
+    from beaminfer.beams.scenario import scenario_beam
     from beaminfer.formats.files import sha256_file
     from beaminfer.infer.products import embedded_scenario
-    from beaminfer.instrument.realistic import load_grid_beam
 
     src = str(attrs.get("grid_source", ""))
     if not src or not Path(src).is_file():
@@ -203,4 +203,4 @@ def true_grid_beam(attrs: dict):
     if sc is None:
         raise BeamInferError("--compare-fit: the TOD carries no scenario text")
     sc = dataclasses.replace(sc, beam=dataclasses.replace(sc.beam, grid_file=src))
-    return load_grid_beam(sc)
+    return scenario_beam(sc)

@@ -18,7 +18,6 @@ from beaminfer.products.window.compute import (
     BANDS,
     BL2_FLOOR,
     SIMULTANEOUS_LEVEL,
-    SIMULTANEOUS_RULE,
 )
 
 #: The files :func:`write_window` writes, in order.
@@ -32,13 +31,13 @@ OUTPUT_NAMES = (
 _STATS = ("median", *(f"{side}{name}" for name, _, _ in BANDS for side in ("lo", "hi")))
 
 
-def table_columns(result: dict) -> dict:
+def table_columns(result) -> dict:
     """The window table's columns, in order.
 
     Parameters
     ----------
-    result : dict
-        What :func:`beaminfer.products.window.products.window_result` returns.
+    result : WindowResult
+        A window (:func:`beaminfer.products.window.pipeline.window_pipeline`).
 
     Returns
     -------
@@ -48,40 +47,40 @@ def table_columns(result: dict) -> dict:
         (the simultaneous 95 % band), and ``BL_TRUE``, ``BL2_TRUE`` where the input beam
         is known.
     """
-    st = result["stats"]
+    st = result.stats
     cols = {"L": st.ell.astype(np.int64)}
     for prefix, q in (("BL", st.bl), ("BL2", st.bl2)):
         for k in _STATS:
             cols[f"{prefix}_{k.upper()}"] = q[k]
     cols["FRAC_ERR_BL2"] = st.frac_err_bl2
     cols["BL2_SLO95"], cols["BL2_SHI95"] = st.bl2["slo95"], st.bl2["shi95"]
-    if result["truth"] is not None:
-        cols["BL_TRUE"] = result["truth"]
-        cols["BL2_TRUE"] = result["truth"] ** 2
+    if result.truth is not None:
+        cols["BL_TRUE"] = result.truth
+        cols["BL2_TRUE"] = result.truth**2
     return cols
 
 
-def _provenance_lines(result: dict) -> list[str]:
+def _provenance_lines(result) -> list[str]:
     lines = [f"beaminfer_version = {__version__}"]
-    for i, rec in enumerate(result["inputs"], 1):
+    for i, rec in enumerate(result.inputs, 1):
         lines.append(f"input {i} = {rec['path']} sha256 = {rec['sha256']}")
-    s = result["settings"]
+    s = result.settings
     lines.append(
-        f"lmax = {s['lmax']}, n_draws = {result['n_draws']}, "
+        f"lmax = {s['lmax']}, n_draws = {result.n_draws}, "
         f"sidelobe_fraction = {s['sidelobe_fraction']}, "
         f"sidelobe_rel_error = {s['sidelobe_rel_error']}"
     )
     return lines
 
 
-def write_fits(path, result: dict, *, force: bool = True) -> Path:
+def write_fits(path, result, *, force: bool = True) -> Path:
     """The window table as a FITS binary table (``healpy.read_cl`` reads it back).
 
     Parameters
     ----------
     path : path-like
         Output file.
-    result : dict
+    result : WindowResult
         See :func:`table_columns`.
     force : bool
         Overwrite an existing file.
@@ -100,12 +99,12 @@ def write_fits(path, result: dict, *, force: bool = True) -> Path:
     hdu = fits.BinTableHDU.from_columns(cols, name="WINDOW")
     h = hdu.header
     h["BEAMINF"] = (__version__, "beaminfer version")
-    h["LMAX"] = (result["settings"]["lmax"], "largest multipole")
-    h["NDRAWS"] = (result["n_draws"], "posterior draws")
-    h["LFLOOR"] = (result["stats"].l_floor, f"first l with median B_l^2 <= {BL2_FLOOR:g}")
-    f_sl = result["settings"]["sidelobe_fraction"]
+    h["LMAX"] = (result.settings["lmax"], "largest multipole")
+    h["NDRAWS"] = (result.n_draws, "posterior draws")
+    h["LFLOOR"] = (result.stats.l_floor, f"first l with median B_l^2 <= {BL2_FLOOR:g}")
+    f_sl = result.settings["sidelobe_fraction"]
     h["FSL"] = (-1.0 if f_sl is None else float(f_sl), "sidelobe fraction (-1: main beam only)")
-    side = result["settings"].get("sidelobes")
+    side = result.settings.get("sidelobes")
     if side:
         h["FSLERR"] = (side["f_sl_sd"], "1-sigma error of FSL (drawn per draw)")
         h["SLTREAT"] = (side["treatment"], "B_l(sidelobes): beam model or far (0, l >= 1)")
@@ -113,8 +112,8 @@ def write_fits(path, result: dict, *, force: bool = True) -> Path:
         h["MBRADAM"] = (-1.0 if rad is None else rad, "main-beam radius, arcmin (-1: none)")
         if side["f_grid"] is not None:
             h["FSLGRID"] = (side["f_grid"], "part of FSL in the model's grid (rest: far)")
-    h["NINPUT"] = (len(result["inputs"]), "posterior files")
-    for i, rec in enumerate(result["inputs"], 1):
+    h["NINPUT"] = (len(result.inputs), "posterior files")
+    for i, rec in enumerate(result.inputs, 1):
         h[f"INP{i}"] = rec["path"]
         h[f"SHA{i}"] = rec["sha256"]
     h["COMMENT"] = "Azimuthally symmetrised beam window B_l (B_0 = 1) with credible bands."
@@ -136,12 +135,12 @@ def _csv(header: list[str], columns: dict) -> str:
     return buf.getvalue()
 
 
-def window_csv(result: dict) -> str:
+def window_csv(result) -> str:
     """The window table as CSV text, provenance in ``#`` comment lines.
 
     Parameters
     ----------
-    result : dict
+    result : WindowResult
         See :func:`table_columns`.
 
     Returns
@@ -152,7 +151,7 @@ def window_csv(result: dict) -> str:
     return _csv(_provenance_lines(result), table_columns(result))
 
 
-def eigenmodes_csv(result: dict) -> str:
+def eigenmodes_csv(result) -> str:
     """The 1-sigma eigenmodes of the B_l covariance as CSV text.
 
     B_l = mean(B_l) + sum_k g_k MODE_k(l), g_k independent unit normals, reproduces the
@@ -160,7 +159,7 @@ def eigenmodes_csv(result: dict) -> str:
 
     Parameters
     ----------
-    result : dict
+    result : WindowResult
         See :func:`table_columns`.
 
     Returns
@@ -168,7 +167,7 @@ def eigenmodes_csv(result: dict) -> str:
     str
         Columns ``L``, ``MODE1`` ...; the eigenvalues and variance shares in comments.
     """
-    st = result["stats"]
+    st = result.stats
     header = _provenance_lines(result) + [
         "MODE_k = sqrt(eigenvalue_k) * unit eigenvector_k of cov(B_l) over draws",
         "eigenvalues = " + " ".join(f"{w:.6e}" for w in st.eigenvalues),
@@ -178,12 +177,12 @@ def eigenmodes_csv(result: dict) -> str:
     return _csv(header, cols)
 
 
-def plot_window(result: dict):
+def plot_window(result):
     """Figure: B_l^2 with its 68/95 % bands (and the true beam's), and sd(B_l^2)/B_l^2.
 
     Parameters
     ----------
-    result : dict
+    result : WindowResult
         See :func:`table_columns`.
 
     Returns
@@ -193,7 +192,7 @@ def plot_window(result: dict):
     """
     from matplotlib.figure import Figure
 
-    st, truth = result["stats"], result["truth"]
+    st, truth = result.stats, result.truth
     ell, q = st.ell, st.bl2
     fig = Figure(figsize=(8, 9), layout="constrained")
     ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True, height_ratios=[1.4, 1, 1])
@@ -230,12 +229,12 @@ def plot_window(result: dict):
     return fig
 
 
-def window_summary(result: dict) -> dict:
+def window_summary(result) -> dict:
     """The JSON summary: version, inputs with checksums, settings, key numbers.
 
     Parameters
     ----------
-    result : dict
+    result : WindowResult
         See :func:`table_columns`.
 
     Returns
@@ -243,13 +242,13 @@ def window_summary(result: dict) -> dict:
     dict
         Ready for ``json.dump``.
     """
-    st = result["stats"]
+    st = result.stats
     at = [int(x) for x in (100, 300, 600, 1000, st.l_floor) if x <= st.ell[-1]]
     return {
         **version_record(),
         "product": "beam window function",
-        "inputs": list(result["inputs"]),
-        "settings": result["settings"],
+        "inputs": list(result.inputs),
+        "settings": result.settings,
         "lmax": int(st.ell[-1]),
         "n_draws": st.n_draws,
         "bl2_floor": BL2_FLOOR,
@@ -267,15 +266,15 @@ def window_summary(result: dict) -> dict:
         "simultaneous_95": {
             "level": SIMULTANEOUS_LEVEL,
             "c": _c_record(st.simultaneous_c),
-            "rule": result.get("simultaneous_rule", SIMULTANEOUS_RULE),
+            "rule": result.simultaneous_rule,
             "columns": ["BL2_SLO95", "BL2_SHI95"],
         },
         "eigenmodes": {
             "eigenvalues": [float(w) for w in st.eigenvalues],
             "variance_fraction": [float(f) for f in st.variance_fraction],
         },
-        "truth": result["truth_check"],
-        "notes": list(result["notes"]),
+        "truth": result.truth_check,
+        "notes": list(result.notes),
         "outputs": list(OUTPUT_NAMES),
     }
 
@@ -317,12 +316,12 @@ def _c_record(c):
     return float(c)
 
 
-def write_window(result: dict, out, *, force: bool = False) -> list[Path]:
+def write_window(result, out, *, force: bool = False) -> list[Path]:
     """Write the five window products into ``out``.
 
     Parameters
     ----------
-    result : dict
+    result : WindowResult
         See :func:`table_columns`.
     out : path-like
         Output folder (made if missing).
@@ -342,7 +341,7 @@ def write_window(result: dict, out, *, force: bool = False) -> list[Path]:
     fig.text(0.995, 0.002, f"beaminfer {__version__}", ha="right", va="bottom", fontsize=6)
     meta = {
         "Software": f"beaminfer {__version__}",
-        "Source": "; ".join(f"{r['path']} sha256 {r['sha256']}" for r in result["inputs"]),
+        "Source": "; ".join(f"{r['path']} sha256 {r['sha256']}" for r in result.inputs),
     }
     write_atomic(
         paths[2], lambda p: fig.savefig(p, format="png", dpi=120, metadata=meta), force=force

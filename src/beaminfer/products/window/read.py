@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from beaminfer.beams import registry, shapelets
+from beaminfer.beams.scenario import scenario_beam
 from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.files import sha256_file
@@ -275,7 +276,6 @@ def input_beam(attrs) -> tuple[object | None, str]:
         embedded or its grid file cannot be found), and a line saying where it came from.
     """
     from beaminfer.infer.products import embedded_scenario
-    from beaminfer.instrument.beams import GaussianBeam
 
     try:
         sc = embedded_scenario(attrs, "<posterior scenario>")
@@ -285,12 +285,9 @@ def input_beam(attrs) -> tuple[object | None, str]:
         return None, "no scenario embedded: the true beam is unknown"
     b = sc.beam
     if b.kind == "gaussian":
-        beam = GaussianBeam(b.sigma_arcmin, b.r, b.eps_deg, b.x_star, b.y_star)
-        return beam, f"scenario {sc.name!r}: Gaussian beam (closed form)"
-    from beaminfer.instrument.realistic import load_grid_beam
-
+        return scenario_beam(sc), f"scenario {sc.name!r}: Gaussian beam (closed form)"
     try:
-        return load_grid_beam(sc), f"scenario {sc.name!r}: grid beam {b.grid_file} (transform)"
+        return scenario_beam(sc), f"scenario {sc.name!r}: grid beam {b.grid_file} (transform)"
     except BeamInferError as exc:
         found = _grid_from_tods(sc, attrs)
         if found is not None:
@@ -307,8 +304,6 @@ def _grid_from_tods(sc, attrs) -> tuple[object, str] | None:
     """
     import dataclasses
 
-    from beaminfer.instrument.realistic import load_grid_beam
-
     files = attrs.get("files", [])
     for tod in [files] if isinstance(files, str) else list(files):
         try:
@@ -320,7 +315,7 @@ def _grid_from_tods(sc, attrs) -> tuple[object, str] | None:
             continue
         moved = dataclasses.replace(sc, beam=dataclasses.replace(sc.beam, grid_file=src))
         try:
-            beam = load_grid_beam(moved)
+            beam = scenario_beam(moved)
         except BeamInferError:
             continue
         return beam, f"scenario {sc.name!r}: grid beam {src} (the TOD's record, sha256 checked)"

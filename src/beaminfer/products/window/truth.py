@@ -19,11 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
+from beaminfer.beams.scenario import scenario_beam
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.files import atomic_group
 from beaminfer.formats.provenance import sha256_text, version_record
 from beaminfer.products.window.compute import beam_window, needed_lmax, sky_sigmas
-from beaminfer.products.window.products import CENTRE, DEFINITION
+from beaminfer.products.window.pipeline import CENTRE, DEFINITION
 
 #: The files :func:`write_true_window` writes.
 TRUE_WINDOW_NAMES = ("beam_window_true.fits", "beam_window_true.csv")
@@ -31,33 +32,6 @@ TRUE_WINDOW_NAMES = ("beam_window_true.fits", "beam_window_true.csv")
 TRUE_BL2_LEVEL = 1e-6
 #: The largest default lmax (a 1 arcmin beam would ask for more than any use here).
 TRUE_LMAX_CAP = 6000
-
-
-def scenario_beam(sc):
-    """The scenario's input beam: a GaussianBeam, or the GridBeam of a grid scenario.
-
-    Parameters
-    ----------
-    sc : beaminfer.config.scenario.Scenario
-        A loaded scenario.
-
-    Returns
-    -------
-    GaussianBeam or GridBeam
-
-    Raises
-    ------
-    BeamInferError
-        The grid file cannot be read.
-    """
-    from beaminfer.instrument.beams import GaussianBeam
-
-    b = sc.beam
-    if b.kind == "gaussian":
-        return GaussianBeam(b.sigma_arcmin, b.r, b.eps_deg, b.x_star, b.y_star)
-    from beaminfer.instrument.realistic import load_grid_beam
-
-    return load_grid_beam(sc)
 
 
 def default_lmax(sc) -> int:

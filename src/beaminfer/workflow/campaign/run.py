@@ -11,8 +11,8 @@ detector's ``detectors/<name>.json`` atomically as it arrives (workers need no s
 file system, except to read imported TODs). A rerun skips every detector whose file
 carries the same input hash (:meth:`CampaignConfig.input_hash`); a task whose worker
 dies is rescheduled by Dask and its detectors written once, when it finishes. The
-LocalCluster and the worker checks are those of :mod:`beaminfer.workflow.validate.ensemble`,
-the wait-and-collect loop :func:`beaminfer.workflow.dask_tasks.collect`.
+Dask session is :func:`beaminfer.workflow.dask_session.dask_session` (the validation
+ensemble's), the wait-and-collect loop :func:`beaminfer.workflow.dask_tasks.collect`.
 """
 
 from __future__ import annotations
@@ -24,13 +24,13 @@ from distributed import WorkerPlugin
 
 from beaminfer.errors import BeamInferError
 from beaminfer.workflow.campaign.compute import CampaignConfig, DetectorRunner
-from beaminfer.workflow.dask_tasks import collect
-from beaminfer.workflow.validate.ensemble import (
+from beaminfer.workflow.dask_session import (
     DASHBOARD_ADDRESS,
     WORKER_TIMEOUT_S,
-    local_cluster,
-    wait_for_a_worker,
+    check_session_options,
+    dask_session,
 )
+from beaminfer.workflow.dask_tasks import collect
 
 
 class CampaignPlugin(WorkerPlugin):
@@ -130,17 +130,13 @@ def run_campaign(
     """
     import os
 
-    from distributed import Client
     from tqdm.auto import tqdm
 
     from beaminfer.formats.files import write_json_atomic
 
-    if n_workers is not None and n_workers < 0:
-        raise BeamInferError(f"--workers must be >= 0, got {n_workers}")
+    check_session_options(scheduler, n_workers)
     if batch_size < 1:
         raise BeamInferError(f"--batch must be >= 1, got {batch_size}")
-    if scheduler is not None and not scheduler.startswith(("tcp://", "tls://")):
-        raise BeamInferError(f"--scheduler must look like tcp://HOST:PORT, got {scheduler!r}")
     out_dir = Path(out_dir)
     names = [d.name for d in cfg.focal_plane.detectors]
     done = finished(cfg, out_dir)
@@ -156,20 +152,6 @@ def run_campaign(
     from beaminfer.workflow.campaign.plan import plan_tasks
 
     batches = [b for _, b in plan_tasks(cfg, todo, batch_size)]  # the costliest first
-    cluster = None
-    if scheduler is None:
-        cluster = local_cluster(
-            n_workers or min(len(batches), os.cpu_count() or 1),
-            dashboard_address=dashboard_address,
-        )
-    try:
-        client = Client(
-            cluster if cluster is not None else scheduler, timeout=f"{connect_timeout_s}s"
-        )
-    except OSError as exc:
-        if cluster is not None:
-            cluster.close()
-        raise BeamInferError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from exc
     import hashlib
 
     plugin = (
@@ -179,10 +161,15 @@ def run_campaign(
             + cfg.focal_plane_toml.encode()
         ).hexdigest()[:16]
     )
-    try:
-        where = scheduler or cluster.scheduler_address
-        wait_for_a_worker(client, worker_timeout_s, where)
-        client.register_plugin(CampaignPlugin(cfg, plugin), name=plugin)
+    with dask_session(
+        scheduler,
+        n_workers=n_workers or min(len(batches), os.cpu_count() or 1),
+        dashboard_address=dashboard_address,
+        connect_timeout_s=connect_timeout_s,
+        worker_timeout_s=worker_timeout_s,
+    ) as session:
+        client, where = session.client, session.where
+        session.register(CampaignPlugin(cfg, plugin), plugin)
         pending = {
             client.submit(
                 run_on_worker,
@@ -224,12 +211,4 @@ def run_campaign(
                 f"{len(lost)} task(s) lost (the other detectors are saved in {out_dir}; "
                 f"rerun to retry them); first: {lost[0]}"
             )
-    finally:
-        try:
-            client.unregister_worker_plugin(plugin)
-        except Exception:  # noqa: BLE001 - the scheduler is gone: nothing left to clean
-            pass
-        client.close()
-        if cluster is not None:
-            cluster.close()
     return [done[n] for n in names]

@@ -28,6 +28,12 @@ from distributed import WorkerPlugin
 
 from beaminfer.errors import BeamInferError
 from beaminfer.products.calibration.config import EnsembleConfig
+from beaminfer.workflow.dask_session import (
+    DASHBOARD_ADDRESS,
+    WORKER_TIMEOUT_S,
+    check_session_options,
+    dask_session,
+)
 from beaminfer.workflow.dask_tasks import collect
 from beaminfer.workflow.validate.simulation import SimulationRunner
 
@@ -320,90 +326,6 @@ def _claim_out_dir(cfg: EnsembleConfig, out_dir: Path, discard: bool) -> None:
     write_json_atomic(out_dir / "ensemble.json", {"digest": cfg.digest(), "config": cfg.to_dict()})
 
 
-#: where the LocalCluster listens unless asked otherwise: this machine only
-LOCAL_HOST = "127.0.0.1"
-#: the LocalCluster's dashboard: on this machine only, a free port
-DASHBOARD_ADDRESS = f"{LOCAL_HOST}:0"
-#: seconds to wait for a first worker, or for one to come back when all are lost
-WORKER_TIMEOUT_S = 60.0
-
-
-def local_cluster(
-    n_workers: int,
-    *,
-    dashboard_address: str | None = DASHBOARD_ADDRESS,
-    threads_per_worker: int = 1,
-):
-    """A LocalCluster of worker processes (single-threaded by default) on 127.0.0.1 only.
-
-    The scheduler, the workers, their nannies and the dashboard bind the loopback
-    interface, so nothing is reachable from another machine.
-
-    Parameters
-    ----------
-    n_workers : int
-        Worker processes.
-    dashboard_address : str or None
-        ``HOST:PORT`` of the scheduler's dashboard (``127.0.0.1:0``: loopback, a
-        free port); None switches it off. Only this address is the user's to widen.
-    threads_per_worker : int
-        Task threads per worker process (they share its compiled programs).
-
-    Returns
-    -------
-    distributed.LocalCluster
-        The running cluster; the caller closes it.
-    """
-    import os
-
-    from distributed import LocalCluster
-
-    # off: Dask still serves its HTTP endpoints (health, metrics), on loopback and a free port
-    return LocalCluster(
-        n_workers=n_workers,
-        threads_per_worker=threads_per_worker,
-        processes=True,
-        host=LOCAL_HOST,
-        dashboard_address=dashboard_address or DASHBOARD_ADDRESS,
-        scheduler_kwargs={"dashboard": dashboard_address is not None},
-        worker_dashboard_address=None,
-        env={
-            "OMP_NUM_THREADS": "1",
-            "XLA_FLAGS": os.environ.get("XLA_FLAGS", ""),
-            # workers sharing a GPU: each takes what it needs, not 75 % of it up front
-            "XLA_PYTHON_CLIENT_PREALLOCATE": os.environ.get(
-                "XLA_PYTHON_CLIENT_PREALLOCATE", "false"
-            ),
-        },
-    )
-
-
-def wait_for_a_worker(client, timeout_s: float, where: str) -> None:
-    """Wait until the scheduler has a worker; a one-line error after ``timeout_s``.
-
-    Parameters
-    ----------
-    client : distributed.Client
-        Connected to the scheduler.
-    timeout_s : float
-        Seconds to wait.
-    where : str
-        Names the scheduler in the error.
-
-    Raises
-    ------
-    BeamInferError
-        No worker joined in time.
-    """
-    try:
-        client.wait_for_workers(1, timeout=timeout_s)
-    except TimeoutError as exc:
-        raise BeamInferError(
-            f"no Dask worker joined the scheduler {where} within {timeout_s:g} s; "
-            "start workers (dask worker ADDRESS) or run without --scheduler"
-        ) from exc
-
-
 def finished(cfg: EnsembleConfig, out_dir: Path) -> dict[int, dict]:
     """Results already on disk for this configuration.
 
@@ -512,16 +434,12 @@ def run_ensemble(
     """
     import os
 
-    from distributed import Client
     from tqdm.auto import tqdm
 
     from beaminfer.formats.files import write_json_atomic
 
     t_start = time.time()
-    if n_workers is not None and n_workers < 0:
-        raise BeamInferError(f"--workers must be >= 0, got {n_workers}")
-    if scheduler is not None and not scheduler.startswith(("tcp://", "tls://")):
-        raise BeamInferError(f"--scheduler must look like tcp://HOST:PORT, got {scheduler!r}")
+    check_session_options(scheduler, n_workers)
     if batch < 1:
         raise BeamInferError(f"--batch must be >= 1, got {batch}")
     if not worker_timeout_s > 0:
@@ -534,35 +452,24 @@ def run_ensemble(
         return [done[i] for i in range(cfg.n_sims)]
     tasks = [[i] for i in todo] if batch == 1 else blocks(cfg.n_sims, batch, todo)
     timeline = Timeline(cfg, t_start)
-    cluster = None
-    if scheduler is None:
-        import dask
-
-        # one block per worker at a time: a block queued behind a slow one (a new program
-        # compiled) would wait there while another worker idles at the end
-        with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
-            cluster = local_cluster(
-                n_workers or min(len(tasks), os.cpu_count() or 1),
-                dashboard_address=dashboard_address,
-                threads_per_worker=threads_per_worker,
-            )
-    try:
-        client = Client(
-            cluster if cluster is not None else scheduler, timeout=f"{connect_timeout_s}s"
-        )
-    except OSError as exc:
-        if cluster is not None:
-            cluster.close()
-        raise BeamInferError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from exc
     name = plugin_name(cfg)
     claimed = False
-    try:
-        where = scheduler or cluster.scheduler_address
-        wait_for_a_worker(client, worker_timeout_s, where)
+    # one block per worker at a time: a block queued behind a slow one (a new program
+    # compiled) would wait there while another worker idles at the end
+    with dask_session(
+        scheduler,
+        n_workers=n_workers or min(len(tasks), os.cpu_count() or 1),
+        dashboard_address=dashboard_address,
+        threads_per_worker=threads_per_worker,
+        connect_timeout_s=connect_timeout_s,
+        worker_timeout_s=worker_timeout_s,
+        worker_saturation=1.0,
+    ) as session:
+        client, where = session.client, session.where
         timeline.mark("cluster_ready_s")
         if batch > 1 and one_fit_per_program(client, nuts_batch):
             tasks = blocks(cfg.n_sims, batch, todo, tail=True)
-        client.register_plugin(RunnerPlugin(cfg), name=name)
+        session.register(RunnerPlugin(cfg), name)
         kw = dict(pure=False, retries=retries)
         if batch == 1:
             pending = {
@@ -620,12 +527,4 @@ def run_ensemble(
                 f"{len(wanted)} simulation(s) lost (the others are saved in {out_dir}; "
                 f"rerun to retry them); first: {lost[0]}"
             )
-    finally:
-        try:
-            client.unregister_worker_plugin(name)
-        except Exception:  # noqa: BLE001 - the scheduler is gone: nothing left to clean
-            pass
-        client.close()
-        if cluster is not None:
-            cluster.close()
     return [done[i] for i in range(cfg.n_sims)]
