@@ -281,16 +281,19 @@ def test_report_command_rebuilds(run_dir):
     assert shas["report.html"] == hashlib.sha256((run_dir / "report.html").read_bytes()).hexdigest()
 
 
-#: ``beaminfer ARGS``, then the heavy packages the command loaded (one line, ``HEAVY [...]``)
+#: ``beaminfer ARGS``, then the heavy packages the command loaded (one line, ``HEAVY [...]``):
+#: the sampler's and the Dask cluster's (xarray itself may load ``dask``, an optional
+#: array backend of its own, so that one is not asked about)
 HEAVY_RUNNER = (
     "import sys\nfrom beaminfer.cli import main\nrc = main(sys.argv[1:])\n"
-    "print('HEAVY', sorted(m for m in ('jax', 'numpyro', 'dask', 'distributed') "
+    "print('HEAVY', sorted(m for m in ('jax', 'numpyro', 'distributed') "
     "if m in sys.modules))\nsys.exit(rc)\n"
 )
 
 
 def test_report_command_builds_the_pages_without_jax_or_dask(run_dir):
-    """``beaminfer report DIR`` reads products only: JAX, NumPyro and Dask never load."""
+    """``beaminfer report DIR`` reads products only: JAX, NumPyro and Dask's cluster never
+    load (the runtime's float64 switch waits for JAX to be imported)."""
     (run_dir / "trace.png").unlink()
     res = subprocess.run(
         [sys.executable, "-c", HEAVY_RUNNER, "report", str(run_dir)],

@@ -14,7 +14,8 @@ def add_parser(sub) -> None:
         "and update DIR/manifest.json.",
     )
     r.add_argument("dir", help="run directory written by beaminfer run")
-    r.set_defaults(func=run, out_folder=lambda args: args.dir)
+    # the report reads products only: no JAX to switch to float64 (which would load it)
+    r.set_defaults(func=run, out_folder=lambda args: args.dir, uses_jax=False)
 
 
 def run(args) -> int:

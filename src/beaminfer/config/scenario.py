@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,7 @@ from beaminfer.constants import (
     SATURN_RING_TB_K,
 )
 from beaminfer.errors import ScenarioError
+from beaminfer.formats.provenance import scenario_text
 
 #: Tables owned by other commands; the core loader keeps them as raw dicts.
 EXTENSION_TABLES = ("straylight", "cmb", "budget")
@@ -377,6 +379,30 @@ def loads(text: str, path: str = "<string>") -> Scenario:
     )
     validate(sc)
     return sc
+
+
+def embedded_scenario(attrs: Mapping, where: str = "<TOD scenario>") -> Scenario | None:
+    """The scenario embedded in a TOD's (or posterior's) attributes, parsed.
+
+    Parameters
+    ----------
+    attrs : mapping
+        The Dataset's attributes.
+    where : str
+        Names the text in error messages.
+
+    Returns
+    -------
+    Scenario or None
+        None when no scenario text is embedded.
+
+    Raises
+    ------
+    ScenarioError
+        The embedded text is not a valid scenario.
+    """
+    text = scenario_text(attrs)
+    return loads(text, where) if text.strip() else None
 
 
 def load(path) -> Scenario:

@@ -167,7 +167,7 @@ def patch_half_width_deg(attrs) -> float | None:
         return value if math.isfinite(value) else None
     except (KeyError, TypeError, ValueError):
         pass
-    from beaminfer.infer.products import embedded_scenario
+    from beaminfer.config.scenario import embedded_scenario
 
     try:
         sc = embedded_scenario(attrs)

@@ -6,11 +6,8 @@ The files the inference writes are owned by :mod:`beaminfer.formats`
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-
-from beaminfer.config.scenario import Priors, Scenario, loads
+from beaminfer.config.scenario import Priors, embedded_scenario
 from beaminfer.errors import BeamInferError
-from beaminfer.formats.provenance import scenario_text
 from beaminfer.formats.tod import load_transits
 from beaminfer.infer.models import BeamModel
 from beaminfer.infer.noise_cov import noise_spec
@@ -31,30 +28,6 @@ def enable_compile_cache() -> ProgramCache:
 
     root = enable_jax_cache()
     return ProgramCache(root / "programs" if root is not None else None)
-
-
-def embedded_scenario(attrs: Mapping, where: str = "<TOD scenario>") -> Scenario | None:
-    """The scenario embedded in a TOD's (or posterior's) attributes, parsed.
-
-    Parameters
-    ----------
-    attrs : mapping
-        The Dataset's attributes.
-    where : str
-        Names the text in error messages.
-
-    Returns
-    -------
-    Scenario or None
-        None when no scenario text is embedded.
-
-    Raises
-    ------
-    ScenarioError
-        The embedded text is not a valid scenario.
-    """
-    text = scenario_text(attrs)
-    return loads(text, where) if text.strip() else None
 
 
 def priors_for(transits, scenario_path: str | None) -> Priors:

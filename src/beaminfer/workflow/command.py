@@ -20,7 +20,8 @@ def execute(build_parser, argv=None) -> int:
     ----------
     build_parser : callable
         Returns the ``argparse`` parser; each sub-command sets ``func`` (and optionally
-        ``out_folder``).
+        ``out_folder``, and ``uses_jax=False`` where it never runs JAX: float64 is then
+        not switched on, which would import JAX).
     argv : list of str, optional
         Arguments (default ``sys.argv[1:]``).
 
@@ -50,7 +51,8 @@ def execute(build_parser, argv=None) -> int:
             name = f"beaminfer {args.command}"
             from beaminfer.runtime import enable_float64, use_agg_backend
 
-            enable_float64()
+            if getattr(args, "uses_jax", True):  # False: the command never loads JAX
+                enable_float64()
             use_agg_backend()
             _remove_stale_temporaries(name, args)
             interrupt.check()

@@ -10,11 +10,11 @@ import numpy as np
 
 from beaminfer.beams import registry, shapelets
 from beaminfer.beams.sidelobe import beam_model_from_tod_attrs
+from beaminfer.config.scenario import embedded_scenario
 from beaminfer.constants import PLANETS, RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.posterior import PosteriorError, attr_list, input_files, read_posterior
 from beaminfer.formats.tod import read_tod
-from beaminfer.infer.products import embedded_scenario
 from beaminfer.instrument.planet_disc import DISCS, disc_area_km2
 from beaminfer.instrument.solid_angle import gaussian_sphere_factor
 

@@ -190,8 +190,8 @@ def true_grid_beam(attrs: dict):
     import dataclasses
 
     from beaminfer.beams.scenario import scenario_beam
+    from beaminfer.config.scenario import embedded_scenario
     from beaminfer.formats.files import sha256_file
-    from beaminfer.infer.products import embedded_scenario
 
     src = str(attrs.get("grid_source", ""))
     if not src or not Path(src).is_file():

@@ -34,11 +34,13 @@ from beaminfer.products.window.compute import (
     check_lmax,
     draw_windows,
     needed_lmax,
+    shape_coordinates,
     sidelobe_draws,
     sky_sigmas,
     window_stats,
     with_sidelobes,
 )
+from beaminfer.products.window.hermite import centroid_offsets
 from beaminfer.products.window.read import WindowDraws, input_beam, read_window_draws
 from beaminfer.products.window.sidelobes import gaussian_truncation_bound, sidelobe_treatment
 
@@ -238,9 +240,6 @@ def centroid(draws) -> tuple[float, float]:
     """Median over draws of the beam centroid (direction cosines)."""
     x, y = draws.x_star, draws.y_star
     if draws.order:
-        from beaminfer.products.window.compute import shape_coordinates
-        from beaminfer.products.window.hermite import centroid_offsets
-
         g1, g2 = shape_coordinates(draws.r, draws.eps_deg)
         d = centroid_offsets(draws.sigma_arcmin, g1, g2, draws.coeffs, draws.order)
         x, y = x + d[:, 0], y + d[:, 1]
@@ -248,7 +247,7 @@ def centroid(draws) -> tuple[float, float]:
 
 
 def _true_fsl(attrs) -> float:
-    from beaminfer.infer.products import embedded_scenario
+    from beaminfer.config.scenario import embedded_scenario
 
     sc = embedded_scenario(attrs, "<posterior scenario>")
     return float(sc.beam.sidelobe_fraction) if sc is not None else 0.0

@@ -275,7 +275,7 @@ def input_beam(attrs) -> tuple[object | None, str]:
         :class:`~beaminfer.instrument.grid_beam.GridBeam` (None when no scenario is
         embedded or its grid file cannot be found), and a line saying where it came from.
     """
-    from beaminfer.infer.products import embedded_scenario
+    from beaminfer.config.scenario import embedded_scenario
 
     try:
         sc = embedded_scenario(attrs, "<posterior scenario>")
