@@ -36,6 +36,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from beaminfer.beams import wings
 from beaminfer.beams.registry import MIN_ORDER, has_wings, order_of
 
@@ -241,8 +243,6 @@ def unwhitened(w1, w2, sigma_rad, g1, g2):
     tuple of numpy.ndarray
         (u1, u2) in rad. expm(G/2) = cosh(eta/2) I + sinh(eta/2)/eta G, eta = |(g1, g2)|.
     """
-    import numpy as np
-
     g1, g2 = np.asarray(g1, float), np.asarray(g2, float)
     eta = np.hypot(g1, g2)
     c = np.cosh(eta / 2.0)
@@ -286,8 +286,6 @@ def sphere_solid_angle_sr(sigma_rad, g1, g2, x_star, y_star, coeffs: dict, order
     tuple of numpy.ndarray
         (Omega on the sphere, Omega in the plane) in sr, broadcast shape of the inputs.
     """
-    import numpy as np
-
     nodes, weights = np.polynomial.hermite_e.hermegauss(n or SPHERE_NODES)
     w1, w2 = (a.ravel() for a in np.meshgrid(nodes, nodes, indexing="ij"))
     wt = np.outer(weights, weights).ravel()

@@ -41,6 +41,7 @@ import numpy as np
 from beaminfer.constants import ARCMIN_PER_RAD, RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
 from beaminfer.instrument.grid_beam import GridBeam, gaussian_fit, main_lobe_mask
+from beaminfer.instrument.physical_optics import load_physical_optics, physical_optics_beam
 
 __all__ = [
     "PATTERN_LEVEL_ERROR_DB",
@@ -232,8 +233,6 @@ def physical_optics_sidelobe_fraction(
     SidelobeFraction
         With ``terms`` the f_sl change of each parameter's 1 sigma.
     """
-    from beaminfer.instrument.physical_optics import physical_optics_beam
-
     nominal = physical_optics_beam(po)
     res = grid_sidelobe_fraction(
         nominal,
@@ -398,8 +397,6 @@ def sidelobe_from_beam_model(model: Mapping, **boundary) -> SidelobeFraction:
     beyond = float(model.get("beyond", 0.0))
     whole = str(model.get("whole_pattern", "model"))
     if str(model.get("model")) == "physical_optics" or path.suffix.lower() == ".toml":
-        from beaminfer.instrument.physical_optics import load_physical_optics
-
         po = dataclasses.replace(load_physical_optics(path), **centre)
         return physical_optics_sidelobe_fraction(
             po, beyond=beyond, source=str(path), whole_pattern=whole, **boundary

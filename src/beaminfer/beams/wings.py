@@ -52,6 +52,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 #: Inner end of the wing profile (whitened radius |w|).
 W_IN = 2.0
 #: Outer end of the wing profile.
@@ -203,8 +205,6 @@ def polar_rule(nodes_per_interval: int = 4, n_phi: int = 32):
     tuple of numpy.ndarray
         (w1, w2, weight) of the nodes: sum weight f(w) ~ int f(w) dw over the annulus.
     """
-    import numpy as np
-
     x, wx = np.polynomial.legendre.leggauss(nodes_per_interval)
     edges = W_IN + H * np.arange(N_WINGS + 4)
     lo, hi = edges[:-1, None], edges[1:, None]

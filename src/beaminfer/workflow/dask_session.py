@@ -16,6 +16,9 @@ import os
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
+import dask
+from distributed import Client, LocalCluster
+
 from beaminfer.errors import BeamInferError
 
 #: where the LocalCluster listens unless asked otherwise: this machine only
@@ -73,8 +76,6 @@ def local_cluster(
     distributed.LocalCluster
         The running cluster; the caller closes it.
     """
-    from distributed import LocalCluster
-
     # off: Dask still serves its HTTP endpoints (health, metrics), on loopback and a free port
     return LocalCluster(
         n_workers=n_workers,
@@ -187,12 +188,8 @@ def dask_session(
     BeamInferError
         An unreachable scheduler, or no worker within ``worker_timeout_s``.
     """
-    from distributed import Client
-
     cluster = None
     if scheduler is None:
-        import dask
-
         config = (
             {}
             if worker_saturation is None

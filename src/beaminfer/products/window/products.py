@@ -13,16 +13,7 @@ from beaminfer.products.window.output import check_out, write_window
 from beaminfer.products.window.pipeline import CombineStep, WindowResult, window_pipeline
 
 
-def window_result(
-    posterior_paths,
-    *,
-    lmax: int,
-    sidelobe_fraction: float | None = None,
-    sidelobe_rel_error: float | None = None,
-    n_modes: int = 5,
-    seed: int = 0,
-    sidelobe_beam=None,
-) -> WindowResult:
+def window_result(posterior_paths, **options) -> WindowResult:
     """The window function of one beam fit's posterior draws (nothing written).
 
     Parameters
@@ -30,8 +21,10 @@ def window_result(
     posterior_paths : sequence of path-like
         Posterior files of one beam fit (pooled: see
         :func:`~beaminfer.products.window.read.read_window_draws`).
-    lmax, sidelobe_fraction, sidelobe_rel_error, n_modes, seed, sidelobe_beam
-        As :func:`~beaminfer.products.window.pipeline.window_pipeline`.
+    **options
+        ``lmax`` (required), ``sidelobe_fraction``, ``sidelobe_rel_error``, ``n_modes``,
+        ``seed``, ``sidelobe_beam``: as
+        :func:`~beaminfer.products.window.pipeline.window_pipeline`.
 
     Returns
     -------
@@ -43,15 +36,7 @@ def window_result(
     BeamInferError
         Bad options, an unusable posterior, or lmax too small for the beam.
     """
-    return window_pipeline(
-        posterior_paths,
-        lmax=lmax,
-        sidelobe_fraction=sidelobe_fraction,
-        sidelobe_rel_error=sidelobe_rel_error,
-        n_modes=n_modes,
-        seed=seed,
-        sidelobe_beam=sidelobe_beam,
-    )
+    return window_pipeline(posterior_paths, None, **options)
 
 
 def window_products(
