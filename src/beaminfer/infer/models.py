@@ -23,6 +23,13 @@ is precomputed (:func:`beaminfer.infer.noise_cov.ring_whiteners`), optionally wi
 per-ring baseline offset marginalised (``noise_offset_sd_mk`` > 0); in every-circle
 mode the whole series is one Gaussian with the O(N) celerite factorisation of
 :mod:`beaminfer.infer.quasisep`.
+
+:class:`BeamModel` is small: it composes three parts, the way tinygp composes a kernel,
+a noise model and a solver: the beam family (:class:`~beaminfer.beams.family.BeamFamily`:
+the kind's parameters and priors), the pointing/smearing transform
+(:class:`~beaminfer.infer.pointing.PointingTransform`) and the noise likelihood
+(:class:`~beaminfer.infer.likelihood.NoiseLikelihood`), and binds them to the transits'
+arrays, the amplitudes' priors and the flat parameter vector.
 """
 
 from __future__ import annotations
@@ -38,14 +45,15 @@ import numpy as np
 import numpyro
 import numpyro.distributions as dist
 
-from beaminfer.beams import registry, shapelets, wings
+from beaminfer.beams.family import BeamFamily
 from beaminfer.config.scenario import Priors
 from beaminfer.constants import PLANETS, RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.tod import TransitData
-from beaminfer.infer import noise_cov
+from beaminfer.infer.likelihood import NoiseLikelihood
 from beaminfer.infer.params import BEAM_NAMES, GAUSSIAN_NAMES, reported
 from beaminfer.infer.physics import transit_model
+from beaminfer.infer.pointing import PointingTransform
 
 MODELS = tuple(BEAM_NAMES)
 #: The sampler's likelihood arrays are padded to a multiple of this many samples.
@@ -115,22 +123,29 @@ class BeamModel:
     #: the per-transit arrays of every (unflagged) sample, as JAX arrays
     arrays: list[dict] = field(init=False, repr=False)
     prior: PriorSpec = field(init=False, repr=False)
+    #: the three parts: beam family, pointing/smearing transform, noise likelihood
+    family: BeamFamily = field(init=False, repr=False)
+    transform: PointingTransform = field(init=False, repr=False)
+    likelihood: NoiseLikelihood = field(init=False, repr=False)
 
     def __post_init__(self):
         if self.kind not in MODELS:
             raise BeamInferError(f"unknown model {self.kind!r}: choose one of {MODELS}")
         if not self.transits:
             raise BeamInferError("no TOD file given")
+        transform = PointingTransform(
+            self.pointing, self.smearing, self.smear_nodes_n, self.priors.pointing_scale_arcmin
+        )
         for t in self.transits:
             if t.n == 0:
                 raise BeamInferError(
                     f"{t.path}: every sample is flagged (flags != 0): no data left to fit"
                 )
-            for option in ("pointing", "smearing"):
-                if getattr(self, option):
-                    t.require(option)
+            transform.require([t])
         first = self.transits[0]
         derived = {
+            "family": BeamFamily(self.kind),
+            "transform": transform,
             "x_star_nominal": float(first.attrs["x_star_nominal"]),
             "y_star_nominal": float(first.attrs["y_star_nominal"]),
             "arrays": [
@@ -155,90 +170,33 @@ class BeamModel:
             object.__setattr__(self, "likelihood_arrays", self.arrays)
 
     def _set_noise(self) -> None:
-        """Resolve the noise model and, if correlated, add the precomputed factors."""
-        specs = self.noise_specs
-        if specs is None:
-            specs = tuple(noise_cov.noise_spec(t.attrs, t.time_s) for t in self.transits)
-        if len(specs) != self.n_transits:
-            raise BeamInferError("one noise specification per transit is needed")
-        object.__setattr__(self, "noise_specs", tuple(specs))
-        object.__setattr__(self, "noise", noise_cov.choose_noise(self.noise, specs))
-        if not self.noise_offset_sd_mk >= 0:
-            raise BeamInferError("the noise offset sd must be >= 0")
-        valid = []
-        if self.noise == "correlated":
-            factors = self.noise_factors
-            if factors is None:
-                for t in self.transits:
-                    if t.time_s is None:
-                        raise BeamInferError(f"{t.path}: no sample times for correlated noise")
-                factors = tuple(
-                    self._noise_factors(t, spec)
-                    for t, spec in zip(self.transits, specs, strict=True)
-                )
-                object.__setattr__(self, "noise_factors", factors)
-            for extra, arr in zip(factors, self.arrays, strict=True):
+        """Resolve the noise likelihood and, if correlated, add its factors to the arrays."""
+        lik = NoiseLikelihood.resolve(
+            self.noise, self.noise_specs, self.noise_offset_sd_mk, self.noise_factors, self.transits
+        )
+        object.__setattr__(self, "likelihood", lik)
+        object.__setattr__(self, "noise_specs", lik.specs)
+        object.__setattr__(self, "noise", lik.kind)
+        if lik.factors is not None:
+            object.__setattr__(self, "noise_factors", lik.factors)
+            for extra, arr in zip(lik.factors, self.arrays, strict=True):
                 arr.update({k: jnp.asarray(v) for k, v in extra.items()})
-                mask = extra.get("w_mask")
-                valid.append(None if mask is None else np.flatnonzero(mask.ravel() > 0))
-        object.__setattr__(self, "_noise_valid", valid)
 
     def _noise_factors(self, t: TransitData, spec, keep=None) -> dict:
         """The numpy factors of one transit's correlated likelihood (``keep``: pruned)."""
-        if not math.isfinite(spec.sample_rate_hz):
-            raise BeamInferError(
-                f"{t.path}: no 'sample_rate_hz' attribute, which the correlated noise needs"
-            )
-        if spec.sampling == "circle":
-            if self.noise_offset_sd_mk > 0:
-                raise BeamInferError(
-                    "per-ring noise offsets are a ring-mode option (every-circle data: "
-                    "use the correlated likelihood without offsets)"
-                )
-            return noise_cov.series_factor(spec, t.time_s)
-        return noise_cov.ring_whiteners(
-            spec,
-            t.time_s,
-            t.ring,
-            t.n_rings,
-            keep=keep,
-            fixed_resid=t.obs_mk,
-            offset_sd_mk=self.noise_offset_sd_mk,
-        )
+        return self.likelihood.transit_factors(t, spec, keep)
 
     def noise_record(self) -> dict:
         """The noise model and its fixed parameters, JSON-able (every output records it)."""
-        return {
-            "model": self.noise,
-            "offset_sd_mk": self.noise_offset_sd_mk,
-            "transits": [s.record() for s in self.noise_specs],
-        }
+        return self.likelihood.record()
 
     def noise_line(self) -> str:
         """One line naming the noise model, for tables and reports."""
-        if self.noise == "white":
-            return "noise: white (independent samples, sigma from the TOD)"
-        s = self.noise_specs[0]
-        mode = "per-ring blocks" if s.sampling == "ring" else "O(N) celerite series"
-        off = (
-            f", per-ring offset sd {self.noise_offset_sd_mk:g} mK"
-            if self.noise_offset_sd_mk
-            else ""
-        )
-        return (
-            f"noise: correlated ({mode}; sigma {s.sigma_mk:.4g} mK, f_knee {s.f_knee_hz:.4g} Hz, "
-            f"slope {s.slope:.3g}, from {s.source}{off})"
-        )
+        return self.likelihood.line()
 
     def noise_key(self) -> tuple:
         """What the traced likelihood depends on beyond the white model's structure."""
-        if self.noise == "white":
-            return ()
-        shapes = tuple(
-            tuple(sorted((k, tuple(np.shape(v))) for k, v in a.items() if k[:2] in ("w_", "q_")))
-            for a in self.likelihood_arrays
-        )
-        return ("correlated", shapes)
+        return self.likelihood.key(self.likelihood_arrays)
 
     def noise_loglike(self, arr, resid):
         """The correlated log-likelihood of one transit's residuals (``arr``: its arrays).
@@ -256,18 +214,12 @@ class BeamModel:
         jax.Array
             The log-likelihood (scalar).
         """
-        return jnp.sum(self.noise_loglike_terms(arr, resid)[0])
+        return self.likelihood.loglike(arr, resid)
 
     def noise_loglike_terms(self, arr, resid):
-        """(terms, groups): per-ring (ring mode) or per-sample (series) log-likelihoods.
-
-        In ring mode ``groups`` is None (one term per ring); in every-circle mode the
-        terms are the celerite's per-sample conditionals in time order and ``groups``
-        their ring index (sum per ring: ln p(ring | earlier samples)).
-        """
-        if "w_inv" in arr:
-            return noise_cov.block_loglike(arr, resid), None
-        return noise_cov.series_loglike_terms(arr, resid), arr["ring"][arr["q_order"]]
+        """(terms, groups): per-ring (ring mode) or per-sample (series) log-likelihoods
+        (:meth:`~beaminfer.infer.likelihood.NoiseLikelihood.loglike_terms`)."""
+        return self.likelihood.loglike_terms(arr, resid)
 
     def whitened_residuals(self, i: int, arr, resid):
         """Transit ``i``'s residuals whitened by its noise model (length: its samples).
@@ -286,11 +238,7 @@ class BeamModel:
         jax.Array
             resid / sigma (white), L^-1 resid per ring, or the celerite innovations.
         """
-        if self.noise == "white":
-            return resid / arr["sigma"]
-        if "w_inv" in arr:
-            return noise_cov.block_whiten(arr, resid).reshape(-1)[self._noise_valid[i]]
-        return noise_cov.series_whiten(arr, resid)
+        return self.likelihood.whitened(i, arr, resid)
 
     def whiten(self, centre, cov, prune_below: float = 1e-12, widen: float = 1.3) -> BeamModel:
         """Condition the sampler on a MAP fit, in a new model (the posterior is unchanged).
@@ -386,45 +334,21 @@ class BeamModel:
     @property
     def beam_names(self) -> tuple[str, ...]:
         """The natural beam parameters of this model kind."""
-        return BEAM_NAMES[self.kind]
+        return self.family.names
 
     @property
     def order(self) -> int:
         """The Gauss-Hermite order n of a ``hermite<n>`` model; 0 for a Gaussian one."""
-        return registry.order_of(self.kind)
+        return self.family.order
 
     @property
     def smear_nodes(self):
         """Fractions of a sample averaged over with smearing (None without)."""
-        if not self.smearing:
-            return None
-        n = self.smear_nodes_n
-        return tuple((k + 0.5) / n - 0.5 for k in range(n))
+        return self.transform.smear_nodes
 
     def _prior_spec(self) -> PriorSpec:
         p = self.priors
-        cx = p.centroid_x_star if math.isfinite(p.centroid_x_star) else self.x_star_nominal
-        cy = p.centroid_y_star if math.isfinite(p.centroid_y_star) else self.y_star_nominal
-        mean = {
-            "dx_arcmin": (cx - self.x_star_nominal) / RAD_PER_ARCMIN,
-            "dy_arcmin": (cy - self.y_star_nominal) / RAD_PER_ARCMIN,
-            "log_sigma": math.log(p.sigma_median_arcmin),
-            "g1": 0.0,
-            "g2": 0.0,
-        }
-        sd = {
-            "dx_arcmin": p.centroid_sd_arcmin,
-            "dy_arcmin": p.centroid_sd_arcmin,
-            "log_sigma": p.sigma_log_sd,
-            "g1": p.ln_r_sd,
-            "g2": p.ln_r_sd,
-        }
-        for name in shapelets.coefficient_names(self.order):
-            mean[name] = 0.0
-            sd[name] = shapelets.prior_sd(name)
-        for name in wings.names_in(self.beam_names):  # the standardised wing amplitudes
-            mean[name] = 0.0
-            sd[name] = 1.0
+        mean, sd = self.family.prior(p, self.x_star_nominal, self.y_star_nominal)
         omega = 2.0 * math.pi * (p.sigma_median_arcmin * RAD_PER_ARCMIN) ** 2
         rk = []
         for t in self.transits:
@@ -459,18 +383,10 @@ class BeamModel:
                 )
         self.deterministics(nat, log_r_k)
         for i, (t, arr) in enumerate(zip(self.transits, arrays, strict=True)):
-            offsets = None
-            if self.pointing:
-                if whitening is not None:
-                    off = p[f"offset_{i}"]
-                else:
-                    off = numpyro.sample(
-                        f"offset_{i}",
-                        dist.Normal(0.0, self.priors.pointing_scale_arcmin)
-                        .expand([t.n_rings, 2])
-                        .to_event(2),
-                    )
-                offsets = off * RAD_PER_ARCMIN
+            if whitening is not None:
+                offsets = self.transform.offsets(p, i)
+            else:
+                offsets = self.transform.sample_offsets(i, t.n_rings)
             mu = transit_model(
                 nat,
                 arr,
@@ -480,12 +396,7 @@ class BeamModel:
                 offsets,
                 self.smear_nodes,
             )
-            if self.noise == "white":
-                numpyro.sample(
-                    f"obs_{i}", dist.Normal(mu, arr["sigma"]).to_event(1), obs=arr["obs"]
-                )
-            else:
-                numpyro.factor(f"obs_{i}", self.noise_loglike(arr, arr["obs"] - mu))
+            self.likelihood.observe(i, arr, mu)
 
     def _whitened_sites(self, whitening) -> dict:
         """theta = c + L z with the same Gaussian prior on theta, mapped to z."""
@@ -508,9 +419,7 @@ class BeamModel:
         """(name, shape) of each natural parameter, in the flat vector's order."""
         out = [(name, ()) for name in self.beam_names]
         out.append(("log_r_k", (self.n_transits,)))
-        if self.pointing:
-            out += [(f"offset_{i}", (t.n_rings, 2)) for i, t in enumerate(self.transits)]
-        return out
+        return out + self.transform.layout(self.transits)
 
     def unpack(self, vec):
         """Dict of natural parameters of a flat vector (see :meth:`layout`)."""
@@ -536,8 +445,7 @@ class BeamModel:
         mean, sd = {}, {}
         for name, shape in self.layout():
             if name.startswith("offset_"):
-                mean[name] = np.zeros(shape)
-                sd[name] = np.full(shape, self.priors.pointing_scale_arcmin)
+                mean[name], sd[name] = self.transform.prior(shape)
             else:
                 mean[name] = np.broadcast_to(self.prior.mean[name], shape or ())
                 sd[name] = np.broadcast_to(self.prior.sd[name], shape or ())
@@ -549,7 +457,7 @@ class BeamModel:
         nat = {k: p[k] for k in self.beam_names}
         out = []
         for i, arr in enumerate(self.arrays if arrays is None else arrays):
-            off = p[f"offset_{i}"] * RAD_PER_ARCMIN if self.pointing else None
+            off = self.transform.offsets(p, i)
             out.append(
                 transit_model(
                     nat,
@@ -568,17 +476,7 @@ class BeamModel:
         whitened by the correlated noise model (:meth:`whitened_residuals`); their sum of
         squares is the chi2."""
         arrays = self.arrays if arrays is None else arrays
-        mods = self.model_signal(vec, arrays)
-        if self.noise == "white":
-            return jnp.concatenate(
-                [(a["obs"] - m) / a["sigma"] for a, m in zip(arrays, mods, strict=True)]
-            )
-        return jnp.concatenate(
-            [
-                self.whitened_residuals(i, a, a["obs"] - m)
-                for i, (a, m) in enumerate(zip(arrays, mods, strict=True))
-            ]
-        )
+        return self.likelihood.residuals(arrays, self.model_signal(vec, arrays))
 
     def initial_vector(self):
         """Start of the MAP fit: prior means, r_k from the data's peak, g1 = 0.05."""
