@@ -227,6 +227,7 @@ def _layout_index(model, names):
     return [pos[n] for n in names]
 
 
+@pytest.mark.slow  # > 20 s on 2 shared cores (--durations)
 def test_gaussian_input_keeps_the_richest_equivalent_beam_and_the_extra_modes_are_zero(
     gaussian_tod, tmp_path
 ):
@@ -292,6 +293,7 @@ def test_gaussian_input_keeps_the_richest_equivalent_beam_and_the_extra_modes_ar
     assert float(a @ np.linalg.solve(cov, a)) < stats.chi2.ppf(0.999, len(names))
 
 
+@pytest.mark.slow  # > 20 s on 2 shared cores (--durations)
 def test_physical_optics_selection_keeps_a_model_whose_window_covers_the_grid(
     realistic_tod, realistic_fits
 ):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from scipy import integrate, optimize, signal
 
 from beaminfer.instrument.beams import GaussianBeam
@@ -37,6 +38,7 @@ def test_gaussian_orientation_major_axis_at_eps():
     np.testing.assert_allclose(across, math.exp(-0.5 * (d / b.sigma_minus_rad) ** 2), rtol=1e-12)
 
 
+@pytest.mark.slow  # > 20 s on 2 shared cores (--durations)
 def test_one_over_f_psd_slope_and_knee():
     fs, f_knee, slope, sigma = 20.0, 0.2, 1.4, 1.0
     n = 2**17
@@ -54,6 +56,7 @@ def test_one_over_f_psd_slope_and_knee():
     assert abs(np.exp(log_fk) / f_knee - 1) < 0.15
 
 
+@pytest.mark.slow  # > 20 s on 2 shared cores (--durations)
 def test_one_over_f_is_exact_across_gaps():
     """Irregular times: the variance of a long gap's increment follows the same spectrum."""
     rng = np.random.default_rng(1)

@@ -78,6 +78,7 @@ def test_elliptical_model_on_circular_input_gives_r_one(tods):
     assert res["params"]["r"]["value"] - 1 < 3 * math.hypot(*np.sqrt(np.diag(cov)))
 
 
+@pytest.mark.slow  # > 20 s on 2 shared cores (--durations)
 def test_pointing_error_flagged_by_chi2_and_fixed_by_pointing_model(tods):
     path = [tods[("pointing", "jupiter", 1)]]
     m, plain = _fit(path)

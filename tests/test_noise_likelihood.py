@@ -242,6 +242,7 @@ def test_gradient_of_correlated_log_density(ring_tods):
 
 
 @pytest.mark.parametrize("f_knee", [0.05, 1.0])
+@pytest.mark.slow  # > 20 s on 2 shared cores (--durations)
 def test_ring_correlated_recovers_inputs(ring_tods, f_knee):
     from beaminfer.infer.fisher import fisher_bounds
     from beaminfer.infer.fit import fit_map, truth_vector
@@ -273,6 +274,7 @@ def test_ring_white_model_shows_the_bias(ring_tods):
     assert np.max(np.abs(pulls)) > 5.0
 
 
+@pytest.mark.slow  # > 20 s on 2 shared cores (--durations)
 def test_ppc_draws_have_the_ring_covariance(ring_tods):
     from beaminfer.infer.ppc import noise_draws
 
@@ -291,6 +293,7 @@ def test_ppc_draws_have_the_ring_covariance(ring_tods):
 # -- Jupiter I, every circle -----------------------------------------------------------
 
 
+@pytest.mark.slow  # > 20 s on 2 shared cores (--durations)
 def test_every_circle_correlated_map(tmp_path):
     """A shortened every-circle transit (1.5 deg patch, 10' steps): MAP within 3 sd."""
     from beaminfer.formats.tod import load_transit

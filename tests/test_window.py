@@ -188,6 +188,7 @@ def jupiter1_posterior(tmp_path_factory):
     return path, tods[0], idata
 
 
+@pytest.mark.slow  # > 20 s on 2 shared cores (--durations)
 def test_coverage_paper_jupiter1(jupiter1_posterior):
     """The 95 % band covers the input beam's B_l^2 at every l up to B_l^2 = 1e-3."""
     path, _, _ = jupiter1_posterior
@@ -198,6 +199,7 @@ def test_coverage_paper_jupiter1(jupiter1_posterior):
     assert res.n_draws == 600
 
 
+@pytest.mark.slow  # > 20 s on 2 shared cores (--durations)
 def test_products_files(jupiter1_posterior, tmp_path):
     import healpy as hp
     from astropy.io import fits

@@ -304,6 +304,7 @@ def test_grid_truth_found_through_the_sampled_tods_record(realistic_tod, tmp_pat
     np.testing.assert_allclose(res.truth, grid_window(beam, 700), rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow  # > 20 s on 2 shared cores (--durations)
 def test_physical_optics_bands_cover_the_grid_window_with_hermite8(realistic_tod):
     """The 30 GHz physical-optics beam: the hermite8 95 % band (Laplace draws about the MAP)
     covers the grid's own B_l^2 (about its centroid) at every l <= 600; the elliptical

@@ -124,6 +124,7 @@ def realistic_tod(sim_dir):
     return shared_transit(sim_dir, "realistic")
 
 
+@pytest.mark.slow  # > 20 s on 2 shared cores (--durations)
 def test_physical_optics_window_counts_the_grid_wings_once(realistic_tod, tmp_path):
     """hermite8 (MAP-Laplace) on paper_realistic_alpha80 with the budget's f_sl from the
     beam model the TOD names. The old form (1 - f_sl) misses the grid's B_l^2 at low l.

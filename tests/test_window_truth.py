@@ -55,6 +55,7 @@ def test_off_axis_truth_differs_from_the_plane_sigma(tmp_path):
     assert abs(bl[l300] / naive[l300] - 1.0) < 0.05  # but it is a small correction
 
 
+@pytest.mark.slow  # > 20 s on 2 shared cores (--durations)
 def test_simulate_command_writes_the_truth_with_provenance(tmp_path):
     out = tmp_path / "sim"
     cmd = [
