@@ -66,40 +66,66 @@ def tod(tmp_path_factory) -> Path:
     return simulate_one(MODELS / "paper_jupiter1_elliptical.toml", tmp_path_factory.mktemp("k"))[0]
 
 
+def _start_marked(*args, cache=None) -> subprocess.Popen:
+    """A ``beaminfer`` process that prints its stage markers (``beaminfer-stage: NAME``)."""
+    env = _env(cache)
+    env["BEAMINFER_STAGE_MARKERS"] = "1"
+    return subprocess.Popen(
+        [sys.executable, "-c", RUNNER, *map(str, args)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+
+
+def _wait_for_stage(proc: subprocess.Popen, stage: str, timeout: float = 300.0) -> list[str]:
+    """Read ``proc``'s stderr until the marker of ``stage``; returns the lines read."""
+    lines: list[str] = []
+    t0 = time.monotonic()
+    for line in proc.stderr:
+        lines.append(line)
+        if line.strip() == f"beaminfer-stage: {stage}":
+            return lines
+        assert time.monotonic() - t0 < timeout, (stage, lines[-20:])
+    raise AssertionError(f"the process ended before stage {stage!r}: {''.join(lines)[-1500:]}")
+
+
+#: the stages of a cold-cache ``sample`` a signal is sent at: the handlers installed,
+#: the arguments parsed (the heavy imports begin), JAX imported, the command started
+#: (the MAP fit), NUTS traced and compiled, NUTS running
+SAMPLE_STAGES = ("started", "parsed", "imported", "command", "nuts-trace", "nuts-run")
+
+
 @pytest.mark.slow
-def test_sigint_while_nuts_is_traced_or_compiled_exits_130(tod, tmp_path):
-    """SIGINT at several moments of a cold-cache ``sample`` (argument parsing and the JAX
-    import, the MAP fit, NUTS tracing and compilation): exit 130 each time, with the
-    message, and nothing written (no product, no temporary)."""
-    delays = (1.0, 4.0, 6.0, 8.0, 10.0)
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("stage", SAMPLE_STAGES)
+def test_a_signal_at_any_stage_of_sample_exits_cleanly(tod, tmp_path, stage, signum):
+    """SIGINT / SIGTERM at each stage of a cold-cache ``sample`` (imports, parsing, the MAP
+    fit, NUTS tracing and compilation, sampling): exit 130 / 143 with one line, never a
+    traceback or a segfault, and nothing written. The signal is sent when the process
+    says it reached the stage, so the test does not depend on the machine's speed."""
+    out = tmp_path / "out"
     # long enough that no run can finish before its signal, on any machine
     long_run = ["--chains", "2", "--draws", "50000", "--warmup", "500", "--seed", "1", "--quiet"]
-    procs = []
+    proc = _start_marked("sample", tod, "--out", out, *long_run, cache=tmp_path / "cache")
     try:
-        for i, delay in enumerate(delays):
-            out = tmp_path / f"out{i}"
-            proc = _start("sample", tod, "--out", out, *long_run, cache=tmp_path / f"cache{i}")
-            procs.append((delay, out, proc))
-        t0 = time.monotonic()
-        for delay, _, proc in procs:  # the processes run side by side; each gets its moment
-            time.sleep(max(0.0, t0 + delay - time.monotonic()))
-            proc.send_signal(signal.SIGINT)
-        for delay, out, proc in procs:
-            _, err = proc.communicate(timeout=120)
-            assert proc.returncode == 130, (delay, proc.returncode, err[-1500:])
-            last = err.strip().splitlines()[-1]
-            assert last.endswith("interrupted; no partial output was left")
-            assert "Traceback" not in err, err[-1500:]
-            left = sorted(p.name for p in out.iterdir()) if out.exists() else []
-            # no partial output: nothing, or (a signal landing after the last rename) the
-            # complete set of products; never a temporary or a part of the set
-            assert left in ([], PRODUCTS), (delay, left)
-            assert _parts(out) == [] if out.exists() else True
+        _wait_for_stage(proc, stage)
+        proc.send_signal(signum)
+        _, err = proc.communicate(timeout=120)
     finally:
-        for _, _, proc in procs:  # close every pipe, even after a failed assertion
-            if proc.poll() is None:
-                proc.kill()
-            proc.communicate()
+        if proc.poll() is None:
+            proc.kill()
+        proc.communicate()
+    code = {signal.SIGINT: 130, signal.SIGTERM: 143}[signum]
+    assert proc.returncode == code, (stage, proc.returncode, err[-1500:])
+    said = [ln for ln in err.strip().splitlines() if not ln.startswith("beaminfer-stage:")]
+    what = "interrupted" if signum == signal.SIGINT else "terminated"
+    assert said[-1].endswith(f"{what}; no partial output was left"), said
+    assert "Traceback" not in err, err[-1500:]
+    left = sorted(p.name for p in out.iterdir()) if out.exists() else []
+    assert left in ([], PRODUCTS), (stage, left)
+    assert _parts(out) == [] if out.exists() else True
 
 
 def _wait_for_names(folder: Path, proc, n: int, timeout: float = 60.0) -> None:

@@ -75,6 +75,25 @@ def enable_compile_cache(root: Path | None = None) -> Path | None:
     return _CHECKED[root]
 
 
+#: The environment variable that makes :func:`stage` print markers (tests wait on them).
+STAGE_ENV = "BEAMINFER_STAGE_MARKERS"
+
+
+def stage(name: str) -> None:
+    """Print ``beaminfer-stage: <name>`` on stderr when :data:`STAGE_ENV` is set.
+
+    The markers tell a test that sends a signal at a stage (imports, tracing, sampling,
+    writing) when the stage is reached, whatever the machine's speed.
+    """
+    if os.environ.get(STAGE_ENV):
+        import sys
+
+        try:
+            print(f"beaminfer-stage: {name}", file=sys.stderr, flush=True)
+        except (OSError, ValueError):  # pragma: no cover - stderr closed
+            pass
+
+
 def _say(text: str) -> None:
     import sys
 

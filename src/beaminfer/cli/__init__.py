@@ -52,11 +52,15 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     """Run one command; returns its exit code (2 for a user error, 130 when interrupted).
 
-    See :func:`beaminfer.workflow.command.execute`.
+    See :func:`beaminfer.workflow.command.execute`. SIGINT and SIGTERM are handled
+    from here on, before any heavy import (:mod:`beaminfer.workflow.interrupt`).
     """
-    from beaminfer.workflow.command import execute
+    from beaminfer.workflow.interrupt import handling
 
-    return execute(build_parser, argv)
+    with handling():
+        from beaminfer.workflow.command import execute
+
+        return execute(build_parser, argv)
 
 
 if __name__ == "__main__":  # pragma: no cover

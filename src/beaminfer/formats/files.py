@@ -20,6 +20,7 @@ from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 from beaminfer.errors import OutputExistsError
+from beaminfer.runtime import stage
 
 
 def refuse_existing(paths, force: bool = False) -> None:
@@ -36,6 +37,28 @@ def refuse_existing(paths, force: bool = False) -> None:
 #: The suffix of every temporary file.
 PART_SUFFIX = ".part"
 
+#: This process's temporaries not yet renamed or removed (a signal handler that ends the
+#: process without unwinding removes them: :func:`remove_own_temporaries`).
+_LIVE: set = set()
+#: How deep this process is inside renames that must not be cut (:func:`critical_depth`).
+_CRITICAL = [0]
+
+
+def critical_depth() -> int:
+    """Nonzero while a group of renames is under way (a watcher must wait for it)."""
+    return _CRITICAL[0]
+
+
+def remove_own_temporaries() -> list[Path]:
+    """Remove every temporary this process made and has not renamed; returns them."""
+    removed = []
+    for tmp in list(_LIVE):
+        _LIVE.discard(tmp)
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+            removed.append(tmp)
+    return removed
+
 
 def _temporary(path: Path) -> Path:
     """A new empty temporary file next to ``path``, named after it and this process."""
@@ -47,6 +70,8 @@ def _temporary(path: Path) -> Path:
     umask = os.umask(0)
     os.umask(umask)
     os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs get the usual mode
+    _LIVE.add(Path(tmp))
+    stage("writing")
     return Path(tmp)
 
 
@@ -62,10 +87,16 @@ def atomic_path(path: str | os.PathLike, *, force: bool = True) -> Iterator[Path
     tmp_path = _temporary(path)
     try:
         yield tmp_path
-        os.replace(tmp_path, path)
+        _CRITICAL[0] += 1
+        try:
+            os.replace(tmp_path, path)
+            _LIVE.discard(tmp_path)
+        finally:
+            _CRITICAL[0] -= 1
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
+        _LIVE.discard(tmp_path)
         raise
 
 
@@ -116,30 +147,46 @@ def atomic_group(
                 raise KeyboardInterrupt
             for tmp, p in zip(tmps, paths, strict=True):
                 os.replace(tmp, p)
+                _LIVE.discard(tmp)
     except BaseException:
         for tmp in tmps:
             with contextlib.suppress(FileNotFoundError):
                 tmp.unlink()
+            _LIVE.discard(tmp)
         raise
 
 
 @contextlib.contextmanager
 def _sigint_deferred() -> Iterator[list]:
-    """Hold SIGINT back inside the block; raise KeyboardInterrupt after it if one came.
+    """Hold SIGINT and SIGTERM back inside the block; raise KeyboardInterrupt after it if
+    one came.
 
-    The yielded list is non-empty once a SIGINT arrived. Only the main thread can
-    handle signals; elsewhere this does nothing.
+    The yielded list is non-empty once a signal arrived. Only the main thread can
+    handle signals; elsewhere only :func:`critical_depth` tells a watcher to wait.
     """
     hits: list = []
+    _CRITICAL[0] += 1
     if threading.current_thread() is not threading.main_thread():
-        yield hits
+        try:
+            yield hits
+        finally:
+            _CRITICAL[0] -= 1
         return
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: hits.append(signum))
+    previous = {
+        s: signal.signal(s, lambda signum, frame: hits.append(signum))
+        for s in (signal.SIGINT, signal.SIGTERM)
+    }
     try:
         yield hits
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        _CRITICAL[0] -= 1
     if hits:
+        with contextlib.suppress(Exception):
+            handler = previous[hits[0]]
+            if callable(handler):  # the command's handler learns which signal it was
+                handler(hits[0], None)
         raise KeyboardInterrupt
 
 

@@ -40,6 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from beaminfer.infer.models import BeamModel
+from beaminfer.runtime import stage
 
 #: statistics returned per iteration, in order (ArviZ names)
 STAT_NAMES = ("diverging", "n_steps", "energy", "lp", "acceptance_rate", "step_size")
@@ -432,7 +433,9 @@ def run_chains(model, chains, draws, warmup, seed, z0, target_accept, progress, 
     t0 = time.perf_counter()
     arrays, whitening = program_args(model)
     args = (np.uint32(seed), jnp.asarray(z0), arrays, whitening)
+    stage("nuts-trace")
     progs = get_programs(model, chains, draws, warmup, target_accept, args, cache)
+    stage("nuts-run")
     desc = f"NUTS, {chains} chains"
     outs, timing = _drive(progs, args, warmup + draws, warmup, desc, progress, t0)
     z, *stats = (np.swapaxes(np.concatenate([o[i] for o in outs])[warmup:], 0, 1) for i in range(7))

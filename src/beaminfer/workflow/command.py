@@ -31,11 +31,14 @@ def execute(build_parser, argv=None) -> int:
 
     Notes
     -----
-    An interrupt (SIGINT) ends the process itself with 130, once the atomic writers
-    have removed their temporary files: stdio is flushed and the interpreter left
-    with ``os._exit``, as its shutdown can crash while JAX compiles in threads.
+    A signal (SIGINT: 130, SIGTERM: 143) ends the process itself, once the atomic
+    writers have removed their temporary files: stdio is flushed and the interpreter
+    left with ``os._exit``, as its shutdown can crash while JAX compiles in threads
+    (:mod:`beaminfer.workflow.interrupt`; the entry point installs its handlers before
+    anything heavy is imported).
     """
-    from beaminfer.workflow.interrupt import Interrupt
+    from beaminfer.runtime import stage
+    from beaminfer.workflow.interrupt import Interrupt, arm
 
     name = "beaminfer"
     try:
@@ -48,12 +51,16 @@ def execute(build_parser, argv=None) -> int:
                 parser.print_help()
                 return 2
             name = f"beaminfer {args.command}"
+            stage("parsed")
             from beaminfer.runtime import enable_float64, use_agg_backend
 
             enable_float64()
             use_agg_backend()
+            stage("imported")
+            arm(name)
             _remove_stale_temporaries(name, args)
             interrupt.check()
+            stage("command")
             code = int(args.func(args) or 0)
             interrupt.check()
             return code
@@ -102,12 +109,14 @@ def _remove_stale_temporaries(name: str, args) -> None:
 
 
 def _exit_interrupted(name: str) -> None:
-    """Say the command was interrupted, flush stdio and leave with 130 at once."""
+    """Say the command was interrupted, flush stdio and leave with 130 / 143 at once."""
     import os
 
+    from beaminfer.workflow.interrupt import exit_code, message
+
     try:
-        print(f"{name}: interrupted; no partial output was left", file=sys.stderr)
+        print(message(name), file=sys.stderr)
         for stream in (sys.stdout, sys.stderr):
             stream.flush()
     finally:
-        os._exit(130)
+        os._exit(exit_code())

@@ -106,6 +106,16 @@ class DirLock:
     def __del__(self):
         self.release()
 
+    @staticmethod
+    def release_all() -> None:
+        """Let go of every lock this process holds (a signal ends it: no unwinding)."""
+        for key, entry in list(DirLock._held.items()):
+            del DirLock._held[key]
+            with contextlib.suppress(OSError):
+                (key / LOCK_NAME).unlink()
+            with contextlib.suppress(OSError):
+                entry[0].close()
+
 
 def now() -> str:
     """The current UTC time, ISO 8601 to the second."""
