@@ -98,5 +98,7 @@ def test_library_names_settings_and_the_cli_names_flags(tmp_path, capsys):
     assert main(argv) == 2
     assert "error: --warmup must be >= 10, got 3" in capsys.readouterr().err
     assert main(["run", "--out", str(tmp_path / "r"), "--sim-seed", "-1"]) == 2
-    assert "error: --sim-seed must be >= 0, got -1" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "error: argument --sim-seed: a seed must be in 0 .. 2**32 - 1" in err
+    assert "got -1" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "r").exists()

@@ -37,7 +37,9 @@ COMMANDS = (
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``beaminfer`` parser with every sub-command of :data:`COMMANDS`."""
-    parser = argparse.ArgumentParser(
+    from beaminfer.cli.args import Parser
+
+    parser = Parser(
         prog="beaminfer",
         description="In-flight beam reconstruction from planet transits "
         "(Burigana et al. 2000 and beyond).",

@@ -5,22 +5,24 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from beaminfer.cli.args import FRACTION, NONNEG, POS, SEED, count
+
 #: Numeric options (name, type, help); defaults come from the library (budget DEFAULTS).
 NUMBERS = (
-    ("calibration", float, "1-sigma relative calibration error"),
-    ("calibration_factor", float, "central calibration correction, true/assumed scale"),
+    ("calibration", NONNEG, "1-sigma relative calibration error"),
+    ("calibration_factor", POS, "central calibration correction, true/assumed scale"),
     (
         "sidelobe_fraction",
-        float,
+        FRACTION,
         "fraction of the beam power outside the main beam, f_sl (None: the data's, the "
         "simulated beam.sidelobe_fraction)",
     ),
-    ("sidelobe_rel_error", float, "1-sigma relative error of f_sl"),
-    ("radius_error_scale", float, "multiply the IAU planet-radius errors (0: off)"),
-    ("distance_error_km", float, "1-sigma error of <d> (None: the ephemeris's figure)"),
-    ("ring_frequency_ghz", float, "frequency of Saturn's ring brightness model (GHz)"),
-    ("n_mc", int, "Monte Carlo draws"),
-    ("seed", int, "Monte Carlo seed"),
+    ("sidelobe_rel_error", NONNEG, "1-sigma relative error of f_sl"),
+    ("radius_error_scale", NONNEG, "multiply the IAU planet-radius errors (0: off)"),
+    ("distance_error_km", NONNEG, "1-sigma error of <d> (None: the ephemeris's figure)"),
+    ("ring_frequency_ghz", POS, "frequency of Saturn's ring brightness model (GHz)"),
+    ("n_mc", count(1, 10_000_000), "Monte Carlo draws"),
+    ("seed", SEED, "Monte Carlo seed"),
 )
 RINGS = {"data": None, "yes": True, "no": False}
 PRESET_CHOICES = {"paper": ("paper",), "planck": ("planck",), "all": ("paper", "planck")}

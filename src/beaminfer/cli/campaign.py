@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from beaminfer.cli.args import COUNT, COUNT0, FRACTION, POS, SEED
+
 
 def add_parser(sub) -> None:
     """Register ``beaminfer campaign``."""
@@ -28,8 +30,8 @@ def add_parser(sub) -> None:
     p.add_argument("--scenario", default=None, help="campaign scenario (default: LFI campaign)")
     p.add_argument("--detectors", nargs="+", default=(), help="detector or channel names")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address tcp://HOST:PORT")
-    p.add_argument("--workers", type=int, default=0, help="LocalCluster workers (0: one per core)")
-    p.add_argument("--batch", type=int, default=8, help="detectors per Dask task (fitted together)")
+    p.add_argument("--workers", type=COUNT0, default=0, help="LocalCluster workers (0: per core)")
+    p.add_argument("--batch", type=COUNT, default=8, help="detectors per Dask task (fit together)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--model", choices=registry.choices(hermite=False), default="elliptical")
     p.add_argument(
@@ -46,13 +48,13 @@ def add_parser(sub) -> None:
         help="write OUT/scenarios/NAME.toml (each detector's scenario and seed, for beaminfer "
         "simulate) and stop",
     )
-    p.add_argument("--chains", type=int, default=4)
-    p.add_argument("--draws", type=int, default=1000, help="draws per chain")
-    p.add_argument("--warmup", type=int, default=300)
-    p.add_argument("--seed", type=int, default=0, help="campaign seed")
-    p.add_argument("--calibration", type=float, default=0.01, help="channel calibration error")
+    p.add_argument("--chains", type=COUNT, default=4)
+    p.add_argument("--draws", type=COUNT, default=1000, help="draws per chain")
+    p.add_argument("--warmup", type=COUNT0, default=300)
+    p.add_argument("--seed", type=SEED, default=0, help="campaign seed")
+    p.add_argument("--calibration", type=FRACTION, default=0.01, help="channel calibration error")
     p.add_argument("--dashboard", default="127.0.0.1:0", help="dashboard HOST:PORT or 'none'")
-    p.add_argument("--worker-timeout", type=float, default=60.0, help="s without any worker")
+    p.add_argument("--worker-timeout", type=POS, default=60.0, help="s without any worker")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 

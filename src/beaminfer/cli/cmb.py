@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import argparse
 
+from beaminfer.cli.args import COUNT, COUNT0, LMAX, SEED
+
 
 def add_parser(subparsers) -> None:
     """Register ``cmb-tod``."""
@@ -28,13 +30,13 @@ def add_parser(subparsers) -> None:
         default="realistic,elliptical,circular",
         help="comma-separated beams among realistic, elliptical, circular",
     )
-    p.add_argument("--circles", type=int, default=None, help="number of scan circles (3)")
+    p.add_argument("--circles", type=COUNT, default=None, help="number of scan circles (3)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--fits", default=None, help="JSON with fitted circular/elliptical Gaussians")
-    p.add_argument("--seed", type=int, default=None, help="sky seed (overrides cmb.seed)")
-    p.add_argument("--lmax", type=int, default=None, help="band limit (overrides cmb.lmax)")
-    p.add_argument("--mmax", type=int, default=None, help="beam azimuthal order (cmb.mmax)")
-    p.add_argument("--nthreads", type=int, default=None, help="threads (cmb.nthreads)")
+    p.add_argument("--seed", type=SEED, default=None, help="sky seed (overrides cmb.seed)")
+    p.add_argument("--lmax", type=LMAX, default=None, help="band limit (overrides cmb.lmax)")
+    p.add_argument("--mmax", type=COUNT0, default=None, help="beam azimuthal order (cmb.mmax)")
+    p.add_argument("--nthreads", type=COUNT0, default=None, help="threads (cmb.nthreads)")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.set_defaults(func=run)
 

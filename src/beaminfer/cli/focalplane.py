@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from beaminfer.cli.args import SEED, count
+
 
 def add_parser(sub) -> None:
     """Register ``beaminfer focalplane``."""
@@ -17,11 +19,12 @@ def add_parser(sub) -> None:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("action", choices=("synth",))
-    p.add_argument("--n", type=int, required=True, help="number of detectors")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--n", type=count(1, 100_000), required=True, help="number of detectors")
+    p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--out", required=True, help="focal-plane TOML file to write")
     p.add_argument("--force", action="store_true", help="overwrite OUT")
-    p.set_defaults(func=run)
+    # --out is a file, not a folder: nothing to claim
+    p.set_defaults(out_folder=lambda args: None, func=run)
 
 
 def run(args) -> int:

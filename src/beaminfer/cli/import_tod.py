@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from beaminfer.cli.args import POS, number
+
 
 def add_parser(sub) -> None:
     """Register ``beaminfer import`` (the module cannot be named ``import``)."""
@@ -22,14 +24,22 @@ def add_parser(sub) -> None:
     p.add_argument("--detector", required=True, help="detector name")
     p.add_argument("--planet", default="jupiter", help="planet whose transits are kept")
     p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--patch-half-width-deg", type=float, default=4.15, help="patch half-width")
     p.add_argument(
-        "--chunk-s", type=float, default=3600.0, help="pointing-offset chunk without rings (s)"
+        "--patch-half-width-deg",
+        type=number(0.0, 90.0),
+        default=4.15,
+        help="patch half-width",
     )
-    p.add_argument("--gap-days", type=float, default=5.0, help="gap that separates transits")
+    p.add_argument(
+        "--chunk-s",
+        type=POS,
+        default=3600.0,
+        help="pointing-offset chunk without rings (s)",
+    )
+    p.add_argument("--gap-days", type=POS, default=5.0, help="gap that separates transits")
     p.add_argument("--ephemeris", default="builtin", help="'builtin' or a JPL kernel")
     p.add_argument("--force", action="store_true", help="overwrite existing TOD files")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, identity=("format", "file", "detector", "planet"))
 
 
 def run(args) -> int:

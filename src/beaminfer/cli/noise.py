@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from beaminfer.cli.args import POS
+
 
 def add_parser(sub) -> None:
     """Add the ``noise`` sub-command to ``sub`` (an argparse sub-parsers object)."""
@@ -22,7 +24,7 @@ def add_parser(sub) -> None:
     p.add_argument("--out", default=None, help="output directory (default: each TOD's)")
     p.add_argument(
         "--radius-arcmin",
-        type=float,
+        type=POS,
         default=None,
         help="off-beam radius from the nominal beam centre (default: 6 sigma_+ of a "
         "simulated Gaussian beam; required for other TODs)",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from beaminfer.cli.args import NONNEG
+
 
 def add_noise_options(p, estimates: bool = False) -> None:
     """Add ``--noise`` (and, for fit/sample, ``--noise-estimate``, ``--noise-offsets``)."""
@@ -22,7 +24,7 @@ def add_noise_options(p, estimates: bool = False) -> None:
         )
         p.add_argument(
             "--noise-offsets",
-            type=float,
+            type=NONNEG,
             default=0.0,
             metavar="SD_MK",
             help="correlated ring mode: marginalise a per-ring baseline offset of this prior sd",

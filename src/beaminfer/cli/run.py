@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from beaminfer.cli.args import SEED, count
+
 
 def add_parser(sub) -> None:
     """Register ``beaminfer run``."""
@@ -44,14 +46,14 @@ def add_parser(sub) -> None:
         "are kept; see docs/beams.md)",
     )
     p.add_argument(
-        "--order-cap", type=int, default=8, help="--model auto: highest Gauss-Hermite order"
+        "--order-cap", type=count(3, 8), default=8, help="--model auto: top Hermite order"
     )
     p.add_argument("--pointing", action="store_true", help="fit per-ring pointing offsets")
     p.add_argument("--smearing", action="store_true", help="model rotation smearing")
     add_noise_options(p)
     add_nuts_options(p, "sampler (and PPC) seed")
     p.add_argument(
-        "--sim-seed", type=int, default=None, help="simulation seed (default: the scenario's)"
+        "--sim-seed", type=SEED, default=None, help="simulation seed (default: scenario's)"
     )
     p.add_argument("--force", action="store_true", help="redo every step")
     p.add_argument("--quiet", action="store_true", help="no progress bars")

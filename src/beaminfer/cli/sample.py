@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 
+from beaminfer.cli.args import COUNT, COUNT0, SEED
 from beaminfer.cli.fit import add_common, out_dir
 from beaminfer.cli.noise_options import noise_kwargs
 from beaminfer.constants import NUTS_CHAINS, NUTS_DRAWS, NUTS_WARMUP
@@ -12,10 +13,10 @@ from beaminfer.constants import NUTS_CHAINS, NUTS_DRAWS, NUTS_WARMUP
 
 def add_nuts_options(p, seed_help: str) -> None:
     """Add ``--chains``, ``--draws``, ``--warmup``, ``--seed`` (the library's defaults)."""
-    p.add_argument("--chains", type=int, default=NUTS_CHAINS, help="NUTS chains")
-    p.add_argument("--draws", type=int, default=NUTS_DRAWS, help="draws per chain")
-    p.add_argument("--warmup", type=int, default=NUTS_WARMUP, help="warmup iterations per chain")
-    p.add_argument("--seed", type=int, default=0, help=seed_help)
+    p.add_argument("--chains", type=COUNT, default=NUTS_CHAINS, help="NUTS chains")
+    p.add_argument("--draws", type=COUNT, default=NUTS_DRAWS, help="draws per chain")
+    p.add_argument("--warmup", type=COUNT0, default=NUTS_WARMUP, help="warmup iterations per chain")
+    p.add_argument("--seed", type=SEED, default=0, help=seed_help)
 
 
 @contextlib.contextmanager

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from beaminfer.cli.args import POS
+
 
 def add_parser(sub) -> None:
     """Add the ``shape`` sub-command to ``sub`` (an argparse sub-parsers object)."""
@@ -26,9 +28,12 @@ def add_parser(sub) -> None:
         help="the TODs are of different beams with the same optics: align each on its own "
         "centre (without it all TODs must share the nominal beam centre)",
     )
-    p.add_argument("--pixel-arcmin", type=float, default=5.0, help="map pixel size")
+    p.add_argument("--pixel-arcmin", type=POS, default=5.0, help="map pixel size")
     p.add_argument(
-        "--half-width-arcmin", type=float, default=None, help="map half width (default: all)"
+        "--half-width-arcmin",
+        type=POS,
+        default=None,
+        help="map half width (default: all)",
     )
     p.add_argument(
         "--fit",

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from beaminfer.cli.args import SEED
+
 
 def add_parser(sub) -> None:
     """Register ``beaminfer simulate``."""
@@ -23,13 +25,13 @@ def add_parser(sub) -> None:
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument(
         "--seed",
-        type=int,
+        type=SEED,
         default=None,
         help="random seed (noise, pointing errors); default: the scenario's seed",
     )
     p.add_argument("--force", action="store_true", help="overwrite existing TOD files")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, identity=("scenario", "seed"))
 
 
 def run(args) -> int:

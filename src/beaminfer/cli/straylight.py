@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from beaminfer.cli.args import count
+
 
 def add_parser(subparsers) -> None:
     """Register the ``straylight`` sub-command."""
@@ -17,7 +19,7 @@ def add_parser(subparsers) -> None:
         ),
     )
     p.add_argument("scenario", help="scenario TOML file (its [straylight] table is read)")
-    p.add_argument("--nside", type=int, default=None, help="HEALPix nside (default 128)")
+    p.add_argument("--nside", type=count(1, 8192), default=None, help="HEALPix nside (default 128)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.add_argument(

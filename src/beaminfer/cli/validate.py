@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from beaminfer.cli.args import COUNT, COUNT0, POS, SEED
+
 
 def add_parser(sub) -> None:
     """Add the ``validate`` command to the ``sub`` subparsers."""
@@ -21,32 +23,30 @@ def add_parser(sub) -> None:
     )
     p.add_argument("scenario", help="scenario TOML file")
     p.add_argument("--mode", choices=("sbc", "coverage"), default="sbc")
-    p.add_argument("--n-sims", type=int, default=200, help="number of simulations")
+    p.add_argument("--n-sims", type=COUNT, default=200, help="number of simulations")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address tcp://HOST:PORT")
-    p.add_argument("--workers", type=int, default=0, help="LocalCluster workers (0: one per core)")
+    p.add_argument("--workers", type=COUNT0, default=0, help="LocalCluster workers (0: per core)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--model", choices=registry.choices(wings=False), default="elliptical")
-    p.add_argument("--chains", type=int, default=2)
-    p.add_argument("--draws", type=int, default=500, help="draws per chain")
-    p.add_argument("--warmup", type=int, default=300)
-    p.add_argument("--ranks", type=int, default=99, help="L, thinned draws per simulation")
-    p.add_argument("--seed", type=int, default=0, help="ensemble seed")
+    p.add_argument("--chains", type=COUNT, default=2)
+    p.add_argument("--draws", type=COUNT, default=500, help="draws per chain")
+    p.add_argument("--warmup", type=COUNT0, default=300)
+    p.add_argument("--ranks", type=COUNT, default=99, help="L, thinned draws per simulation")
+    p.add_argument("--seed", type=SEED, default=0, help="ensemble seed")
     p.add_argument(
         "--noise-scale-in-likelihood",
-        type=float,
+        type=POS,
         default=1.0,
         help="multiply the likelihood's noise sigma (0.5: a deliberately miscalibrated model)",
     )
     add_noise_options(p)
     p.add_argument(
-        "--dashboard",
-        default="127.0.0.1:0",
-        help="LocalCluster dashboard HOST:PORT ('none': off; 0.0.0.0:8787 to expose it)",
+        "--dashboard", default="127.0.0.1:0", help="HOST:PORT ('none': off; 0.0.0.0:8787)"
     )
-    p.add_argument("--batch", type=int, default=8, help="simulations per task (1: unbatched)")
-    p.add_argument("--nuts-batch", type=int, default=0, help="NUTS fits per program (0: auto)")
-    p.add_argument("--threads-per-worker", type=int, default=1, help="LocalCluster task threads")
-    p.add_argument("--worker-timeout", type=float, default=60.0, help="s without any worker")
+    p.add_argument("--batch", type=COUNT, default=8, help="simulations per task (1: unbatched)")
+    p.add_argument("--nuts-batch", type=COUNT0, default=0, help="NUTS fits per program (0: auto)")
+    p.add_argument("--threads-per-worker", type=COUNT, default=1, help="LocalCluster task threads")
+    p.add_argument("--worker-timeout", type=POS, default=60.0, help="s without any worker")
     p.add_argument("--force", action="store_true", help="discard another ensemble's results")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from beaminfer.cli.args import COUNT0, FRACTION, LMAX, NONNEG, SEED
+
 
 def add_parser(subparsers) -> None:
     """Register ``beaminfer window``."""
@@ -39,16 +41,22 @@ def add_parser(subparsers) -> None:
         help="the posteriors are alternative beam models of one data set: the union of "
         "their bands (what run --model auto writes for its LOO-equivalent models)",
     )
-    p.add_argument("--lmax", type=int, required=True, help="largest multipole (>= 2)")
+    p.add_argument("--lmax", type=LMAX, required=True, help="largest multipole (>= 2)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     p.add_argument(
-        "--sidelobe-fraction", type=float, default=None, help="f_sl (None: main beam only)"
+        "--sidelobe-fraction",
+        type=FRACTION,
+        default=None,
+        help="f_sl (None: main beam only)",
     )
     p.add_argument(
-        "--sidelobe-rel-error", type=float, default=None, help="1-sigma relative error of f_sl"
+        "--sidelobe-rel-error",
+        type=NONNEG,
+        default=None,
+        help="1-sigma relative error of f_sl",
     )
-    p.add_argument("--modes", type=int, default=5, help="covariance eigenmodes to write")
-    p.add_argument("--seed", type=int, default=0, help="seed of the f_sl (and --stack) draws")
+    p.add_argument("--modes", type=COUNT0, default=5, help="covariance eigenmodes to write")
+    p.add_argument("--seed", type=SEED, default=0, help="seed of the f_sl (and --stack) draws")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.set_defaults(func=run)
 

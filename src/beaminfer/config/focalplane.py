@@ -24,6 +24,8 @@ from pathlib import Path
 
 from beaminfer.config.schema import build, parse_toml, read_toml, reject_unknown, require
 from beaminfer.constants import FWHM_PER_SIGMA
+from beaminfer.errors import BeamInferError, ScenarioError
+from beaminfer.formats.names import safe_name
 
 NAN = float("nan")
 
@@ -108,6 +110,11 @@ _TOP = {"name", "source", "defaults", "detector"}
 def _check(det: Detector, where: str) -> None:
     w = f"{where}: detector {det.name or '?'}"
     require(bool(det.name), f"{where}: a detector without a name")
+    try:  # a detector's name names its files: a name, never a path
+        safe_name(det.name, "detector name")
+        safe_name(det.channel, "channel name")
+    except BeamInferError as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
     require(bool(det.channel), f"{w}: channel missing")
     require(math.isfinite(det.frequency_ghz) and det.frequency_ghz > 0, f"{w}: frequency_ghz > 0")
     by_xy = math.isfinite(det.x_star) or math.isfinite(det.y_star)

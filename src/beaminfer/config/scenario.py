@@ -198,6 +198,15 @@ _TOP = {"name", "description", "seed", *(_SECTIONS), *EXTENSION_TABLES}
 #: The patch half-width must reach this many major-axis sigmas of a Gaussian beam: the
 #: -25 dB contour, 10 ** (-2.5) = exp(-x ** 2 / 2), is at x = 3.39.
 PATCH_BEAM_SIGMAS = 3.4
+#: Upper bounds of the values whose size sets the work (a larger one would run for hours or
+#: exhaust memory rather than fail): a century of mission, 0.01' sample steps, 1000
+#: radiometers, 99 sub-samples per sample for the rotation smearing.
+MAX_DURATION_DAYS = 36525.0
+MIN_SAMPLE_STEP_ARCMIN = 0.01
+MAX_RADIOMETERS = 1000
+MAX_SMEARING_OVERSAMPLE = 99
+#: The largest seed numpy's and JAX's generators take on every platform.
+SEED_MAX = 2**32 - 1
 
 
 def _is_number(value) -> bool:
@@ -229,7 +238,10 @@ def validate(sc: Scenario) -> None:
         Time(m.start, scale="tdb")
     except ValueError as exc:
         raise ScenarioError(f"mission.start: not a date: {m.start!r}") from exc
-    _check(m.duration_days > 0, "mission.duration_days must be > 0")
+    _check(
+        0 < m.duration_days <= MAX_DURATION_DAYS,
+        f"mission.duration_days must lie in (0, {MAX_DURATION_DAYS}], got {m.duration_days}",
+    )
     _check(m.l2_distance_km >= 0, "mission.l2_distance_km must be >= 0")
     _check(m.lissajous_period_days > 0, "mission.lissajous_period_days must be > 0")
     _check(0.0 < s.alpha_deg < 180.0, f"scanning.alpha_deg must lie in (0, 180), got {s.alpha_deg}")
@@ -246,7 +258,11 @@ def validate(sc: Scenario) -> None:
         "scanning.spin_axis_law must be 'antisolar' or 'fixed_step'",
     )
     _check(s.sampling in ("ring", "circle"), "scanning.sampling must be 'ring' or 'circle'")
-    _check(s.sample_step_arcmin > 0, "scanning.sample_step_arcmin must be > 0")
+    _check(
+        s.sample_step_arcmin >= MIN_SAMPLE_STEP_ARCMIN,
+        f"scanning.sample_step_arcmin must be >= {MIN_SAMPLE_STEP_ARCMIN}, got "
+        f"{s.sample_step_arcmin}",
+    )
     _check(0 < s.patch_half_width_deg < 30, "scanning.patch_half_width_deg must lie in (0, 30)")
     _check(0 <= s.precession_amplitude_deg < 90, "scanning.precession_amplitude_deg in [0, 90)")
     _check(s.precession_period_days > 0, "scanning.precession_period_days must be > 0")
@@ -303,7 +319,10 @@ def validate(sc: Scenario) -> None:
     )
     _check(n.white_sigma_mk >= 0, "noise.white_sigma_mk must be >= 0")
     _check(n.net_uk_sqrt_s >= 0, "noise.net_uk_sqrt_s must be >= 0")
-    _check(n.radiometers >= 1, "noise.radiometers must be >= 1")
+    _check(
+        1 <= n.radiometers <= MAX_RADIOMETERS,
+        f"noise.radiometers must lie in 1 .. {MAX_RADIOMETERS}, got {n.radiometers}",
+    )
     _check(n.f_knee_hz >= 0, "noise.f_knee_hz must be >= 0")
     _check(0 < n.slope < 2, "noise.slope must lie in (0, 2)")
     _check(
@@ -311,8 +330,12 @@ def validate(sc: Scenario) -> None:
         "systematics.pointing_error must be 'none', 'uniform' or 'gaussian'",
     )
     _check(y.pointing_error_arcmin >= 0, "systematics.pointing_error_arcmin must be >= 0")
-    _check(y.smearing_oversample >= 1, "systematics.smearing_oversample must be >= 1")
-    _check(sc.seed >= 0, "seed must be >= 0")
+    _check(
+        1 <= y.smearing_oversample <= MAX_SMEARING_OVERSAMPLE,
+        f"systematics.smearing_oversample must lie in 1 .. {MAX_SMEARING_OVERSAMPLE}, got "
+        f"{y.smearing_oversample} (each sample is integrated over this many sub-samples)",
+    )
+    _check(0 <= sc.seed <= SEED_MAX, f"seed must lie in 0 .. 2**32 - 1, got {sc.seed}")
     for k in (
         "sigma_median_arcmin",
         "sigma_log_sd",

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from beaminfer.errors import TODError
+from beaminfer.formats import columns
 from beaminfer.formats.files import atomic_path
 from beaminfer.formats.provenance import SCENARIO_ATTR, sha256_text, version_attrs
 
@@ -43,6 +44,17 @@ FORMAT_VERSION = 1
 CHECKSUM_ATTR = "data_sha256"
 #: The attribute holding the SHA-256 of the embedded scenario text.
 SCENARIO_SHA_ATTR = "scenario_sha256"
+#: The quantity (:data:`beaminfer.formats.columns.UNITS`) of each variable whose ``units``
+#: attribute is read: a file in other units is converted, one in unknown units refused.
+UNIT_VARS = {
+    "time_s": "time_s",
+    "distance_km": "distance_km",
+    "signal_mk": "temperature_mk",
+    "noise_mk": "temperature_mk",
+    "total_mk": "temperature_mk",
+}
+#: The canonical unit of each quantity, written back after a conversion.
+CANONICAL_UNITS = {"time_s": "s", "distance_km": "km", "temperature_mk": "mK"}
 #: The optional variables of each model option that needs them.
 OPTIONAL_VARS = {
     "pointing": ("jac_x_d1", "jac_x_d2", "jac_y_d1", "jac_y_d2"),
@@ -165,13 +177,46 @@ def read_tod(path):
         ds = xr.load_dataset(p, engine="h5netcdf")
     except Exception as exc:  # h5py/netCDF raise many types for a corrupt file
         raise TODError(f"{p}: not a readable netCDF TOD file ({type(exc).__name__})") from exc
-    check_tod(ds, p)
+    if ds.attrs.get("format") != FORMAT_NAME:
+        raise TODError(f"{p}: not a beaminfer transit TOD (attribute 'format' missing or wrong)")
     recorded = ds.attrs.get(CHECKSUM_ATTR)
-    if recorded is not None and str(recorded) != data_checksum(ds):
-        raise TODError(
-            f"{p}: data do not match their checksum ({CHECKSUM_ATTR}): the file was edited "
-            "or damaged after it was written"
-        )
+    if recorded is not None:
+        try:
+            same = str(recorded) == data_checksum(ds)
+        except (TypeError, ValueError):  # a variable of an odd type: check_tod names it
+            same = True
+        if not same:
+            raise TODError(
+                f"{p}: data do not match their checksum ({CHECKSUM_ATTR}): the file was "
+                "edited or damaged after it was written"
+            )
+    ds = in_canonical_units(ds, p)
+    check_tod(ds, p)
+    return ds
+
+
+def in_canonical_units(ds, where):
+    """``ds`` with every :data:`UNIT_VARS` variable in its canonical unit (s, km, mK).
+
+    A variable's ``units`` attribute is read: one in other units of its quantity (m or
+    au for a distance, K or uK for a temperature, ms ... d for a time) is converted and
+    its attribute set to the canonical unit; an unknown unit raises :class:`TODError`.
+    A variable without the attribute is taken as in the canonical unit.
+    """
+    converted = {}
+    for name, quantity in UNIT_VARS.items():
+        if name not in ds:
+            continue
+        factor = columns.unit_factor(ds[name].attrs.get("units"), quantity, str(where), name)
+        if factor != 1.0:
+            values = columns.column(ds[name].values, name, str(where), finite=False)
+            attrs = {**ds[name].attrs, "units": CANONICAL_UNITS[quantity]}
+            converted[name] = (ds[name].dims, values * factor, attrs)
+    if not converted:
+        return ds
+    ds = ds.copy()
+    for name, (dims, values, attrs) in converted.items():
+        ds[name] = (dims, values, attrs)
     return ds
 
 
@@ -186,14 +231,30 @@ def check_tod(ds, where) -> None:
     for a in REQUIRED_ATTRS:
         if a not in ds.attrs:
             raise TODError(f"{p}: missing attribute {a!r}")
-    if ds.sizes.get("sample", 0) == 0:
+    n = ds.sizes.get("sample", 0)
+    if n == 0:
         raise TODError(f"{p}: no samples")
     for v in REQUIRED_VARS:
-        if not np.all(np.isfinite(ds[v].values)):
-            n_bad = int(np.sum(~np.isfinite(ds[v].values)))
-            raise TODError(f"{p}: variable {v!r} has {n_bad} NaN/inf values")
-    if not float(ds.attrs["noise_sigma_mk"]) > 0:
-        raise TODError(f"{p}: noise_sigma_mk must be > 0 to fit")
+        if ds[v].dims != ("sample",):
+            raise TODError(f"{p}: variable {v!r} has dimensions {ds[v].dims}, expected (sample,)")
+        columns.column(ds[v].values, v, str(p), length=n)
+    for name, quantity in UNIT_VARS.items():
+        if (
+            name in ds
+            and columns.unit_factor(ds[name].attrs.get("units"), quantity, str(p), name) != 1.0
+        ):
+            raise TODError(
+                f"{p}: variable {name!r} is in {ds[name].attrs['units']!r}, not "
+                f"{CANONICAL_UNITS[quantity]!r} (read the file with read_tod, which converts)"
+            )
+    columns.sample_times(ds["time_s"].values, "time_s", str(p))
+    distance = ds["distance_km"].values
+    if np.any(distance <= 0):
+        raise TODError(f"{p}: variable 'distance_km' has {int(np.sum(distance <= 0))} values <= 0")
+    columns.number(ds.attrs["noise_sigma_mk"], "noise_sigma_mk", str(p), minimum=0.0)
+    columns.number(ds.attrs["mean_distance_km"], "mean_distance_km", str(p), minimum=0.0)
+    for key in ("x_star_nominal", "y_star_nominal"):
+        columns.number(ds.attrs[key], key, str(p), minimum=-1.0, strict=False, maximum=1.0)
 
 
 @dataclass(frozen=True)
@@ -271,8 +332,11 @@ class TransitData:
         path : str
             Where it came from, for error messages and provenance.
         """
+        ds = in_canonical_units(ds, path)
         check_tod(ds, path)
         good = ds.flags.values == 0
+        if not good.any():
+            raise TODError(f"{path}: every sample is flagged (flags != 0): nothing to fit")
         d = ds.distance_km.values[good]
         mean_d = float(ds.attrs["mean_distance_km"])
         ring_id, ring = np.unique(ds.ring.values[good], return_inverse=True)
@@ -313,5 +377,26 @@ def load_transit(source) -> TransitData:
 
 
 def load_transits(sources) -> list[TransitData]:
-    """:func:`load_transit` of each of ``sources`` (paths or Datasets)."""
-    return [load_transit(s) for s in sources]
+    """:func:`load_transit` of each of ``sources`` (paths or Datasets).
+
+    Raises
+    ------
+    TODError
+        The same data given twice (the same file, or two files with equal data
+        checksums): counting one transit twice would shrink every error by sqrt 2.
+    """
+    import xarray as xr
+
+    out, seen = [], {}
+    for s in sources:
+        ds = s if isinstance(s, xr.Dataset) else read_tod(s)
+        where = "<memory>" if isinstance(s, xr.Dataset) else str(s)
+        key = str(ds.attrs.get(CHECKSUM_ATTR) or data_checksum(ds))
+        if key in seen:
+            raise TODError(
+                f"{where}: the same data as {seen[key]} (data checksum {key[:12]}...): a "
+                "transit given twice would count twice; give each TOD once"
+            )
+        seen[key] = where
+        out.append(TransitData.from_dataset(ds, where))
+    return out

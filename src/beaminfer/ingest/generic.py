@@ -18,7 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from beaminfer.errors import BeamInferError
+from beaminfer.formats import columns
 from beaminfer.formats.files import atomic_path, sha256_file
+from beaminfer.formats.names import safe_name
 from beaminfer.ingest import quaternions as quat
 from beaminfer.ingest.external import ExternalTOD
 from beaminfer.ingest.frames import check_frame, to_ecliptic_quat, to_ecliptic_vectors
@@ -38,23 +40,41 @@ def _flag(attrs, key: str, default: bool) -> bool:
     return bool(value)
 
 
-def _pointing(ds, where: str) -> np.ndarray:
+def _pointing(ds, where: str, n: int) -> np.ndarray:
     if "quaternion" in ds:
-        q = np.asarray(ds["quaternion"].values, dtype=float)
-        if q.ndim != 2 or q.shape[1] != 4:
-            raise BeamInferError(f"{where}: variable 'quaternion' must be (sample, 4)")
+        q = columns.column(ds["quaternion"].values, "quaternion", where, length=n, width=4)
         norm = np.linalg.norm(q, axis=-1)
         if not np.all(np.isfinite(norm)) or np.any(np.abs(norm - 1.0) > 1e-6):
             raise BeamInferError(f"{where}: variable 'quaternion' holds non-unit or NaN values")
         return q / norm[:, None]
     if all(k in ds for k in ("theta", "phi", "psi")):
-        ang = [np.asarray(ds[k].values, dtype=float) for k in ("theta", "phi", "psi")]
-        if not all(np.all(np.isfinite(a)) for a in ang):
-            raise BeamInferError(f"{where}: the pointing angles theta/phi/psi hold NaN values")
+        ang = [
+            columns.column(ds[k].values, k, where, length=n)
+            * columns.unit_factor(ds[k].attrs.get("units"), "angle_rad", where, k)
+            for k in ("theta", "phi", "psi")
+        ]
         return quat.from_angles(*ang)
     raise BeamInferError(
         f"{where}: no pointing: the file needs 'quaternion' (sample, 4) or 'theta', 'phi', 'psi'"
     )
+
+
+def flag_nonfinite(values: np.ndarray, flags: np.ndarray, name: str, where: str) -> np.ndarray:
+    """``flags`` with the samples where ``values`` is NaN/inf flagged, and said on stderr.
+
+    A data gap (a NaN signal) is flagged rather than refused, and the count is said, so
+    that no sample is lost without a word.
+    """
+    import sys
+
+    bad = ~np.isfinite(values)
+    n_bad = int(bad.sum())
+    if n_bad:
+        print(
+            f"{where}: {n_bad} of {values.size} samples of {name!r} are NaN/inf: flagged",
+            file=sys.stderr,
+        )
+    return np.where(bad, 1, flags).astype(np.uint8)
 
 
 def read_generic(path, detector: str | None = None) -> ExternalTOD:
@@ -94,36 +114,43 @@ def read_generic(path, detector: str | None = None) -> ExternalTOD:
     for key in REQUIRED_ATTRS:
         if key not in a:
             raise BeamInferError(f"{p}: missing attribute {key!r}")
-    name = str(a["detector"])
+    name = safe_name(a["detector"], f"{p}: detector name")
     if detector is not None and detector != name:
         raise BeamInferError(f"{p}: detector {detector!r} not in the file (it holds {name!r})")
     for v in ("time", "signal"):
         if v not in ds:
             raise BeamInferError(f"{p}: missing variable {v!r}")
-    t = np.asarray(ds["time"].values, dtype=float)
-    if t.size == 0 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
-        raise BeamInferError(f"{p}: variable 'time' must be finite and increasing")
-    q = _pointing(ds, where)
+    t_factor = columns.unit_factor(ds["time"].attrs.get("units"), "time_s", where, "time")
+    t = columns.sample_times(ds["time"].values, "time", where) * t_factor
+    n = t.size
+    q = _pointing(ds, where, n)
     frame = str(a["pointing_frame"]).lower()
     unit = str(a["signal_unit"])
-    freq = float(a["frequency_ghz"]) if "frequency_ghz" in a else None
+    freq = None
+    if "frequency_ghz" in a:
+        freq = columns.number(a["frequency_ghz"], "frequency_ghz", where, minimum=0.0)
     factor = to_mk_rj_factor(unit, freq, where)
     jd, jd0 = to_jd_tdb(a["time_epoch"], a["time_scale"], t, where)
-    signal = np.asarray(ds["signal"].values, dtype=float) * factor
-    flags = np.asarray(ds["flags"].values) if "flags" in ds else np.zeros(t.size, np.uint8)
-    flags = np.where(np.isfinite(signal), flags, 1).astype(np.uint8)
-    sigma = float(a["noise_sigma"]) * factor
-    if not sigma > 0:
-        raise BeamInferError(f"{p}: attribute 'noise_sigma' must be > 0")
+    signal = columns.column(ds["signal"].values, "signal", where, length=n, finite=False) * factor
+    flags = np.zeros(n, np.uint8)
+    if "flags" in ds:
+        flags = columns.column(ds["flags"].values, "flags", where, length=n).astype(np.uint8)
+    flags = flag_nonfinite(signal, flags, "signal", where)
+    sigma = columns.number(a["noise_sigma"], "noise_sigma", where, minimum=0.0) * factor
     pos = spin = ring = None
     if "spacecraft_position_km" in ds:
-        pos = to_ecliptic_vectors(np.asarray(ds["spacecraft_position_km"].values, float), frame)
+        v = ds["spacecraft_position_km"]
+        km = columns.unit_factor(v.attrs.get("units"), "distance_km", where, v.name)
+        pos = columns.column(v.values, "spacecraft_position_km", where, length=n, width=3)
+        pos = to_ecliptic_vectors(pos * km, frame)
     if "ring" in ds and "spin_axis" in ds:
-        ring = np.asarray(ds["ring"].values, dtype=np.int64)
-        spin = to_ecliptic_vectors(np.asarray(ds["spin_axis"].values, float), frame)
-    rate = float(a.get("sample_rate_hz", 0.0)) or (
-        1.0 / float(np.median(np.diff(t))) if t.size > 1 else 1.0
-    )
+        ring = columns.column(ds["ring"].values, "ring", where, length=n).astype(np.int64)
+        spin = columns.column(ds["spin_axis"].values, "spin_axis", where, length=n, width=3)
+        spin = to_ecliptic_vectors(spin, frame)
+    if "sample_rate_hz" in a:
+        rate = columns.number(a["sample_rate_hz"], "sample_rate_hz", where, minimum=0.0)
+    else:
+        rate = 1.0 / float(np.median(np.diff(t))) if n > 1 else 1.0
     return ExternalTOD(
         source=where,
         detector=name,

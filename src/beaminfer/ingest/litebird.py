@@ -26,7 +26,9 @@ import numpy as np
 
 from beaminfer.constants import SECONDS_PER_DAY
 from beaminfer.errors import BeamInferError
+from beaminfer.formats import columns
 from beaminfer.formats.files import sha256_file
+from beaminfer.formats.names import safe_name
 from beaminfer.ingest import quaternions as quat
 from beaminfer.ingest.external import ExternalTOD
 from beaminfer.ingest.timescale import epoch_jd_tdb, to_jd_tdb
@@ -34,7 +36,12 @@ from beaminfer.ingest.units import to_mk_rj_factor
 
 
 def _rle_decompress(runs: np.ndarray, n: int) -> np.ndarray:
-    out = np.repeat(np.asarray(runs[1]), np.asarray(runs[0]).astype(np.int64))
+    runs = np.asarray(runs)
+    if runs.ndim != 2 or runs.shape[0] != 2 or runs.dtype.kind not in "biu":
+        raise BeamInferError(f"flags: run-length pairs of shape {runs.shape}, expected (2, runs)")
+    if np.any(runs[0] < 0):
+        raise BeamInferError("flags: a negative run length")
+    out = np.repeat(runs[1], runs[0].astype(np.int64))
     if out.size != n:
         raise BeamInferError(f"flags: {out.size} run-length-decoded flags for {n} samples")
     return out
@@ -63,6 +70,7 @@ def _quaternion_times(ds, jd_epoch: float, time_scale: str, where: str) -> np.nd
     start = ds.attrs.get("start_time")
     if n == 1 or rate is None:
         return np.full(n, jd_epoch)
+    rate = columns.number(rate, f"{ds.name}.sampling_rate_hz", where, minimum=0.0)
     if isinstance(start, bytes):
         start = start.decode()
     jd0 = epoch_jd_tdb(start, time_scale, where) if isinstance(start, str) else jd_epoch
@@ -76,14 +84,14 @@ def _detector_quaternions(f, index: int, jd: np.ndarray, time_scale: str, where:
     det = f[f"rot_quaternion_{index:04d}"]
     jd0 = float(jd[0])
     t_bore = _quaternion_times(bore, jd0, time_scale, where)
-    q_bore = np.asarray(bore, dtype=float)
+    q_bore = columns.column(bore[()], bore.name, where, width=4)
     if q_bore.shape[0] == 1:
         q_bore_s = np.broadcast_to(q_bore, (jd.size, 4))
     else:
         if jd[0] < t_bore[0] - 1e-9 or jd[-1] > t_bore[-1] + 1e-9:
             raise BeamInferError(f"{where}: the boresight quaternions do not cover the TOD")
         q_bore_s = quat.slerp(t_bore, q_bore, np.clip(jd, t_bore[0], t_bore[-1]))
-    q_det = np.asarray(det, dtype=float)
+    q_det = columns.column(det[()], det.name, where, width=4)
     if q_det.shape[0] == 1:
         q_det_s = np.broadcast_to(q_det, (jd.size, 4))
     else:
@@ -123,17 +131,32 @@ def read_litebird(path, detector: str, *, time_scale: str = "UTC") -> ExternalTO
         if "tod" not in f:
             raise BeamInferError(f"{p}: no dataset 'tod' (not a litebird_sim observation file)")
         tod = f["tod"]
+        if tod.ndim != 2:
+            raise BeamInferError(f"{p}: dataset 'tod' has shape {tod.shape}, expected (n_det, n)")
         try:
             dets = json.loads(tod.attrs["detectors"])
-        except (KeyError, ValueError):
+        except (KeyError, ValueError, TypeError):
             raise BeamInferError(f"{p}: dataset 'tod' has no readable 'detectors'") from None
+        if not isinstance(dets, list) or not all(isinstance(d, dict) for d in dets):
+            raise BeamInferError(f"{p}: 'detectors' of dataset 'tod' is not a list of tables")
+        if len(dets) != tod.shape[0]:
+            raise BeamInferError(
+                f"{p}: 'detectors' lists {len(dets)} detectors, dataset 'tod' holds {tod.shape[0]}"
+            )
         names = [str(d.get("name", "")) for d in dets]
         if detector not in names:
             raise BeamInferError(f"{p}: detector {detector!r} not in the file ({names})")
         i = names.index(detector)
         info = dets[i]
+        safe_name(detector, f"{p}: detector name")
         n = tod.shape[1]
-        rate = float(tod.attrs["sampling_rate_hz"])
+        if n == 0:
+            raise BeamInferError(f"{p}: dataset 'tod' holds no samples")
+        if "sampling_rate_hz" not in tod.attrs:
+            raise BeamInferError(f"{p}: dataset 'tod' has no 'sampling_rate_hz' attribute")
+        rate = columns.number(
+            tod.attrs["sampling_rate_hz"], "tod.sampling_rate_hz", where, minimum=0.0
+        )
         epoch = _epoch(tod.attrs, where)
         t_s = np.arange(n) / rate
         jd, jd0 = to_jd_tdb(epoch, time_scale, t_s, where)
@@ -141,10 +164,18 @@ def read_litebird(path, detector: str, *, time_scale: str = "UTC") -> ExternalTO
         unit = unit.decode() if isinstance(unit, bytes) else str(unit)
         unit = unit.removeprefix("Units.")
         freq = info.get("bandcenter_ghz")
+        if freq is not None:
+            freq = columns.number(freq, "detectors.bandcenter_ghz", where, minimum=0.0)
         factor = to_mk_rj_factor(unit, freq, where)
-        signal = np.asarray(tod[i], dtype=float) * factor
+        signal = columns.column(tod[i], "tod", where, length=n, finite=False) * factor
         if "pointings" in f:
-            ang = np.asarray(f["pointings"][i], dtype=float)
+            pts = f["pointings"]
+            if pts.ndim != 3 or pts.shape[0] != tod.shape[0] or pts.shape[2] != 3:
+                raise BeamInferError(
+                    f"{p}: dataset 'pointings' has shape {pts.shape}, expected "
+                    f"({tod.shape[0]}, {n}, 3)"
+                )
+            ang = columns.column(pts[i], "pointings", where, length=n, width=3)
             q = quat.from_angles(ang[:, 0], ang[:, 1], ang[:, 2])
             pointing = "pointings (theta, phi, psi)"
         else:
@@ -156,19 +187,27 @@ def read_litebird(path, detector: str, *, time_scale: str = "UTC") -> ExternalTO
                 "'pointing_provider_rot_quaternion' and 'rot_quaternion_NNNN'"
             )
         flags = np.zeros(n, np.uint8)
+        if not np.all(np.isfinite(q)):
+            raise BeamInferError(f"{p}: the pointing of {detector!r} holds NaN/inf values")
         if f"flags_{i:04d}" in f:
             flags = (_rle_decompress(np.asarray(f[f"flags_{i:04d}"]), n) != 0).astype(np.uint8)
         if "global_flags" in f:
             flags |= (_rle_decompress(np.asarray(f["global_flags"]), n) != 0).astype(np.uint8)
+        from beaminfer.ingest.generic import flag_nonfinite
+
+        flags = flag_nonfinite(signal, flags, "tod", where)
         pos = pos_jd = None
         if "spacecraft_position_km" in f:
             sc = f["spacecraft_position_km"]
-            pos = np.asarray(sc, dtype=float)
+            km = columns.unit_factor(sc.attrs.get("units"), "distance_km", where, sc.name)
+            pos = columns.column(sc[()], "spacecraft_position_km", where, width=3) * km
+            if pos.shape[0] < 1:
+                raise BeamInferError(f"{p}: dataset 'spacecraft_position_km' is empty")
             if pos.shape[0] != n:
                 pos_jd = _quaternion_times(sc, float(jd[0]), time_scale, where)
-        net = float(info.get("net_ukrts", 0.0) or 0.0)
-        if not net > 0:
+        if not info.get("net_ukrts"):
             raise BeamInferError(f"{p}: detector {detector!r} has no white-noise level (net_ukrts)")
+        net = columns.number(info["net_ukrts"], "detectors.net_ukrts", where, minimum=0.0)
         # NET in uK sqrt(s), thermodynamic: per-sample rms = NET sqrt(rate)
         sigma_k_cmb = net * 1e-6 * np.sqrt(rate)
         sigma = sigma_k_cmb * to_mk_rj_factor("K_CMB", freq, where)

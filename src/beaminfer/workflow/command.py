@@ -46,7 +46,10 @@ def execute(build_parser, argv=None) -> int:
         # collector callback while it is imported) still ends the command with 130
         with Interrupt() as interrupt, _latched_interrupts_quiet():
             parser = build_parser()
-            args = parser.parse_args(argv)
+            try:
+                args = parser.parse_args(argv)
+            except SystemExit as exc:  # --help (0) or a refused argument (2, one line)
+                return exc.code if isinstance(exc.code, int) else 2
             if not getattr(args, "func", None):
                 parser.print_help()
                 return 2
@@ -58,14 +61,23 @@ def execute(build_parser, argv=None) -> int:
             use_agg_backend()
             stage("imported")
             arm(name)
-            _remove_stale_temporaries(name, args)
-            interrupt.check()
-            stage("command")
-            code = int(args.func(args) or 0)
-            interrupt.check()
+            claim = _claim_output(args)
+            try:
+                _remove_stale_temporaries(name, args)
+                interrupt.check()
+                stage("command")
+                code = int(args.func(args) or 0)
+                interrupt.check()
+            finally:
+                if claim is not None:
+                    claim.release()
             return code
     except BeamInferError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # disk full, a folder made read-only under us, ...
+        _close_open_files()
+        print(f"{name}: error: {_os_error_text(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         _exit_interrupted(name)
@@ -89,12 +101,79 @@ def _latched_interrupts_quiet():
 
 
 def output_folder(args) -> Path | None:
-    """The output folder of a parsed command: its ``out_folder(args)``, else ``--out``."""
+    """The output folder of a parsed command: its ``out_folder(args)`` (None: it writes no
+    folder), else ``--out``."""
     folder = getattr(args, "out_folder", None)
     if callable(folder):
-        return Path(folder(args))
+        folder = folder(args)
+        return None if folder is None else Path(folder)
     out = getattr(args, "out", None)
     return Path(out) if out else None
+
+
+def _claim_output(args):
+    """Take the command's output folder (:func:`beaminfer.workflow.rundir.claim_folder`):
+    checked, locked for the command's duration, refused if it holds another run of this
+    command (its ``identity``: the argument names whose values, files by checksum, make a
+    run this run)."""
+    folder = output_folder(args)
+    if folder is None:
+        return None
+    from beaminfer.workflow.rundir import claim_folder
+
+    identity = None
+    names = getattr(args, "identity", None)
+    if names:
+        identity = {n: _identity_value(getattr(args, n, None)) for n in names}
+    return claim_folder(folder, args.command, identity, force=bool(getattr(args, "force", False)))
+
+
+def _identity_value(value):
+    """An argument's value in an identity: a file by its SHA-256, a list item by item."""
+    if isinstance(value, list | tuple):
+        return [_identity_value(v) for v in value]
+    if isinstance(value, str | Path) and Path(value).is_file():
+        from beaminfer.formats.files import sha256_file
+
+        return {"sha256": sha256_file(value)}
+    return value
+
+
+def _os_error_text(exc: OSError) -> str:
+    """One line for an OSError: what failed, on which file."""
+    import errno
+    import os
+
+    where = f": {exc.filename}" if getattr(exc, "filename", None) else ""
+    if exc.errno in (errno.ENOSPC, getattr(errno, "EDQUOT", -1)):
+        return f"no space left on the device{where}; nothing half-written was kept"
+    if exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+        return f"permission denied{where}"
+    text = exc.strerror or (os.strerror(exc.errno) if exc.errno else str(exc))
+    return f"{text}{where}"
+
+
+def _close_open_files() -> None:
+    """Close every HDF5 file still open (xarray's cache, h5py), so that the interpreter's
+    shutdown does not crash in the HDF5 library after a failed write."""
+    import gc
+
+    with contextlib.suppress(Exception):
+        if "xarray" in sys.modules:
+            from xarray.backends.file_manager import FILE_CACHE
+
+            for manager in list(FILE_CACHE.values()):
+                with contextlib.suppress(Exception):
+                    manager.close()
+            FILE_CACHE.clear()
+    with contextlib.suppress(Exception):
+        if "h5py" in sys.modules:
+            import h5py
+
+            for fid in h5py.h5f.get_obj_ids(types=h5py.h5f.OBJ_FILE):
+                with contextlib.suppress(Exception):
+                    fid.close()
+    gc.collect()
 
 
 def _remove_stale_temporaries(name: str, args) -> None:

@@ -83,8 +83,29 @@ def _run(settings: RunSettings, out_dir, force, progress, interrupt) -> Path:
             f"{scenario_path}: targets.planets = {planets}; beaminfer run fits one planet "
             "(run beaminfer simulate and beaminfer sample per planet instead)"
         )
+    check_run_scenario(sc, scenario_path)
     with RunDir(out_dir, force=force, interrupt=interrupt) as rd:
         return _run_steps(settings, sc, scenario_path, rd, progress, interrupt)
+
+
+def check_run_scenario(sc, where) -> None:
+    """What ``run`` needs of its scenario beyond :func:`~beaminfer.config.scenario.load`,
+    checked before any work: a noise level to fit with, a valid ``[budget]`` table.
+
+    Raises
+    ------
+    BeamInferError
+        Naming the key.
+    """
+    from beaminfer.products.budget import check_budget_table
+
+    if not (sc.noise.white_sigma_mk > 0 or sc.noise.net_uk_sqrt_s > 0):
+        raise BeamInferError(
+            f"{where}: noise.white_sigma_mk = {sc.noise.white_sigma_mk} and noise.net_uk_sqrt_s "
+            f"= {sc.noise.net_uk_sqrt_s}: beaminfer run fits the transit, which needs a "
+            "noise level > 0 (simulate a noiseless TOD with beaminfer simulate)"
+        )
+    check_budget_table(dict(sc.extensions.get("budget") or {}), f"{where}: [budget]")
 
 
 def _run_steps(settings: RunSettings, sc, scenario_path: Path, rd: RunDir, progress, interrupt):

@@ -24,6 +24,13 @@ from beaminfer.formats.products import MANIFEST, ProductError, read_json
 
 #: The lock file of a run directory (it holds the PID of the run that holds the lock).
 LOCK_NAME = ".beaminfer.lock"
+#: The record of what each command wrote into a folder: its scenario and seeds
+#: (:func:`claim_folder`).
+OWNER_NAME = ".beaminfer-owner.json"
+#: The folder's own bookkeeping files: a folder holding only these is empty.
+HOUSEKEEPING = frozenset({LOCK_NAME, OWNER_NAME})
+#: The least free space (bytes) a command starts with in its output folder.
+MIN_FREE_BYTES = 64 * 2**20
 
 
 class RunDirBusyError(BeamInferError):
@@ -165,7 +172,22 @@ class RunDir:
                 raise BeamInferError(
                     f"{self.manifest_path}: not a valid manifest ({exc.__cause__}); use --force"
                 ) from exc
-        elif existed and any(p.name != LOCK_NAME for p in self.path.iterdir()) and not self.force:
+            if not isinstance(self.manifest, dict) or not isinstance(
+                self.manifest.get("steps", {}), dict
+            ):
+                if not self.force:
+                    raise BeamInferError(
+                        f"{self.manifest_path}: not a valid manifest (expected a JSON object "
+                        "with a 'steps' table); use --force"
+                    )
+                self.manifest = {"steps": {}}
+            elif self.force:
+                self.manifest.setdefault("steps", {})
+        elif (
+            existed
+            and any(p.name not in HOUSEKEEPING for p in self.path.iterdir())
+            and not self.force
+        ):
             raise OutputExistsError(
                 f"{self.path} is not empty and holds no {MANIFEST}: not a beaminfer run "
                 "directory (use --force to write into it anyway)"
@@ -173,6 +195,10 @@ class RunDir:
         # the lock is held: a temporary file here is a killed run's, whatever its name
         for part in remove_stale_temporaries(self.path, unnamed=True):
             print(f"removing a temporary file left by a killed run: {part.name}")
+        if not self.manifest_path.exists():
+            # from its first moment the folder is a run directory: a run interrupted in
+            # its first step leaves a folder the rerun resumes
+            self.write_manifest(created=now())
 
     def close(self) -> None:
         """Release the directory's lock (idempotent)."""
@@ -298,3 +324,135 @@ class RunDir:
                 )
         self.manifest["files"] = files
         return write_json_atomic(self.manifest_path, self.manifest, force=True)
+
+
+def check_output_folder(path, flag: str = "--out") -> None:
+    """Refuse an output folder that cannot be written, before any work.
+
+    Parameters
+    ----------
+    path : path-like
+        The folder (it may not exist yet).
+    flag : str
+        The option that named it, for the message.
+
+    Raises
+    ------
+    BeamInferError
+        ``path`` is a file; the nearest existing folder above it is not writable or has
+        less than :data:`MIN_FREE_BYTES` free.
+    """
+    import shutil
+
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise BeamInferError(f"{flag} {p} is a file, not a folder")
+    base = p
+    while not base.exists():
+        if base.parent == base:
+            break
+        base = base.parent
+    if not base.is_dir():
+        raise BeamInferError(f"{flag} {p}: {base} is a file, not a folder")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise BeamInferError(f"{flag} {p}: {base} is not writable")
+    try:
+        free = shutil.disk_usage(base).free
+    except OSError:  # pragma: no cover - a file system that cannot say
+        return
+    if free < MIN_FREE_BYTES:
+        raise BeamInferError(
+            f"{flag} {p}: only {free / 2**20:.1f} MiB free on its disk (at least "
+            f"{MIN_FREE_BYTES / 2**20:.0f} MiB needed)"
+        )
+
+
+def _owner_records(path: Path) -> dict:
+    f = path / OWNER_NAME
+    if not f.exists():
+        return {}
+    try:
+        rec = read_json(f)
+    except ProductError:
+        return {}  # a damaged record is no claim; it is rewritten
+    return rec if isinstance(rec, dict) else {}
+
+
+class FolderClaim:
+    """A command's hold on its output folder: the lock ``run`` takes and its owner record.
+
+    Made by :func:`claim_folder`; :meth:`release` lets go (and removes the folder when the
+    command made it and left nothing in it).
+    """
+
+    def __init__(self, path: Path, lock: DirLock, made: bool):
+        self.path, self.lock, self.made = path, lock, made
+
+    def release(self) -> None:
+        """Let go of the lock; remove the folder if this command made it and it is empty."""
+        self.lock.release()
+        if self.made and self.path.is_dir():
+            left = [q for q in self.path.iterdir() if q.name not in HOUSEKEEPING]
+            if not left:
+                for q in self.path.iterdir():
+                    with contextlib.suppress(OSError):
+                        q.unlink()
+                with contextlib.suppress(OSError):
+                    self.path.rmdir()
+
+
+def claim_folder(path, command: str, identity: dict | None, *, force: bool) -> FolderClaim:
+    """Take a command's output folder: checked, locked, and refused if it holds another run.
+
+    Every command that writes a folder calls this (through
+    :func:`beaminfer.workflow.command.execute`), so ``simulate``, ``run``, ``validate``,
+    ``campaign``, ``window`` ... share one lock (:class:`DirLock`, the one ``run``
+    takes) and one rule: a folder whose :data:`OWNER_NAME` says this command wrote it
+    with another scenario or other seeds (``identity``) is refused unless ``force``.
+
+    Parameters
+    ----------
+    path : path-like
+        The output folder.
+    command : str
+        The command's name (``"simulate"``).
+    identity : dict or None
+        What makes this command's output this run's (scenario checksum, seeds); None: the
+        command has none (it is only locked).
+    force : bool
+        Take the folder over from another run.
+
+    Returns
+    -------
+    FolderClaim
+
+    Raises
+    ------
+    BeamInferError
+        The folder cannot be written (:func:`check_output_folder`), another process holds
+        it (:class:`RunDirBusyError`), or it holds another run.
+    """
+    p = Path(path)
+    check_output_folder(p)
+    made = not p.exists()
+    lock = DirLock(p)
+    claim = FolderClaim(p, lock, made)
+    try:
+        if identity is not None:
+            records = _owner_records(p)
+            previous = records.get(command)
+            if previous is not None and previous != identity and not force:
+                diff = sorted(
+                    k for k in set(previous) | set(identity) if previous.get(k) != identity.get(k)
+                )
+                raise OutputExistsError(
+                    f"{p} holds the output of another {command} run (different "
+                    f"{', '.join(diff)}): choose another --out, or --force to replace it"
+                )
+            if previous != identity:
+                records[command] = identity
+                write_json_atomic(p / OWNER_NAME, records, force=True)
+    except BaseException:
+        claim.release()
+        raise
+    return claim

@@ -31,6 +31,7 @@ from beaminfer.products.budget.compute import (
     SOURCES,
     BudgetError,
     budget_from_posteriors,
+    check_budget_table,
     tb_budget,
 )
 from beaminfer.products.budget.draws import (
@@ -57,6 +58,7 @@ __all__ = [
     "SOURCES",
     "BeamDraws",
     "BudgetError",
+    "check_budget_table",
     "budget_command",
     "budget_csv",
     "budget_from_posteriors",

@@ -116,6 +116,40 @@ def _check_options(o: dict) -> None:
         raise BudgetError(f"seed must be an integer >= 0, got {o['seed']!r}")
 
 
+def check_budget_table(table: dict, where: str = "[budget]") -> None:
+    """Check a scenario's ``[budget]`` table before any work: keys and values.
+
+    Parameters
+    ----------
+    table : dict
+        The raw table (keyword arguments of :func:`tb_budget`).
+    where : str
+        Its name, for the message.
+
+    Raises
+    ------
+    BudgetError
+        An unknown key or a value :func:`tb_budget` would refuse, named.
+    """
+    if not isinstance(table, dict):
+        raise BudgetError(f"{where}: expected a table, got {table!r}")
+    unknown = sorted(set(table) - set(DEFAULTS))
+    if unknown:
+        raise BudgetError(
+            f"{where}: unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(DEFAULTS))})"
+        )
+    opts = {**DEFAULTS, **table}
+    if opts["sidelobe_fraction"] is None:  # taken from the data later; checked then
+        opts["sidelobe_fraction"] = 0.0
+    for key in ("exclude", "presets"):
+        if isinstance(opts[key], str) or not hasattr(opts[key], "__iter__"):
+            raise BudgetError(f"{where}: {key} must be a list, got {opts[key]!r}")
+    try:
+        _check_options(opts)
+    except BudgetError as exc:
+        raise BudgetError(f"{where}: {exc}") from None
+
+
 def _signed_sqrt(v: float) -> float:
     return math.copysign(math.sqrt(abs(v)), v)
 

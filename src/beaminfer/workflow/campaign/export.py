@@ -16,6 +16,7 @@ import tomllib
 from pathlib import Path
 
 from beaminfer.errors import BeamInferError
+from beaminfer.formats.names import inside, safe_name
 from beaminfer.workflow.campaign.detector import detector_overrides
 
 #: TOML's top-level keys written before the tables.
@@ -117,6 +118,9 @@ def write_detector_scenarios(cfg, out_dir) -> list[Path]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     return [
-        write_text_atomic(out / f"{d.name}.toml", detector_scenario_toml(cfg, d))
+        write_text_atomic(
+            inside(out, out / f"{safe_name(d.name, 'detector name')}.toml"),
+            detector_scenario_toml(cfg, d),
+        )
         for d in cfg.focal_plane.detectors
     ]

@@ -59,7 +59,10 @@ def run_on_worker(name: str, detectors: list) -> list[dict]:
 
 def result_path(out_dir, name: str) -> Path:
     """Where detector ``name``'s result is kept: ``out_dir/detectors/<name>.json``."""
-    return Path(out_dir) / "detectors" / f"{name}.json"
+    from beaminfer.formats.names import inside, safe_name
+
+    folder = Path(out_dir) / "detectors"
+    return inside(folder, folder / f"{safe_name(name, 'detector name')}.json")
 
 
 def finished(cfg: CampaignConfig, out_dir) -> dict[str, dict]:
