@@ -121,7 +121,7 @@ def test_a_signal_at_any_stage_of_sample_exits_cleanly(tod, tmp_path, stage, sig
     assert proc.returncode == code, (stage, proc.returncode, err[-1500:])
     said = [ln for ln in err.strip().splitlines() if not ln.startswith("beaminfer-stage:")]
     what = "interrupted" if signum == signal.SIGINT else "terminated"
-    assert said[-1].endswith(f"{what}; no partial output was left"), said
+    assert said[-1].endswith(f"{what}; no half-written file was left (rerun to resume)"), said
     assert "Traceback" not in err, err[-1500:]
     left = sorted(p.name for p in out.iterdir()) if out.exists() else []
     assert left in ([], PRODUCTS), (stage, left)

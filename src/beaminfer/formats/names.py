@@ -72,3 +72,19 @@ def inside(folder, path) -> Path:
             f"refusing to write {path}: it lies outside the output folder {folder}"
         )
     return Path(path)
+
+
+def header_text(text) -> str:
+    r"""``text`` for a FITS header card, which holds printable ASCII only.
+
+    Non-ASCII characters (a path with ``é`` or ``ü``) and control characters are written as
+    Python escapes (``\xe9``, ``\u2013``), so any path or name can be recorded; the
+    file's checksum in the card beside it identifies the file exactly.
+
+    Examples
+    --------
+    >>> header_text("/data/Jupiter é 1.nc")
+    '/data/Jupiter \\xe9 1.nc'
+    """
+    out = str(text).encode("ascii", "backslashreplace").decode("ascii")
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode() for c in out)

@@ -61,6 +61,7 @@ def execute(build_parser, argv=None) -> int:
             use_agg_backend()
             stage("imported")
             arm(name)
+            refuse_repeated_inputs(args)
             claim = _claim_output(args)
             try:
                 _remove_stale_temporaries(name, args)
@@ -126,6 +127,33 @@ def _claim_output(args):
     if names:
         identity = {n: _identity_value(getattr(args, n, None)) for n in names}
     return claim_folder(folder, args.command, identity, force=bool(getattr(args, "force", False)))
+
+
+def refuse_repeated_inputs(args) -> None:
+    """Refuse a list argument that names the same data twice (one file, or two files with
+    equal SHA-256): a transit or posterior given twice would count twice.
+
+    Raises
+    ------
+    BeamInferError
+        Naming both files.
+    """
+    from beaminfer.formats.files import sha256_file
+
+    for value in vars(args).values():
+        if not isinstance(value, list | tuple) or len(value) < 2:
+            continue
+        files = [Path(v) for v in value if isinstance(v, str | Path) and Path(v).is_file()]
+        seen: dict[str, Path] = {}
+        for f in files:
+            digest = sha256_file(f)
+            if digest in seen:
+                same = "the same file" if f.resolve() == seen[digest].resolve() else "the same data"
+                raise BeamInferError(
+                    f"{f} is {same} as {seen[digest]} (SHA-256 {digest[:12]}...): an input "
+                    "given twice would count twice; give each once"
+                )
+            seen[digest] = f
 
 
 def _identity_value(value):

@@ -58,7 +58,7 @@ def exit_code() -> int:
 def message(name: str | None = None) -> str:
     """The one line said when a signal ends the command."""
     what = "terminated" if _STATE.signum == signal.SIGTERM else "interrupted"
-    return f"{name or _STATE.name}: {what}; no partial output was left"
+    return f"{name or _STATE.name}: {what}; no half-written file was left (rerun to resume)"
 
 
 def _clean_up() -> None:

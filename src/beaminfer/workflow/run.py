@@ -26,6 +26,7 @@ from beaminfer.formats.products import (
 )
 from beaminfer.formats.provenance import sha256_text, version_record
 from beaminfer.products.compare import OUTPUT_NAMES as COMPARE_NAMES
+from beaminfer.runtime import stage
 from beaminfer.workflow.beam_check import BEAM_MODEL_JSON, write_beam_record
 from beaminfer.workflow.interrupt import Interrupt
 from beaminfer.workflow.rundir import RunDir, now
@@ -136,6 +137,7 @@ def _run_steps(settings: RunSettings, sc, scenario_path: Path, rd: RunDir, progr
     # 1. the scenario text, then simulate
     scen_copy = rd.path / SCENARIO_COPY
     _step(1, total, "simulate", f"{sc.name} (seed {sim_seed})")
+    stage("run-simulate")
     sim_params = {"scenario_sha256": sha256_text(sc.text), "seed": sim_seed}
     if not rd.up_to_date("simulate", sim_params, []):
         t0 = time.perf_counter()

@@ -13,6 +13,7 @@ import numpy as np
 
 from beaminfer import __version__
 from beaminfer.formats.files import write_atomic, write_json_atomic, write_text_atomic
+from beaminfer.formats.names import header_text
 from beaminfer.formats.provenance import version_record
 from beaminfer.products.window.compute import (
     BANDS,
@@ -115,7 +116,7 @@ def write_fits(path, result: dict, *, force: bool = True) -> Path:
             h["FSLGRID"] = (side["f_grid"], "part of FSL in the model's grid (rest: far)")
     h["NINPUT"] = (len(result["inputs"]), "posterior files")
     for i, rec in enumerate(result["inputs"], 1):
-        h[f"INP{i}"] = rec["path"]
+        h[f"INP{i}"] = header_text(rec["path"])  # a non-ASCII path: escaped
         h[f"SHA{i}"] = rec["sha256"]
     h["COMMENT"] = "Azimuthally symmetrised beam window B_l (B_0 = 1) with credible bands."
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.files import atomic_group
+from beaminfer.formats.names import header_text
 from beaminfer.formats.provenance import sha256_text, version_record
 from beaminfer.products.window.compute import beam_window, needed_lmax, sky_sigmas
 from beaminfer.products.window.products import CENTRE, DEFINITION
@@ -154,7 +155,7 @@ def write_true_window(sc, out_dir, seed: int, lmax: int | None = None) -> list[P
         name="BEAM_WINDOW_TRUE",
     )
     for line in header:
-        hdu.header["COMMENT"] = line
+        hdu.header["COMMENT"] = header_text(line)  # a non-ASCII name: escaped
     hdu.header["LMAX"] = (lmax, "largest multipole")
     hdu.header["SEED"] = (int(seed), "simulation seed")
     text = "".join(f"# {line}\n" for line in header) + "l,bl,bl2\n"
