@@ -120,6 +120,31 @@ def build_inputs(tmp: Path) -> dict[str, Path]:
     def zero_sigma(d):
         d.attrs["noise_sigma_mk"] = 0.0
 
+    def in_units(name, unit, factor):
+        def change(d):
+            d[name] = (d[name].dims, d[name].values * factor, {**d[name].attrs, "units": unit})
+
+        return change
+
+    def shuffled(d):
+        t = d["time_s"].values.copy()
+        t[[10, 11]] = t[[11, 10]]
+        d["time_s"] = ("sample", t)
+
+    def repeated(d):
+        t = d["time_s"].values.copy()
+        t[20] = t[19]
+        d["time_s"] = ("sample", t)
+
+    def zero_distance(d):
+        d["distance_km"].values[3] = 0.0
+
+    def nan_mean_distance(d):
+        d.attrs["mean_distance_km"] = float("nan")
+
+    def string_sigma(d):
+        d.attrs["noise_sigma_mk"] = "0.17"
+
     variant("nan_total", nan_total)
     variant("garbage_unsigned", garbage, checksum=False)
     variant("all_flagged", all_flagged)
@@ -128,6 +153,29 @@ def build_inputs(tmp: Path) -> dict[str, Path]:
     variant("no_truth", no_truth)
     variant("no_planet", no_planet)
     variant("zero_sigma", zero_sigma)
+    variant("distance_m", in_units("distance_km", "m", 1e3))
+    variant("total_k", in_units("total_mk", "K", 1e-3))
+    variant("time_min", in_units("time_s", "min", 1 / 60))
+    variant("distance_furlong", in_units("distance_km", "furlong", 1.0))
+    variant("shuffled_time", shuffled)
+    variant("repeated_time", repeated)
+    variant("zero_distance", zero_distance)
+    variant("nan_mean_distance", nan_mean_distance)
+    variant("string_sigma", string_sigma)
+    copy = tmp / "copy_of_good.nc"
+    shutil.copy(tod, copy)
+    paths["copy"] = copy
+    afile = tmp / "a_regular_file"
+    afile.write_text("not a folder\n")
+    paths["afile"] = afile
+    bad_manifest = tmp / "bad_manifest"
+    bad_manifest.mkdir()
+    (bad_manifest / "manifest.json").write_text("{ not json")
+    paths["bad_manifest"] = bad_manifest
+    list_manifest = tmp / "list_manifest"
+    list_manifest.mkdir()
+    (list_manifest / "manifest.json").write_text("[1, 2]")
+    paths["list_manifest"] = list_manifest
     text = tmp / "text.nc"
     text.write_text("not a netCDF file\n")
     paths["text"] = text
@@ -234,6 +282,116 @@ def cases(tmp: Path, p: dict[str, Path]):
             out,
         ],
     )
+    # issue 28: units, repeated inputs, columns, counts, seeds, bounds, folders, manifests
+    yield "fit: distance_km units furlong", fit("distance_furlong")
+    yield "fit: shuffled time_s", fit("shuffled_time", "--noise", "correlated")
+    yield "fit: repeated time_s", fit("repeated_time", "--noise", "correlated")
+    yield "fit: a distance of 0", fit("zero_distance")
+    yield "fit: NaN mean distance", fit("nan_mean_distance")
+    yield "fit: noise level a string", fit("string_sigma")
+    yield "fit: the same TOD twice", lambda out: ["fit", p["tod"], p["tod"], "--out", out]
+    yield "fit: a copy of the TOD with it", lambda out: ["fit", p["tod"], p["copy"], "--out", out]
+    yield "sample: the same TOD twice", lambda out: ["sample", p["tod"], p["copy"], "--out", out]
+    yield (
+        "window: the same posterior twice",
+        lambda out: ["window", p["posterior"], p["posterior"], "--lmax", "800", "--out", out],
+    )
+    yield "run: --chains 0", lambda out: ["run", "--chains", "0", "--out", out]
+    yield "run: --draws -5", lambda out: ["run", "--draws", "-5", "--out", out]
+    yield "run: --seed 2**63", lambda out: ["run", "--seed", str(2**63), "--out", out]
+    yield "run: --sim-seed 2**32", lambda out: ["run", "--sim-seed", str(2**32), "--out", out]
+    yield (
+        "run: noise 0",
+        lambda out: [
+            "run",
+            _scenario(tmp, "noise0", _edit("noise", "white_sigma_mk", "0.0")),
+            "--out",
+            out,
+        ],
+    )
+    yield (
+        "run: bad [budget] key",
+        lambda out: [
+            "run",
+            _scenario(tmp, "budkey", BASE + "\n[budget]\ncalibraton = 0.01\n"),
+            "--out",
+            out,
+        ],
+    )
+    yield (
+        "run: [budget] n_mc 0",
+        lambda out: [
+            "run",
+            _scenario(tmp, "budnmc", BASE + "\n[budget]\nn_mc = 0\n"),
+            "--out",
+            out,
+        ],
+    )
+    yield (
+        "campaign: --calibration -1",
+        lambda out: ["campaign", "lfi", "--calibration", "-1", "--out", out],
+    )
+    yield (
+        "window: --lmax 1e8",
+        lambda out: ["window", p["posterior"], "--lmax", "1e8", "--out", out],
+    )
+    yield (
+        "import: --gap-days -1",
+        lambda out: [
+            "import",
+            "generic",
+            p["tod"],
+            "--detector",
+            "d",
+            "--gap-days",
+            "-1",
+            "--out",
+            out,
+        ],
+    )
+    yield (
+        "simulate: --seed 2**63",
+        lambda out: [
+            "simulate",
+            MODELS / "paper_jupiter1_elliptical.toml",
+            "--seed",
+            str(2**63),
+            "--out",
+            out,
+        ],
+    )
+    yield "scenario: seed 2**63", sim("seed63", BASE.replace("seed = 20001102", f"seed = {2**63}"))
+    yield (
+        "scenario: smearing_oversample 100000",
+        sim("oversample", _edit("systematics", "smearing_oversample", "100000")),
+    )
+    yield "scenario: radiometers 1e6", sim("radiom", _edit("noise", "radiometers", "1000000"))
+    yield (
+        "simulate: --out a regular file",
+        lambda out: ["simulate", MODELS / "paper_jupiter1_elliptical.toml", "--out", p["afile"]],
+    )
+    yield (
+        "simulate: --out below a regular file",
+        lambda out: [
+            "simulate",
+            MODELS / "paper_jupiter1_elliptical.toml",
+            "--out",
+            p["afile"] / "sub",
+        ],
+    )
+    yield (
+        "simulate: another seed into a simulate folder",
+        lambda out: [
+            "simulate",
+            MODELS / "paper_jupiter1_elliptical.toml",
+            "--seed",
+            "7",
+            "--out",
+            tmp / "good",
+        ],
+    )
+    yield "report: manifest.json not JSON", lambda out: ["report", p["bad_manifest"]]
+    yield "report: manifest.json a list", lambda out: ["report", p["list_manifest"]]
     yield (
         "validate: n-sims 0",
         lambda out: [
@@ -245,6 +403,73 @@ def cases(tmp: Path, p: dict[str, Path]):
             out,
         ],
     )
+
+
+#: Inputs that are not wrong, only in other units: the fit must equal the good TOD's.
+SAME_ANSWER = {
+    "fit: distance_km in m": "distance_m",
+    "fit: total_mk in K": "total_k",
+    "fit: time_s in min": "time_min",
+}
+
+#: A process that holds a folder's lock (another command writing it).
+HOLDER = (
+    "import sys, time; from pathlib import Path; from beaminfer.workflow.rundir import DirLock; "
+    "lock = DirLock(Path(sys.argv[1])); print('held', flush=True); time.sleep(600)"
+)
+#: Commands run against a folder another process is writing.
+LOCKED = (
+    ("simulate", MODELS / "paper_jupiter1_elliptical.toml"),
+    ("run",),
+    ("validate", MODELS / "paper_jupiter1_elliptical.toml", "--n-sims", "2"),
+    ("campaign", "lfi"),
+    ("window", "p.nc", "--lmax", "800"),
+    ("budget", "p.nc"),
+    ("sample", "x.nc"),
+)
+
+
+def same_answer_rows(tmp: Path, p: dict[str, Path]) -> list[dict]:
+    """Fit the good TOD and each :data:`SAME_ANSWER` copy; equal tables: ``converted``."""
+    ref = tmp / "fit_ref"
+    r = _cli(["fit", p["tod"], "--out", ref], tmp)
+    assert r.returncode == 0, r.stderr
+    table = json.loads((ref / "fit_elliptical.json").read_text())["table"]
+    rows = []
+    for name, key in SAME_ANSWER.items():
+        out = tmp / f"fit_{key}"
+        r = _cli(["fit", p[key], "--out", out], tmp)
+        got = out / "fit_elliptical.json"
+        same = r.returncode == 0 and json.loads(got.read_text())["table"] == table
+        outcome = "converted" if same else ("silent wrong" if r.returncode == 0 else "traceback")
+        rows.append({"case": name, "outcome": outcome, "exit": r.returncode, "message": ""})
+    return rows
+
+
+def locked_rows(tmp: Path) -> list[dict]:
+    """Each :data:`LOCKED` command against a folder another process holds."""
+    folder = tmp / "busy"
+    rows = []
+    with subprocess.Popen(
+        [sys.executable, "-c", HOLDER, str(folder)], stdout=subprocess.PIPE, text=True
+    ) as holder:
+        assert holder.stdout.readline().strip() == "held"
+        try:
+            for argv in LOCKED:
+                before = sorted(q.name for q in folder.iterdir())
+                r = _cli([*argv, "--out", folder], tmp)
+                after = sorted(q.name for q in folder.iterdir())
+                outcome = classify(r, tmp / "nothing")
+                if outcome == "refused" and after != before:
+                    outcome = "left output"
+                last = (r.stderr.strip().splitlines() or [""])[-1][:150]
+                case = f"{argv[0]}: a folder another process writes"
+                rows.append(
+                    {"case": case, "outcome": outcome, "exit": r.returncode, "message": last}
+                )
+        finally:
+            holder.kill()
+    return rows
 
 
 def classify(r: subprocess.CompletedProcess, out: Path) -> str:
@@ -277,9 +502,14 @@ def main(argv=None) -> int:
             last = (r.stderr.strip().splitlines() or [""])[-1][:150]
             rows.append({"case": name, "outcome": outcome, "exit": r.returncode, "message": last})
             print(f"{outcome:12s} {r.returncode:3d}  {name:40s} {last}", flush=True)
+        for row in [*same_answer_rows(tmp, paths), *locked_rows(tmp)]:
+            rows.append(row)
+            print(f"{row['outcome']:12s} {row['exit']:3d}  {row['case']:40s} {row['message']}")
     totals = {k: sum(r["outcome"] == k for r in rows) for k in ("refused", "accepted")}
     totals["traceback"] = sum(r["outcome"] == "traceback" for r in rows)
     totals["left output"] = sum(r["outcome"] == "left output" for r in rows)
+    totals["converted (same answer)"] = sum(r["outcome"] == "converted" for r in rows)
+    totals["silent wrong"] = sum(r["outcome"] == "silent wrong" for r in rows)
     totals["inputs tried"] = len(rows)
     from beaminfer import __version__
 

@@ -633,3 +633,24 @@ def test_a_signal_in_runs_simulate_step_leaves_a_folder_that_reruns(tmp_path, si
     assert (out / "manifest.json").exists() and not (out / LOCK_NAME).exists() or signum == 9
     with RunDir(out, force=False) as rd:  # what the rerun opens: no --force needed
         assert isinstance(rd.manifest.get("steps"), dict)
+
+
+# -- run: what it needs of its scenario, before the simulation ----------------------------
+
+
+@pytest.mark.parametrize(
+    ("section", "key", "value", "words"),
+    [
+        ("noise", "white_sigma_mk", "0.0", "needs a noise level > 0"),
+        ("budget", "calibration", "-0.5", "[budget]: calibration must be >= 0"),
+        ("budget", "n_mc", "0", "[budget]: n_mc"),
+        ("budget", "calibraton", "0.01", "unknown key"),
+        ("budget", "exclude", '"radius"', "exclude must be a list"),
+    ],
+)
+def test_run_refuses_its_scenario_before_simulating(tmp_path, capsys, section, key, value, words):
+    path = tmp_path / "edited.toml"
+    path.write_text(_edit(section, key, value))
+    out = tmp_path / "out"
+    _one_line_refusal(capsys, main(["run", str(path), "--out", str(out)]), [words])
+    assert not out.exists()  # refused before the run directory was made
