@@ -472,15 +472,17 @@ def test_another_run_of_a_command_in_the_same_folder_is_refused(tmp_path):
     from beaminfer.workflow.rundir import OWNER_NAME, claim_folder
 
     folder = tmp_path / "o"
+    claim_folder(folder, "simulate", {"seed": 1}, force=False).release()  # failed: no record
+    assert not folder.exists()  # made and left empty: removed
     folder.mkdir()
-    claim_folder(folder, "simulate", {"seed": 1}, force=False).release()
+    claim_folder(folder, "simulate", {"seed": 1}, force=False).release(succeeded=True)
     (folder / "jupiter_1.nc").write_text("x")
     claim_folder(folder, "simulate", {"seed": 1}, force=False).release()  # the same: resumes
     with pytest.raises(OutputExistsError, match="another simulate run .different seed."):
         claim_folder(folder, "simulate", {"seed": 2}, force=False)
     with pytest.raises(OutputExistsError, match="different scenario, seed"):
         claim_folder(folder, "simulate", {"seed": 2, "scenario": "b"}, force=False)
-    claim_folder(folder, "simulate", {"seed": 2}, force=True).release()
+    claim_folder(folder, "simulate", {"seed": 2}, force=True).release(succeeded=True)
     assert json.loads((folder / OWNER_NAME).read_text())["simulate"] == {"seed": 2}
 
 

@@ -62,7 +62,7 @@ def execute(build_parser, argv=None) -> int:
             stage("imported")
             arm(name)
             refuse_repeated_inputs(args)
-            claim = _claim_output(args)
+            claim, code = _claim_output(args), None
             try:
                 _remove_stale_temporaries(name, args)
                 interrupt.check()
@@ -71,7 +71,7 @@ def execute(build_parser, argv=None) -> int:
                 interrupt.check()
             finally:
                 if claim is not None:
-                    claim.release()
+                    claim.release(succeeded=code == 0)
             return code
     except BeamInferError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)

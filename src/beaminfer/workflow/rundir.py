@@ -59,11 +59,12 @@ class DirLock:
 
     def __init__(self, path: Path):
         self.open = False
+        made = not path.exists()
         path.mkdir(parents=True, exist_ok=True)
         self.key = path.resolve()
         entry = DirLock._held.get(self.key)
         if entry is None:
-            entry = DirLock._held[self.key] = [self._acquire(path), 0]
+            entry = DirLock._held[self.key] = [self._acquire(path), 0, made]
         entry[1] += 1
         self.open = True
 
@@ -109,6 +110,7 @@ class DirLock:
             with contextlib.suppress(OSError):
                 (self.key / LOCK_NAME).unlink()
             entry[0].close()
+            _remove_if_made_and_empty(self.key, entry[2])
 
     def __del__(self):
         self.release()
@@ -122,6 +124,15 @@ class DirLock:
                 (key / LOCK_NAME).unlink()
             with contextlib.suppress(OSError):
                 entry[0].close()
+            _remove_if_made_and_empty(key, entry[2])
+
+
+def _remove_if_made_and_empty(folder: Path, made: bool) -> None:
+    """Remove ``folder`` if this process made it and nothing was written into it (a
+    refused or interrupted command leaves no empty folder behind)."""
+    if made:
+        with contextlib.suppress(OSError):
+            folder.rmdir()  # only an empty folder goes
 
 
 def now() -> str:
@@ -385,11 +396,15 @@ class FolderClaim:
     command made it and left nothing in it).
     """
 
-    def __init__(self, path: Path, lock: DirLock, made: bool):
-        self.path, self.lock, self.made = path, lock, made
+    def __init__(self, path: Path, lock: DirLock, made: bool, record: dict | None = None):
+        self.path, self.lock, self.made, self.record = path, lock, made, record
 
-    def release(self) -> None:
-        """Let go of the lock; remove the folder if this command made it and it is empty."""
+    def release(self, succeeded: bool = False) -> None:
+        """Let go of the lock (after writing the owner record if the command
+        ``succeeded``); remove the folder if this command made it and it is empty."""
+        if succeeded and self.record is not None and self.path.is_dir():
+            with contextlib.suppress(OSError):
+                write_json_atomic(self.path / OWNER_NAME, self.record, force=True)
         self.lock.release()
         if self.made and self.path.is_dir():
             left = [q for q in self.path.iterdir() if q.name not in HOUSEKEEPING]
@@ -449,9 +464,8 @@ def claim_folder(path, command: str, identity: dict | None, *, force: bool) -> F
                     f"{p} holds the output of another {command} run (different "
                     f"{', '.join(diff)}): choose another --out, or --force to replace it"
                 )
-            if previous != identity:
-                records[command] = identity
-                write_json_atomic(p / OWNER_NAME, records, force=True)
+            if previous != identity:  # written when the command succeeds (release)
+                claim.record = {**records, command: identity}
     except BaseException:
         claim.release()
         raise
