@@ -15,3 +15,7 @@ class TODError(BeamInferError):
 
 class OutputExistsError(BeamInferError):
     """An output exists and --force was not given."""
+
+
+class EphemerisError(BeamInferError):
+    """An ephemeris file (spacecraft or planet table, JPL kernel) is missing or unusable."""

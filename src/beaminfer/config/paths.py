@@ -19,19 +19,30 @@ from pathlib import Path
 from beaminfer.config.schema import parse_toml
 from beaminfer.errors import ScenarioError
 
-__all__ = ["PATH_KEYS", "anchor_paths", "relative_paths"]
+__all__ = ["PATH_KEYS", "anchor_paths", "is_kernel_name", "relative_paths"]
 
 #: Dotted keys of a scenario whose string value names a file; ``mission.ephemeris`` is a
-#: path unless it is "builtin".
+#: path unless it is "builtin" or a JPL DE name (:func:`is_kernel_name`).
 PATH_KEYS = (
     "beam.grid_file",
     "mission.ephemeris",
+    "mission.spacecraft_ephemeris",
+    "mission.planet_table",
     "cmb.cl_file",
     "cmb.realistic.grid_file",
     "straylight.pattern.file",
 )
 #: values of a path key that name no file
 NOT_PATHS = {"mission.ephemeris": ("builtin",)}
+
+#: A JPL DE kernel named, not a path: "de421", "DE440s", ...
+_KERNEL_NAME = re.compile(r"^de\d{3}[a-z]?$", re.IGNORECASE)
+
+
+def is_kernel_name(value: str) -> bool:
+    """Whether ``mission.ephemeris`` names a JPL DE kernel ("de421") rather than a file."""
+    return bool(_KERNEL_NAME.match(str(value)))
+
 
 # a one-line TOML string: basic "..." (with escapes) or literal '...'
 _STRING = r"(\"(?:[^\"\\\n]|\\.)*\"|'[^'\n]*')"
@@ -63,6 +74,8 @@ def relative_paths(doc: dict) -> dict[str, str]:
     for key in PATH_KEYS:
         value = _get(doc, key)
         if not isinstance(value, str) or not value or value in NOT_PATHS.get(key, ()):
+            continue
+        if key == "mission.ephemeris" and is_kernel_name(value):
             continue
         if not Path(value).expanduser().is_absolute():
             out[key] = value

@@ -70,6 +70,10 @@ class Mission:
     lissajous_amplitude_y_km: float = 0.0
     lissajous_amplitude_z_km: float = 0.0
     lissajous_period_days: float = 180.0
+    #: a spacecraft state table (Horizons VECTORS, CSV, netCDF) replacing the L2 model
+    spacecraft_ephemeris: str = ""
+    #: a Horizons OBSERVER table of one planet seen from the spacecraft
+    planet_table: str = ""
 
 
 @dataclass(frozen=True)

@@ -50,21 +50,68 @@ def icrs_to_ecliptic_matrix() -> np.ndarray:
     return np.stack([ecl.x.value, ecl.y.value, ecl.z.value])  # columns are images of ICRS axes
 
 
-def _ephemeris_context(ephemeris: str):
+#: The package that ships JPL DE kernels as a wheel, and the kernels it ships.
+KERNEL_PACKAGE = "skyfield-data"
+
+
+def kernel_path(ephemeris: str) -> str:
+    """The file of a JPL kernel named by ``mission.ephemeris``.
+
+    Parameters
+    ----------
+    ephemeris : str
+        A DE name (``"de421"``: :func:`beaminfer.config.paths.is_kernel_name`), found in an
+        installed package that ships it (:data:`KERNEL_PACKAGE`, whose wheel holds
+        ``de421.bsp``), or the path of a ``.bsp`` file.
+
+    Returns
+    -------
+    str
+        The kernel's path.
+
+    Raises
+    ------
+    ScenarioError
+        No installed package ships the named kernel, or the file does not exist.
+    """
+    from beaminfer.config.paths import is_kernel_name
+
+    if is_kernel_name(ephemeris):
+        name = ephemeris.lower()
+        try:
+            import skyfield_data
+        except ImportError:
+            raise ScenarioError(
+                f"mission.ephemeris = {ephemeris!r}: no kernel installed; pip install "
+                f"{KERNEL_PACKAGE} (it ships de421.bsp) or give the .bsp file's path"
+            ) from None
+        path = Path(skyfield_data.__file__).parent / "data" / f"{name}.bsp"
+        if not path.is_file():
+            raise ScenarioError(
+                f"mission.ephemeris = {ephemeris!r}: {KERNEL_PACKAGE} does not ship "
+                f"{name}.bsp; download it and give the file's path"
+            )
+        return str(path)
+    path = Path(ephemeris).expanduser()
+    if not path.is_file():
+        raise ScenarioError(f"mission.ephemeris: JPL kernel not found: {ephemeris}")
+    return str(path)
+
+
+def ephemeris_context(ephemeris: str):
+    """astropy's ``solar_system_ephemeris.set`` for "builtin", a DE name or a kernel path."""
     from astropy.coordinates import solar_system_ephemeris
 
     if ephemeris == "builtin":
         return solar_system_ephemeris.set("builtin")
-    path = Path(ephemeris)
-    if not path.is_file():
-        raise ScenarioError(f"mission.ephemeris: JPL kernel not found: {ephemeris}")
+    path = kernel_path(ephemeris)
     try:
         import jplephem  # noqa: F401
     except ImportError as exc:  # pragma: no cover - depends on the environment
         raise ScenarioError(
             "mission.ephemeris: a JPL kernel needs jplephem (pip install jplephem)"
         ) from exc
-    return solar_system_ephemeris.set(str(path))
+    return solar_system_ephemeris.set(path)
 
 
 @dataclass(frozen=True)
@@ -119,7 +166,7 @@ def tabulate_body(
     step_d = TABLE_STEP_H / 24.0
     jd = np.arange(jd_start - 1.0 - step_d, jd_end + 1.0 + 2 * step_d, step_d)
     rot = icrs_to_ecliptic_matrix()
-    with _ephemeris_context(ephemeris):
+    with ephemeris_context(ephemeris):
         try:
             pos, vel = get_body_barycentric_posvel(name, Time(jd, format="jd", scale="tdb"))
         except (KeyError, ValueError) as exc:
@@ -257,7 +304,30 @@ def apparent_direction(
     dist = np.linalg.norm(rel, axis=-1)
     unit = rel / dist[..., None]
     if aberration:
-        beta = orbit.velocity_km_s(jd) / SPEED_OF_LIGHT_KM_S
-        unit = unit + beta - unit * np.sum(unit * beta, axis=-1, keepdims=True)
-        unit /= np.linalg.norm(unit, axis=-1, keepdims=True)
+        unit = aberrate(unit, orbit.velocity_km_s(jd))
     return unit, dist
+
+
+def aberrate(unit, velocity_km_s) -> np.ndarray:
+    """First-order stellar aberration of unit directions seen by a moving observer.
+
+    With beta = v / c,
+
+        u' = (u + beta - u (u . beta)) / |...|.
+
+    Parameters
+    ----------
+    unit : array_like, shape (..., 3)
+        Unit directions (astrometric).
+    velocity_km_s : array_like, shape (..., 3)
+        The observer's barycentric velocity, km/s.
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., 3)
+        The apparent unit directions.
+    """
+    u = np.asarray(unit, dtype=float)
+    beta = np.asarray(velocity_km_s, dtype=float) / SPEED_OF_LIGHT_KM_S
+    out = u + beta - u * np.sum(u * beta, axis=-1, keepdims=True)
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)

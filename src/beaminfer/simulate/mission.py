@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from beaminfer.config.scenario import ScanLaw, Scenario
+from beaminfer.errors import EphemerisError
 from beaminfer.geometry.ephemeris import (
     L2_ORIGIN_BODY,
     BodyTable,
@@ -15,6 +17,12 @@ from beaminfer.geometry.ephemeris import (
     tabulate_body,
 )
 from beaminfer.geometry.scanning import Rings, n_rings, spin_axes
+from beaminfer.geometry.spacecraft import (
+    ObservedPlanet,
+    TabulatedOrbit,
+    observed_planet,
+    tabulated_orbit,
+)
 
 
 @dataclass(frozen=True)
@@ -44,13 +52,20 @@ class MissionGeometry:
     rings: Rings
     light_time: bool
     aberration: bool
+    observed: dict[str, ObservedPlanet] = field(default_factory=dict)
 
     def planet_direction(self, planet: str, jd_tdb):
         """Unit direction and distance (km) of ``planet`` from the spacecraft.
 
         :func:`~beaminfer.geometry.ephemeris.apparent_direction` with the scenario's
-        light-time and aberration switches.
+        light-time and aberration switches; for a planet of ``observed`` (an observer
+        table, ``mission.planet_table``) the table's direction, aberrated by the
+        spacecraft's velocity when ``aberration``.
         """
+        if planet in self.observed:
+            jd = np.asarray(jd_tdb, dtype=float)
+            vel = self.orbit.velocity_km_s(jd) if self.aberration else None
+            return self.observed[planet].direction(jd, vel)
         return apparent_direction(
             self.bodies[planet],
             self.orbit,
@@ -58,6 +73,21 @@ class MissionGeometry:
             light_time=self.light_time,
             aberration=self.aberration,
         )
+
+    def ephemeris_attrs(self) -> dict:
+        """Where the spacecraft and the planets come from, as TOD attributes."""
+        orbit = self.orbit
+        out = {"spacecraft_orbit": "l2 model"}
+        if isinstance(orbit, TabulatedOrbit):
+            out = {
+                "spacecraft_orbit": "ephemeris file",
+                "spacecraft_ephemeris": Path(orbit.source).name,
+                "spacecraft_ephemeris_sha256": orbit.sha256,
+            }
+        for name, obs in self.observed.items():
+            out[f"planet_table_{name}"] = Path(obs.source).name
+            out[f"planet_table_{name}_sha256"] = obs.sha256
+        return out
 
     @property
     def alpha_rad(self) -> float:
@@ -85,18 +115,53 @@ def build_geometry(sc: Scenario, planets=None) -> MissionGeometry:
     jd0 = Time(m.start, scale="tdb").jd
     jd1 = jd0 + m.duration_days
     sun = tabulate_body("sun", jd0, jd1, m.ephemeris)
-    emb = tabulate_body(L2_ORIGIN_BODY, jd0, jd1, m.ephemeris)
-    orbit = Orbit(
-        sun,
-        emb,
-        l2_distance_km=m.l2_distance_km,
-        amplitude_y_km=m.lissajous_amplitude_y_km,
-        amplitude_z_km=m.lissajous_amplitude_z_km,
-        period_days=m.lissajous_period_days,
-        jd_ref=jd0,
-    )
+    if m.spacecraft_ephemeris:
+        orbit = spacecraft_orbit(m.spacecraft_ephemeris, sun, m.ephemeris)
+        orbit.require_span(jd0, jd1 + 1.0 / 24.0, "the mission (mission.start, duration_days)")
+    else:
+        emb = tabulate_body(L2_ORIGIN_BODY, jd0, jd1, m.ephemeris)
+        orbit = Orbit(
+            sun,
+            emb,
+            l2_distance_km=m.l2_distance_km,
+            amplitude_y_km=m.lissajous_amplitude_y_km,
+            amplitude_z_km=m.lissajous_amplitude_z_km,
+            period_days=m.lissajous_period_days,
+            jd_ref=jd0,
+        )
+    observed = {}
+    if m.planet_table:
+        obs = planet_observer_table(m.planet_table)
+        observed[obs.name] = obs
     names = planets if planets is not None else sc.targets.planets
     bodies = {name: tabulate_body(name, jd0, jd1, m.ephemeris) for name in names}
     law = sc.scanning.law()
     rings = spin_axes(law, orbit, jd0, np.arange(n_rings(law, m.duration_days)))
-    return MissionGeometry(jd0, law, orbit, bodies, rings, m.light_time, m.aberration)
+    for name, obs in observed.items():
+        if name in names and (obs.jd_tdb[0] > jd0 or obs.jd_tdb[-1] < jd1):
+            raise EphemerisError(
+                f"{obs.source}: the {name} observer table does not cover the mission "
+                f"(JD {jd0:.3f} to {jd1:.3f} TDB)"
+            )
+    return MissionGeometry(jd0, law, orbit, bodies, rings, m.light_time, m.aberration, observed)
+
+
+def spacecraft_orbit(path, sun, ephemeris: str = "builtin") -> TabulatedOrbit:
+    """The spacecraft's orbit from a state table file (``mission.spacecraft_ephemeris``)."""
+    from beaminfer.formats.ephemeris_tables import read_state_table
+
+    return tabulated_orbit(read_state_table(path), sun, ephemeris)
+
+
+def planet_observer_table(path) -> ObservedPlanet:
+    """A planet's direction from a Horizons OBSERVER table (``mission.planet_table``)."""
+    from beaminfer.constants import PLANETS
+    from beaminfer.formats.ephemeris_tables import read_observer_table
+
+    obs = observed_planet(read_observer_table(path))
+    if obs.name not in PLANETS:
+        raise EphemerisError(
+            f"{path}: target {obs.name!r} is not a planet beaminfer simulates "
+            f"({', '.join(PLANETS)})"
+        )
+    return obs

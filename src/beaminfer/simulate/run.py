@@ -205,6 +205,7 @@ def simulate_transit(
         "true_r_k_mk": true_r_k if rings["rings"] else 1e3 * t_b * area / mean_d**2 / omega4,
         **rings,
         "n_rings": int(1 + np.count_nonzero(smp.ring[1:] != smp.ring[:-1])),  # time order
+        **geom.ephemeris_attrs(),
     }
     if sc.beam.kind == "gaussian":
         attrs.update(
