@@ -80,7 +80,8 @@ def test_text_keeps_its_comments_and_layout(tmp_path):
 def test_every_path_key_is_anchored_and_builtin_is_not(tmp_path, monkeypatch):
     text = (
         GRID_SCENARIO
-        + '[mission]\nephemeris = "de430.bsp"\n'
+        + '[mission]\nephemeris = "de430.bsp"\nspacecraft_ephemeris = "orbit/sc.csv"\n'
+        + "planet_table = 'orbit/jupiter.csv'\n"
         + '[cmb]\ncl_file = "cl.txt"\n[cmb.realistic]\nkind = "physical_optics"\n'
         + "grid_file = 'beams/b.toml'\n"
         + '[straylight.pattern]\nkind = "grasp"\nfile = "cuts/x.cut"\n'
@@ -88,6 +89,8 @@ def test_every_path_key_is_anchored_and_builtin_is_not(tmp_path, monkeypatch):
     base, elsewhere = _scenario_dir(tmp_path, text)
     out = tomllib.loads(anchor_paths(text, base))
     assert out["mission"]["ephemeris"] == str(base / "de430.bsp")
+    assert out["mission"]["spacecraft_ephemeris"] == str(base / "orbit" / "sc.csv")
+    assert out["mission"]["planet_table"] == str(base / "orbit" / "jupiter.csv")
     assert out["cmb"]["cl_file"] == str(base / "cl.txt")
     assert out["cmb"]["realistic"]["grid_file"] == str(base / "beams" / "b.toml")
     assert out["straylight"]["pattern"]["file"] == str(base / "cuts" / "x.cut")
@@ -98,7 +101,16 @@ def test_every_path_key_is_anchored_and_builtin_is_not(tmp_path, monkeypatch):
     assert cfg.realistic.grid_file == str(base / "beams" / "b.toml")
     builtin = GRID_SCENARIO + '[mission]\nephemeris = "builtin"\n'
     assert tomllib.loads(anchor_paths(builtin, base))["mission"]["ephemeris"] == "builtin"
-    assert {k.split(".")[-1] for k in PATH_KEYS} == {"grid_file", "ephemeris", "cl_file", "file"}
+    named = GRID_SCENARIO + '[mission]\nephemeris = "de421"\n'  # a DE name, not a file
+    assert tomllib.loads(anchor_paths(named, base))["mission"]["ephemeris"] == "de421"
+    assert {k.split(".")[-1] for k in PATH_KEYS} == {
+        "grid_file",
+        "ephemeris",
+        "spacecraft_ephemeris",
+        "planet_table",
+        "cl_file",
+        "file",
+    }
 
 
 @pytest.mark.parametrize(
