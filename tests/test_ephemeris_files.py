@@ -46,6 +46,11 @@ def _scenario(extra: str = "", days: float = DAYS):
     return text
 
 
+def _angle(a, b):
+    """Angle between unit vectors (rad), from the chord: exact near 0, unlike arccos."""
+    return 2.0 * np.arcsin(np.linalg.norm(a - b, axis=-1) / 2.0)
+
+
 @pytest.fixture(scope="module")
 def lissajous():
     """beaminfer's Lissajous orbit over 20 days and its geometry."""
@@ -137,7 +142,7 @@ def test_horizons_icrf_table_reads_back_within_1_km(lissajous, tmp_path):
     for aberration in (False, True):
         g0, d0 = apparent_direction(body, lissajous.orbit, t, aberration=aberration)
         g1, d1 = apparent_direction(body, orbit, t, aberration=aberration)
-        ang = np.arccos(np.clip(np.sum(g0 * g1, -1), -1, 1))
+        ang = _angle(g0, g1)
         assert ang.max() < 0.01 * ARCMIN
         assert np.abs(d1 - d0).max() < 1.0
 
@@ -209,7 +214,7 @@ def test_scenario_with_a_spacecraft_ephemeris(lissajous, tmp_path):
     t = _off_grid(lissajous, seed=3)
     g0, _ = lissajous.planet_direction("jupiter", t)
     g1, _ = geom.planet_direction("jupiter", t)
-    assert np.arccos(np.clip(np.sum(g0 * g1, -1), -1, 1)).max() < 0.01 * ARCMIN
+    assert _angle(g0, g1).max() < 0.01 * ARCMIN
 
 
 def write_observer(path, jd, ra_deg, dec_deg, delta_au, *, time_col="JDTDB", target="Jupiter"):
@@ -244,7 +249,7 @@ def test_observer_table_gives_the_planet_direction(lissajous, tmp_path):
     t = t[t < jd[-1]]
     g0, d0 = apparent_direction(lissajous.bodies["jupiter"], lissajous.orbit, t)
     g1, d1 = obs.direction(t)
-    assert np.arccos(np.clip(np.sum(g0 * g1, -1), -1, 1)).max() < 0.01 * ARCMIN
+    assert _angle(g0, g1).max() < 0.01 * ARCMIN
     assert np.abs(d1 / d0 - 1).max() < 1e-9
     # in a scenario: the table's planet takes its direction from the table
     sc = loads(_scenario('planet_table = "obs.csv"', days=DAYS - 1), str(tmp_path / "s.toml"))
@@ -252,7 +257,7 @@ def test_observer_table_gives_the_planet_direction(lissajous, tmp_path):
     assert "jupiter" in geom.observed and "planet_table_jupiter_sha256" in geom.ephemeris_attrs()
     inside = t < jd[-1] - 1
     g2, _ = geom.planet_direction("jupiter", t[inside])
-    assert np.arccos(np.clip(np.sum(g0[inside] * g2, -1), -1, 1)).max() < 0.01 * ARCMIN
+    assert _angle(g0[inside], g2).max() < 0.01 * ARCMIN
 
 
 def test_observer_table_in_ut_sexagesimal(tmp_path):
