@@ -51,9 +51,7 @@ def test_de421_direction_and_light_time_match_skyfield(planet, target):
     earth = kernel["earth"].at(t).position.km
     off = rng.normal(size=(3, jd.size))
     obs_icrs_km = earth + 1.5e6 * off / np.linalg.norm(off, axis=0)
-    ref = Barycentric(obs_icrs_km / AU_KM, np.zeros_like(obs_icrs_km), t=t).observe(
-        kernel[target]
-    )
+    ref = Barycentric(obs_icrs_km / AU_KM, np.zeros_like(obs_icrs_km), t=t).observe(kernel[target])
     g_ref = ref.position.km / np.linalg.norm(ref.position.km, axis=0)
     lt_ref_s = ref.light_time * 86400.0
     kernel.close()
