@@ -16,6 +16,7 @@ detector frame that moves its line of sight by d1 along x_T and d2 along y_T
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -60,6 +61,198 @@ def _smear(values: np.ndarray, t_s: np.ndarray, dt_s: float) -> np.ndarray:
     return np.where(count > 0, total / np.maximum(count, 1), 0.0)
 
 
+#: Default radius of the cut around the planet, in nominal FWHM (when the FWHM is known).
+RADIUS_FWHM = 5.0
+
+
+@dataclass(frozen=True)
+class Cut:
+    """Which samples an import keeps: the patch, and a radius around the beam centre.
+
+    A sample is kept when the planet is in front of the detector, within the square
+    patch |x - x*|, |y - y*| <= h, and (when ``radius_deg`` > 0) within ``radius_deg`` of
+    the nominal beam centre (x*, y*, sqrt(1 - x*^2 - y*^2)) on the sky: the samples
+    within that radius of the planet.
+
+    Attributes
+    ----------
+    half_width_deg : float
+        The patch's half-width h.
+    radius_deg : float
+        The radius; 0: the patch alone.
+    fwhm_arcmin : float
+        The nominal FWHM the radius was set from (0 when it was given in degrees or
+        there is none).
+    radius_fwhm : float
+        The radius in FWHM (0 when not set from the FWHM).
+    """
+
+    half_width_deg: float = PATCH_HALF_WIDTH_DEG
+    radius_deg: float = 0.0
+    fwhm_arcmin: float = 0.0
+    radius_fwhm: float = 0.0
+
+    @classmethod
+    def make(
+        cls,
+        half_width_deg: float = PATCH_HALF_WIDTH_DEG,
+        *,
+        radius_deg: float | None = None,
+        radius_fwhm: float = RADIUS_FWHM,
+        fwhm_arcmin: float = 0.0,
+    ) -> Cut:
+        """The cut of ``beaminfer import``'s options.
+
+        ``radius_deg`` when given (0: no radius cut), else ``radius_fwhm`` times
+        ``fwhm_arcmin`` when the FWHM is known (> 0), else the patch alone.
+        """
+        if not half_width_deg > 0:
+            raise BeamInferError("--patch-half-width-deg must be > 0")
+        if radius_deg is not None:
+            if radius_deg < 0:
+                raise BeamInferError("--radius-deg must be >= 0")
+            return cls(half_width_deg, float(radius_deg))
+        if fwhm_arcmin > 0 and radius_fwhm > 0:
+            radius = radius_fwhm * fwhm_arcmin / 60.0
+            return cls(half_width_deg, radius, float(fwhm_arcmin), float(radius_fwhm))
+        if radius_fwhm < 0:
+            raise BeamInferError("--radius-fwhm must be >= 0")
+        return cls(half_width_deg)
+
+    def attrs(self) -> dict:
+        """The cut as ``import_cut*`` TOD attributes."""
+        if self.radius_deg > 0:
+            how = f"patch of half-width {self.half_width_deg:g} deg and {self.radius_deg:g} deg"
+            how += " of the beam centre"
+            if self.radius_fwhm > 0:
+                how += f" ({self.radius_fwhm:g} x FWHM {self.fwhm_arcmin:g} arcmin)"
+        else:
+            how = f"patch of half-width {self.half_width_deg:g} deg"
+        return {
+            "import_cut": how,
+            "import_cut_radius_deg": float(self.radius_deg),
+            "import_cut_radius_fwhm": float(self.radius_fwhm),
+            "import_cut_fwhm_arcmin": float(self.fwhm_arcmin),
+        }
+
+
+@dataclass
+class Kept:
+    """The samples of a TOD that pass a :class:`Cut`, with the planet seen there.
+
+    Attributes
+    ----------
+    ext : ExternalTOD
+        The kept samples only (no spacecraft positions: already used).
+    g : numpy.ndarray, shape (k, 3)
+        The planet's apparent unit directions (ecliptic).
+    distance_km : numpy.ndarray, shape (k,)
+        Its light-time-corrected distances.
+    x, y : numpy.ndarray, shape (k,)
+        Its direction cosines on x_T, y_T.
+    n_read : int
+        Samples read before the cut.
+    """
+
+    ext: ExternalTOD
+    g: np.ndarray
+    distance_km: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    n_read: int
+
+
+def take(ext: ExternalTOD, idx) -> ExternalTOD:
+    """The samples ``idx`` (indices or a boolean mask) of an external TOD."""
+
+    def sub(a):
+        return None if a is None else a[idx]
+
+    return replace(
+        ext,
+        jd_tdb=ext.jd_tdb[idx],
+        time_s=ext.time_s[idx],
+        quat=ext.quat[idx],
+        signal_mk=ext.signal_mk[idx],
+        flags=ext.flags[idx],
+        ring=sub(ext.ring),
+        spin_axis=sub(ext.spin_axis),
+        sc_pos_km=None,
+        sc_jd_tdb=None,
+    )
+
+
+def cut_samples(
+    ext: ExternalTOD, planet: str, cut: Cut, *, ephemeris="builtin", body=None, orbit=None
+) -> Kept:
+    """The samples of ``ext`` that pass ``cut`` (see :class:`Cut`).
+
+    Parameters
+    ----------
+    ext : ExternalTOD
+        The input.
+    planet : str
+        The planet.
+    cut : Cut
+        The patch and the radius.
+    ephemeris : str
+        "builtin", a DE name or a kernel path.
+    body, orbit : optional
+        The planet's table and the spacecraft's orbit
+        (:func:`beaminfer.ingest.geometry.planet_in_frame`'s defaults when None).
+
+    Returns
+    -------
+    Kept
+    """
+    h = math.radians(cut.half_width_deg)
+    x_star, y_star = ext.beam_centre
+    idx, g, dist, (x, y, z) = planet_in_frame(
+        ext, planet, (x_star, y_star, h), ephemeris, body=body, orbit=orbit
+    )
+    if cut.radius_deg > 0:
+        z_star = math.sqrt(max(0.0, 1.0 - x_star**2 - y_star**2))
+        chord = np.sqrt((x - x_star) ** 2 + (y - y_star) ** 2 + (z - z_star) ** 2)
+        inside = 2.0 * np.arcsin(np.minimum(chord / 2.0, 1.0)) <= math.radians(cut.radius_deg)
+        idx, g, dist, x, y = idx[inside], g[inside], dist[inside], x[inside], y[inside]
+    return Kept(take(ext, idx), g, dist, x, y, ext.n)
+
+
+def no_transit_error(source: str, planet: str, detector: str, cut: Cut, days: float):
+    """The one-line error of an import that keeps no sample."""
+    where = f"{cut.half_width_deg:g} deg patch"
+    if cut.radius_deg > 0:
+        where += f" (and {cut.radius_deg:g} deg radius)"
+    return BeamInferError(
+        f"{source}: no transit of {planet}: it never comes within the {where} of detector "
+        f"{detector!r} in the file's {days:.3g} days"
+    )
+
+
+def kept_datasets(
+    kept: Kept,
+    planet: str,
+    cut: Cut,
+    *,
+    chunk_s: float = CHUNK_S,
+    gap_days: float = TRANSIT_GAP_DAYS,
+    extra_attrs: dict | None = None,
+) -> list:
+    """The TOD Datasets, one per transit, of the kept samples (in time order)."""
+    if not chunk_s > 0:
+        raise BeamInferError("--chunk-s must be > 0")
+    ext = kept.ext
+    h = math.radians(cut.half_width_deg)
+    attrs = {**cut.attrs(), "import_samples_read": int(kept.n_read), **(extra_attrs or {})}
+    out = []
+    for number, seg in enumerate(_segments(ext.jd_tdb, gap_days), start=1):
+        parts = (kept.g[seg], kept.distance_km[seg], kept.x[seg], kept.y[seg])
+        ds = _dataset(ext, planet, number, seg, parts, h, chunk_s)
+        ds.attrs.update(attrs)
+        out.append(ds)
+    return out
+
+
 def transit_datasets(
     ext: ExternalTOD,
     planet: str,
@@ -68,6 +261,7 @@ def transit_datasets(
     chunk_s: float = CHUNK_S,
     gap_days: float = TRANSIT_GAP_DAYS,
     ephemeris: str = "builtin",
+    cut: Cut | None = None,
 ) -> list:
     """The beaminfer TOD Datasets of every transit of ``planet`` in an external TOD.
 
@@ -79,13 +273,15 @@ def transit_datasets(
     planet : str
         The planet.
     half_width_deg : float
-        Patch half-width h around the beam centre.
+        Patch half-width h around the beam centre (when ``cut`` is not given).
     chunk_s : float
         Chunk length of the pointing model without rings.
     gap_days : float
         Gap that separates transits.
     ephemeris : str
         "builtin" or a JPL kernel.
+    cut : Cut, optional
+        The samples kept (default: the patch of half-width ``half_width_deg`` alone).
 
     Returns
     -------
@@ -97,23 +293,14 @@ def transit_datasets(
     BeamInferError
         No sample of the time span sees the planet in the patch.
     """
-    if not half_width_deg > 0 or not chunk_s > 0:
+    cut = cut if cut is not None else Cut.make(half_width_deg, radius_deg=0.0)
+    if not chunk_s > 0:
         raise BeamInferError("--patch-half-width-deg and --chunk-s must be > 0")
-    h = math.radians(half_width_deg)
-    x_star, y_star = ext.beam_centre
-    idx, g, dist, (x, y, _) = planet_in_frame(ext, planet, (x_star, y_star, h), ephemeris)
-    if idx.size == 0:
+    kept = cut_samples(ext, planet, cut, ephemeris=ephemeris)
+    if kept.ext.n == 0:
         span = (ext.jd_tdb[-1] - ext.jd_tdb[0]) if ext.n else 0.0
-        raise BeamInferError(
-            f"{ext.source}: no transit of {planet}: it never comes within the "
-            f"{half_width_deg:g} deg patch of detector {ext.detector!r} in the file's "
-            f"{span:.3g} days"
-        )
-    out = []
-    for number, seg in enumerate(_segments(ext.jd_tdb[idx], gap_days), start=1):
-        parts = (g[seg], dist[seg], x[seg], y[seg])
-        out.append(_dataset(ext, planet, number, idx[seg], parts, h, chunk_s))
-    return out
+        raise no_transit_error(ext.source, planet, ext.detector, cut, span)
+    return kept_datasets(kept, planet, cut, chunk_s=chunk_s, gap_days=gap_days)
 
 
 def _dataset(ext, planet, number, sel, parts, h, chunk_s):

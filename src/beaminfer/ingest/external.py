@@ -49,6 +49,12 @@ class ExternalTOD:
         Nominal sampling rate.
     provenance : dict
         The ``import_*`` attributes written into every output TOD.
+    time_epoch : str or float or None
+        The file's epoch as it states it (ISO text or MJD), in ``time_scale``.
+    time_scale : str
+        The scale of ``time_epoch`` (TDB, TT, TAI, UTC).
+    fwhm_arcmin : float
+        The detector's nominal beam FWHM when the file states it, else 0.
     """
 
     source: str
@@ -69,6 +75,9 @@ class ExternalTOD:
     aberration: bool = True
     sample_rate_hz: float = 0.0
     provenance: dict = field(default_factory=dict)
+    time_epoch: str | float | None = None
+    time_scale: str = "TDB"
+    fwhm_arcmin: float = 0.0
 
     @property
     def n(self) -> int:

@@ -5,7 +5,8 @@ One detector per file, on a ``sample`` dimension. Global attributes: ``format``
 ``pointing_frame`` ("ecliptic" or "icrs"), ``signal_unit`` (and ``frequency_ghz`` for the
 CMB units), ``noise_sigma`` (white rms per sample, in the signal's unit), optionally
 ``beam_centre_x`` / ``beam_centre_y``, ``planet_light_time`` / ``planet_aberration`` and
-``sample_rate_hz``. Variables: ``time`` (s since the epoch), the pointing as
+``sample_rate_hz`` and ``fwhm_arcmin`` (the nominal beam FWHM, for the import's radius
+cut). Variables: ``time`` (s since the epoch), the pointing as
 ``quaternion`` (sample, 4; scalar last, detector to sky) or ``theta`` / ``phi`` / ``psi``
 (rad), ``signal``, optionally ``flags``, ``spacecraft_position_km`` (sample, 3;
 barycentric), ``ring`` and ``spin_axis`` (sample, 3).
@@ -141,6 +142,9 @@ def read_generic(path, detector: str | None = None) -> ExternalTOD:
         light_time=_flag(a, "planet_light_time", True),
         aberration=_flag(a, "planet_aberration", True),
         sample_rate_hz=rate,
+        time_epoch=a["time_epoch"],
+        time_scale=str(a["time_scale"]).upper(),
+        fwhm_arcmin=float(a.get("fwhm_arcmin", 0.0)),
         provenance={
             "import_format": "generic",
             "import_source": p.name,

@@ -9,6 +9,7 @@ the file's spacecraft positions or from beaminfer's L2 model
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -54,12 +55,29 @@ class SampledOrbit:
         return (self.pos_km[i + 1] - self.pos_km[i]) / dt[..., None]
 
 
-def spacecraft(ext: ExternalTOD, ephemeris: str = "builtin"):
-    """The spacecraft's orbit: the file's positions, else beaminfer's L2 model.
+def spacecraft(ext: ExternalTOD, ephemeris: str = "builtin", table=None, *, span=None):
+    """The spacecraft's orbit: the file's positions, else a state table, else the L2 model.
 
-    The L2 model's Sun and Earth-Moon barycentre tables start at the file's epoch, as
-    the simulator's start at the mission start (the same spline knots).
+    Parameters
+    ----------
+    ext : ExternalTOD
+        The input; its own spacecraft positions, when it has them, are used.
+    ephemeris : str
+        The planetary ephemeris ("builtin", a DE name, a kernel path).
+    table : StateTable, optional
+        A spacecraft state table (``beaminfer import --spacecraft-ephemeris``,
+        :func:`beaminfer.formats.ephemeris_tables.read_state_table`), used where the file
+        carries no positions.
+    span : tuple of float, optional
+        (first, last) TDB Julian date the orbit must serve (default: the file's epoch and
+        last sample). The L2 model's Sun and Earth-Moon barycentre tables start at the
+        first, as the simulator's start at the mission start (the same spline knots).
+
+    Returns
+    -------
+    SampledOrbit, TabulatedOrbit or Orbit
     """
+    jd0, jd1 = span if span is not None else (ext.jd_epoch_tdb, float(ext.jd_tdb[-1]))
     if ext.sc_pos_km is not None:
         jd = ext.sc_jd_tdb if ext.sc_jd_tdb is not None else ext.jd_tdb
         if jd.size != ext.sc_pos_km.shape[0]:
@@ -69,10 +87,28 @@ def spacecraft(ext: ExternalTOD, ephemeris: str = "builtin"):
         if ext.jd_tdb[0] < jd[0] - 1e-9 or ext.jd_tdb[-1] > jd[-1] + 1e-9:
             raise BeamInferError(f"{ext.source}: the spacecraft positions do not cover the TOD")
         return SampledOrbit(jd, ext.sc_pos_km)
-    jd0, jd1 = ext.jd_epoch_tdb, float(ext.jd_tdb[-1])
     sun = tabulate_body("sun", jd0, jd1, ephemeris)
+    if table is not None:
+        from beaminfer.geometry.spacecraft import tabulated_orbit
+
+        orbit = tabulated_orbit(table, sun, ephemeris)
+        orbit.require_span(float(ext.jd_tdb[0]), float(ext.jd_tdb[-1]), "the TOD")
+        return orbit
     emb = tabulate_body(L2_ORIGIN_BODY, jd0, jd1, ephemeris)
     return Orbit(sun, emb, jd_ref=jd0)
+
+
+def spacecraft_source(ext: ExternalTOD, table=None) -> dict:
+    """Where the spacecraft's positions come from, as ``import_spacecraft*`` attributes."""
+    if ext.sc_pos_km is not None:
+        return {"import_spacecraft": "file"}
+    if table is not None:
+        return {
+            "import_spacecraft": "spacecraft ephemeris",
+            "import_spacecraft_ephemeris": Path(table.source).name,
+            "import_spacecraft_ephemeris_sha256": table.sha256,
+        }
+    return {"import_spacecraft": "beaminfer L2 model"}
 
 
 #: The planet's direction is computed exactly at the first and last sample of every bin of
@@ -95,6 +131,9 @@ def planet_in_frame(
     planet: str,
     patch: tuple[float, float, float],
     ephemeris: str = "builtin",
+    *,
+    body=None,
+    orbit=None,
 ):
     """The samples that see the planet in the patch, with its direction and cosines there.
 
@@ -112,6 +151,10 @@ def planet_in_frame(
         (x*, y*, h): the patch |x - x*| <= h, |y - y*| <= h (and z > 0).
     ephemeris : str
         "builtin" or a JPL kernel path, as ``mission.ephemeris``.
+    body : BodyTable, optional
+        The planet's table (default: tabulated over the file's span).
+    orbit : optional
+        The spacecraft's orbit (default: :func:`spacecraft`).
 
     Returns
     -------
@@ -127,8 +170,10 @@ def planet_in_frame(
     if planet not in PLANETS:
         raise BeamInferError(f"--planet: unknown planet {planet!r} (one of {', '.join(PLANETS)})")
     x_star, y_star, h = patch
-    body = tabulate_body(planet, ext.jd_epoch_tdb, float(ext.jd_tdb[-1]), ephemeris)
-    orbit = spacecraft(ext, ephemeris)
+    if body is None:
+        body = tabulate_body(planet, ext.jd_epoch_tdb, float(ext.jd_tdb[-1]), ephemeris)
+    if orbit is None:
+        orbit = spacecraft(ext, ephemeris)
 
     def direction(jd):
         return apparent_direction(

@@ -187,6 +187,9 @@ def read_litebird(path, detector: str, *, time_scale: str = "UTC") -> ExternalTO
         light_time=True,
         aberration=True,
         sample_rate_hz=rate,
+        time_epoch=epoch,
+        time_scale=time_scale,
+        fwhm_arcmin=float(info.get("fwhm_arcmin", 0.0) or 0.0),
         provenance={
             "import_format": "litebird_sim",
             "import_source": p.name,

@@ -9,8 +9,10 @@ from beaminfer.errors import BeamInferError
 
 #: Accepted time scales (astropy's names, upper case in the files).
 TIME_SCALES = ("TDB", "TT", "TAI", "UTC")
-#: Knots of the scale-difference table (its error is far below a microsecond).
-_N_KNOTS = 2001
+#: Spacing (s) of the scale-difference table's knots, at whole multiples of it since the
+#: epoch, so that a file split in pieces gets the same times as the whole (its error,
+#: from TDB - TT's daily term, is below a nanosecond).
+KNOT_STEP_S = 600.0
 
 
 def epoch_jd_tdb(epoch, scale: str, where: str) -> float:
@@ -42,8 +44,8 @@ def to_jd_tdb(epoch, scale: str, seconds, where: str) -> tuple[np.ndarray, float
     """TDB Julian dates of samples ``seconds`` (SI seconds) after ``epoch`` in ``scale``.
 
     The seconds elapse uniformly (SI), so TDB = epoch_TDB + t + the periodic TDB - TT
-    term's change since the epoch (at most 1.7 ms), tabulated on a coarse grid and
-    interpolated; the scale then only fixes the epoch.
+    term's change since the epoch (at most 1.7 ms), tabulated every :data:`KNOT_STEP_S`
+    since the epoch and interpolated; the scale then only fixes the epoch.
 
     Returns
     -------
@@ -60,7 +62,8 @@ def to_jd_tdb(epoch, scale: str, seconds, where: str) -> tuple[np.ndarray, float
     jd = jd0 + t / SECONDS_PER_DAY
     if scale == "TDB" or t.size == 0:
         return jd, jd0
-    grid = np.linspace(t.min(), t.max(), _N_KNOTS) if t.max() > t.min() else t[:1]
+    k0, k1 = np.floor(t.min() / KNOT_STEP_S), np.ceil(t.max() / KNOT_STEP_S)
+    grid = KNOT_STEP_S * np.arange(k0, max(k1, k0 + 1.0) + 1.0)
     start = Time(str(epoch), scale=scale.lower()) if isinstance(epoch, str) else None
     if start is None:
         start = Time(float(epoch), format="mjd", scale=scale.lower())
