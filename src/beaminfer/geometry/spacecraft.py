@@ -20,32 +20,45 @@ tested against the orbit itself between the rows to 1 km (tests/test_ephemeris_f
 An observer table (Horizons OBSERVER: astrometric RA/Dec and range of a planet seen from
 the spacecraft) gives the planet's light-time-corrected direction directly; its unit
 vectors and ranges are interpolated with not-a-knot cubic splines and renormalised.
+
+Every path that needs the planet seen from the spacecraft (simulate, run, validate,
+campaign through :func:`beaminfer.simulate.mission.build_geometry`; ``import`` through
+:mod:`beaminfer.ingest.geometry`) builds its orbit with :func:`make_orbit` from an
+:class:`OrbitChoice` and asks :func:`planet_seen` for the direction.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
-from beaminfer.constants import SECONDS_PER_DAY
+from beaminfer.constants import L2_DISTANCE_KM, SECONDS_PER_DAY
 from beaminfer.errors import EphemerisError
 from beaminfer.formats.ephemeris_tables import ObserverTable, StateTable
 from beaminfer.geometry.ephemeris import (
+    L2_ORIGIN_BODY,
     BodyTable,
+    Orbit,
     aberrate,
+    apparent_direction,
     ephemeris_context,
     icrs_to_ecliptic_matrix,
+    tabulate_body,
 )
 
 __all__ = [
     "OBLIQUITY_IAU76_ARCSEC",
     "ObservedPlanet",
+    "OrbitChoice",
+    "SampledOrbit",
     "TabulatedOrbit",
     "frame_matrix",
+    "make_orbit",
     "observed_planet",
+    "planet_seen",
     "tabulated_orbit",
 ]
 
@@ -260,3 +273,151 @@ def observed_planet(table: ObserverTable) -> ObservedPlanet:
     return ObservedPlanet(
         table.target, table.jd_tdb, unit, table.distance_km, table.source, table.sha256
     )
+
+
+@dataclass(frozen=True)
+class SampledOrbit:
+    """Spacecraft positions given per sample (a TOD file's own), linear in time.
+
+    Attributes
+    ----------
+    jd_tdb : numpy.ndarray, shape (n,)
+        Increasing TDB Julian dates.
+    pos_km : numpy.ndarray, shape (n, 3)
+        Barycentric ecliptic positions, km.
+    """
+
+    jd_tdb: np.ndarray
+    pos_km: np.ndarray
+
+    def position_km(self, jd_tdb) -> np.ndarray:
+        """Position (km) at TDB Julian dates, linear between the samples."""
+        jd = np.asarray(jd_tdb, dtype=float)
+        return np.stack([np.interp(jd, self.jd_tdb, self.pos_km[:, k]) for k in range(3)], -1)
+
+    def velocity_km_s(self, jd_tdb) -> np.ndarray:
+        """Velocity (km/s): the slope of the sampled positions around each time."""
+        jd = np.asarray(jd_tdb, dtype=float)
+        if self.jd_tdb.size < 2:
+            return np.zeros((*jd.shape, 3))
+        i = np.clip(np.searchsorted(self.jd_tdb, jd) - 1, 0, self.jd_tdb.size - 2)
+        dt = (self.jd_tdb[i + 1] - self.jd_tdb[i]) * SECONDS_PER_DAY
+        return (self.pos_km[i + 1] - self.pos_km[i]) / dt[..., None]
+
+
+@dataclass(frozen=True)
+class OrbitChoice:
+    """Where the spacecraft is, in order of precedence.
+
+    Attributes
+    ----------
+    positions : tuple of numpy.ndarray, optional
+        (TDB Julian dates, barycentric ecliptic positions in km): a TOD file's own
+        positions (:class:`SampledOrbit`).
+    table : StateTable, optional
+        A spacecraft state table (``mission.spacecraft_ephemeris``, ``beaminfer import
+        --spacecraft-ephemeris``; :class:`TabulatedOrbit`).
+    l2_distance_km, amplitude_y_km, amplitude_z_km, period_days : float
+        Otherwise beaminfer's L2 model (:class:`beaminfer.geometry.ephemeris.Orbit`), on a
+        Lissajous of these amplitudes and period when they are non-zero.
+    """
+
+    positions: tuple | None = field(default=None, repr=False)
+    table: StateTable | None = field(default=None, repr=False)
+    l2_distance_km: float = L2_DISTANCE_KM
+    amplitude_y_km: float = 0.0
+    amplitude_z_km: float = 0.0
+    period_days: float = 180.0
+
+    @property
+    def kind(self) -> str:
+        """ "file positions", "ephemeris file" or "l2 model"."""
+        if self.positions is not None:
+            return "file positions"
+        return "ephemeris file" if self.table is not None else "l2 model"
+
+
+def make_orbit(
+    choice: OrbitChoice,
+    jd_start: float,
+    jd_end: float,
+    ephemeris: str = "builtin",
+    *,
+    sun: BodyTable | None = None,
+):
+    """The spacecraft's orbit of an :class:`OrbitChoice` over [jd_start, jd_end] (TDB JD).
+
+    Parameters
+    ----------
+    choice : OrbitChoice
+        Sampled positions, a state table, or the L2 model.
+    jd_start, jd_end : float
+        The span served. The L2 model's Lissajous phase is 0 and its Sun and Earth-Moon
+        barycentre tables start at ``jd_start`` (the simulator's mission start).
+    ephemeris : str
+        The planetary ephemeris ("builtin", a DE name, a kernel path).
+    sun : BodyTable, optional
+        The Sun's table, when the caller has it.
+
+    Returns
+    -------
+    SampledOrbit, TabulatedOrbit or Orbit
+
+    Raises
+    ------
+    EphemerisError
+        A state table that does not cover [jd_start, jd_end].
+    """
+    if choice.positions is not None:
+        jd, pos = choice.positions
+        return SampledOrbit(np.asarray(jd, dtype=float), np.asarray(pos, dtype=float))
+    sun = sun if sun is not None else tabulate_body("sun", jd_start, jd_end, ephemeris)
+    if choice.table is not None:
+        return tabulated_orbit(choice.table, sun, ephemeris)
+    return Orbit(
+        sun,
+        tabulate_body(L2_ORIGIN_BODY, jd_start, jd_end, ephemeris),
+        l2_distance_km=choice.l2_distance_km,
+        amplitude_y_km=choice.amplitude_y_km,
+        amplitude_z_km=choice.amplitude_z_km,
+        period_days=choice.period_days,
+        jd_ref=jd_start,
+    )
+
+
+def planet_seen(
+    body: BodyTable | ObservedPlanet,
+    orbit,
+    jd_tdb,
+    *,
+    light_time: bool = True,
+    aberration: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The planet's direction (ecliptic unit vectors) and distance (km) from the spacecraft.
+
+    The one place every caller gets the planet from: a planet table
+    (:class:`~beaminfer.geometry.ephemeris.BodyTable`) seen from ``orbit``
+    (:func:`~beaminfer.geometry.ephemeris.apparent_direction`: light time, aberration by
+    the spacecraft's velocity), or an observer table's direction (:class:`ObservedPlanet`,
+    already light-time corrected), aberrated by ``orbit``'s velocity when ``aberration``.
+
+    Parameters
+    ----------
+    body : BodyTable or ObservedPlanet
+        The planet.
+    orbit : Orbit, TabulatedOrbit or SampledOrbit
+        The spacecraft (:func:`make_orbit`).
+    jd_tdb : array_like
+        TDB Julian dates.
+    light_time, aberration : bool
+        The corrections (an observer table is light-time corrected whatever ``light_time``).
+
+    Returns
+    -------
+    unit : numpy.ndarray, shape (..., 3)
+    distance_km : numpy.ndarray, shape (...)
+    """
+    jd = np.asarray(jd_tdb, dtype=float)
+    if isinstance(body, ObservedPlanet):
+        return body.direction(jd, orbit.velocity_km_s(jd) if aberration else None)
+    return apparent_direction(body, orbit, jd, light_time=light_time, aberration=aberration)

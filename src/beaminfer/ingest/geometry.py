@@ -1,58 +1,23 @@
 """The planet in the detector frame: apparent direction from the spacecraft, x_T, y_T.
 
-The planet's direction is :func:`beaminfer.geometry.ephemeris.apparent_direction`, as the
+The planet's direction is :func:`beaminfer.geometry.spacecraft.planet_seen`, as the
 simulator computes it (light time; aberration from the spacecraft's velocity), seen from
-the file's spacecraft positions or from beaminfer's L2 model
-(:class:`beaminfer.geometry.ephemeris.Orbit`).
+the file's spacecraft positions, a spacecraft state table, or beaminfer's L2 model
+(:func:`beaminfer.geometry.spacecraft.make_orbit`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from beaminfer.constants import PLANETS, SECONDS_PER_DAY
+from beaminfer.constants import PLANETS
 from beaminfer.errors import BeamInferError
-from beaminfer.geometry.ephemeris import (
-    L2_ORIGIN_BODY,
-    Orbit,
-    apparent_direction,
-    tabulate_body,
-)
+from beaminfer.geometry.ephemeris import tabulate_body
+from beaminfer.geometry.spacecraft import OrbitChoice, make_orbit, planet_seen
 from beaminfer.ingest import quaternions as quat
 from beaminfer.ingest.external import ExternalTOD
-
-
-@dataclass(frozen=True)
-class SampledOrbit:
-    """Spacecraft positions given per sample, linearly interpolated in time.
-
-    Attributes
-    ----------
-    jd_tdb : numpy.ndarray, shape (n,)
-        Increasing TDB Julian dates.
-    pos_km : numpy.ndarray, shape (n, 3)
-        Barycentric ecliptic positions, km.
-    """
-
-    jd_tdb: np.ndarray
-    pos_km: np.ndarray
-
-    def position_km(self, jd_tdb) -> np.ndarray:
-        """Position (km) at TDB Julian dates, linear between the samples."""
-        jd = np.asarray(jd_tdb, dtype=float)
-        return np.stack([np.interp(jd, self.jd_tdb, self.pos_km[:, k]) for k in range(3)], -1)
-
-    def velocity_km_s(self, jd_tdb) -> np.ndarray:
-        """Velocity (km/s): the slope of the sampled positions around each time."""
-        jd = np.asarray(jd_tdb, dtype=float)
-        if self.jd_tdb.size < 2:
-            return np.zeros((*jd.shape, 3))
-        i = np.clip(np.searchsorted(self.jd_tdb, jd) - 1, 0, self.jd_tdb.size - 2)
-        dt = (self.jd_tdb[i + 1] - self.jd_tdb[i]) * SECONDS_PER_DAY
-        return (self.pos_km[i + 1] - self.pos_km[i]) / dt[..., None]
 
 
 def spacecraft(ext: ExternalTOD, ephemeris: str = "builtin", table=None, *, span=None):
@@ -82,20 +47,15 @@ def spacecraft(ext: ExternalTOD, ephemeris: str = "builtin", table=None, *, span
         jd = ext.sc_jd_tdb if ext.sc_jd_tdb is not None else ext.jd_tdb
         if jd.size != ext.sc_pos_km.shape[0]:
             raise BeamInferError(
-                f"{ext.source}: {ext.sc_pos_km.shape[0]} spacecraft positions for {jd.size} times"
+                f"{ext.source}: spacecraft_position_km must have one row per position time"
             )
         if ext.jd_tdb[0] < jd[0] - 1e-9 or ext.jd_tdb[-1] > jd[-1] + 1e-9:
             raise BeamInferError(f"{ext.source}: the spacecraft positions do not cover the TOD")
-        return SampledOrbit(jd, ext.sc_pos_km)
-    sun = tabulate_body("sun", jd0, jd1, ephemeris)
+        return make_orbit(OrbitChoice(positions=(jd, ext.sc_pos_km)), jd0, jd1, ephemeris)
+    orbit = make_orbit(OrbitChoice(table=table), jd0, jd1, ephemeris)
     if table is not None:
-        from beaminfer.geometry.spacecraft import tabulated_orbit
-
-        orbit = tabulated_orbit(table, sun, ephemeris)
         orbit.require_span(float(ext.jd_tdb[0]), float(ext.jd_tdb[-1]), "the TOD")
-        return orbit
-    emb = tabulate_body(L2_ORIGIN_BODY, jd0, jd1, ephemeris)
-    return Orbit(sun, emb, jd_ref=jd0)
+    return orbit
 
 
 def spacecraft_source(ext: ExternalTOD, table=None) -> dict:
@@ -176,9 +136,7 @@ def planet_in_frame(
         orbit = spacecraft(ext, ephemeris)
 
     def direction(jd):
-        return apparent_direction(
-            body, orbit, jd, light_time=ext.light_time, aberration=ext.aberration
-        )
+        return planet_seen(body, orbit, jd, light_time=ext.light_time, aberration=ext.aberration)
 
     knots = _coarse_knots(ext.time_s)
     g_k, _ = direction(ext.jd_tdb[knots])

@@ -10,18 +10,18 @@ import numpy as np
 from beaminfer.config.scenario import ScanLaw, Scenario
 from beaminfer.errors import EphemerisError
 from beaminfer.geometry.ephemeris import (
-    L2_ORIGIN_BODY,
     BodyTable,
     Orbit,
-    apparent_direction,
     tabulate_body,
 )
 from beaminfer.geometry.scanning import Rings, n_rings, spin_axes
 from beaminfer.geometry.spacecraft import (
     ObservedPlanet,
+    OrbitChoice,
     TabulatedOrbit,
+    make_orbit,
     observed_planet,
-    tabulated_orbit,
+    planet_seen,
 )
 
 
@@ -62,16 +62,9 @@ class MissionGeometry:
         table, ``mission.planet_table``) the table's direction, aberrated by the
         spacecraft's velocity when ``aberration``.
         """
-        if planet in self.observed:
-            jd = np.asarray(jd_tdb, dtype=float)
-            vel = self.orbit.velocity_km_s(jd) if self.aberration else None
-            return self.observed[planet].direction(jd, vel)
-        return apparent_direction(
-            self.bodies[planet],
-            self.orbit,
-            jd_tdb,
-            light_time=self.light_time,
-            aberration=self.aberration,
+        body = self.observed.get(planet) or self.bodies[planet]
+        return planet_seen(
+            body, self.orbit, jd_tdb, light_time=self.light_time, aberration=self.aberration
         )
 
     def ephemeris_attrs(self) -> dict:
@@ -115,20 +108,9 @@ def build_geometry(sc: Scenario, planets=None) -> MissionGeometry:
     jd0 = Time(m.start, scale="tdb").jd
     jd1 = jd0 + m.duration_days
     sun = tabulate_body("sun", jd0, jd1, m.ephemeris)
+    orbit = make_orbit(orbit_choice(sc), jd0, jd1, m.ephemeris, sun=sun)
     if m.spacecraft_ephemeris:
-        orbit = spacecraft_orbit(m.spacecraft_ephemeris, sun, m.ephemeris)
         orbit.require_span(jd0, jd1 + 1.0 / 24.0, "the mission (mission.start, duration_days)")
-    else:
-        emb = tabulate_body(L2_ORIGIN_BODY, jd0, jd1, m.ephemeris)
-        orbit = Orbit(
-            sun,
-            emb,
-            l2_distance_km=m.l2_distance_km,
-            amplitude_y_km=m.lissajous_amplitude_y_km,
-            amplitude_z_km=m.lissajous_amplitude_z_km,
-            period_days=m.lissajous_period_days,
-            jd_ref=jd0,
-        )
     observed = {}
     if m.planet_table:
         obs = planet_observer_table(m.planet_table)
@@ -146,11 +128,20 @@ def build_geometry(sc: Scenario, planets=None) -> MissionGeometry:
     return MissionGeometry(jd0, law, orbit, bodies, rings, m.light_time, m.aberration, observed)
 
 
-def spacecraft_orbit(path, sun, ephemeris: str = "builtin") -> TabulatedOrbit:
-    """The spacecraft's orbit from a state table file (``mission.spacecraft_ephemeris``)."""
+def orbit_choice(sc: Scenario) -> OrbitChoice:
+    """The scenario's spacecraft: ``mission.spacecraft_ephemeris`` (a state table) when
+    given, else the L2 model on the ``mission.lissajous_*`` orbit."""
     from beaminfer.formats.ephemeris_tables import read_state_table
 
-    return tabulated_orbit(read_state_table(path), sun, ephemeris)
+    m = sc.mission
+    table = read_state_table(m.spacecraft_ephemeris) if m.spacecraft_ephemeris else None
+    return OrbitChoice(
+        table=table,
+        l2_distance_km=m.l2_distance_km,
+        amplitude_y_km=m.lissajous_amplitude_y_km,
+        amplitude_z_km=m.lissajous_amplitude_z_km,
+        period_days=m.lissajous_period_days,
+    )
 
 
 def planet_observer_table(path) -> ObservedPlanet:
