@@ -30,6 +30,7 @@ COMMANDS = (
     "cmb",
     "window",
     "import_tod",
+    "ephemeris",
     "noise",
     "paper",
 )

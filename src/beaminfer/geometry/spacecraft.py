@@ -331,7 +331,7 @@ class OrbitChoice:
 
     @property
     def kind(self) -> str:
-        """ "file positions", "ephemeris file" or "l2 model"."""
+        """The choice: "file positions", "ephemeris file" or "l2 model"."""
         if self.positions is not None:
             return "file positions"
         return "ephemeris file" if self.table is not None else "l2 model"
