@@ -210,3 +210,12 @@ def test_spacecraft_ephemeris_given_to_import(whole, raster, tmp_path):
     out2 = tmp_path / "out2"
     assert _import([whole[1]], out2, "--spacecraft-ephemeris", str(short)) == 2
     assert not out2.exists()
+
+
+def test_blocks_of_a_file_do_not_change_the_import(whole, monkeypatch, tmp_path):
+    """A file cut in blocks (bounded memory) keeps the same samples, bit for bit."""
+    import beaminfer.ingest.timeline as timeline
+
+    monkeypatch.setattr(timeline, "CUT_BLOCK", 97)
+    assert _import([whole[1]], tmp_path / "out") == 0
+    _same_tod(read_tod(tmp_path / "out" / "jupiter_1_det_a.nc"), whole[0])

@@ -48,6 +48,7 @@ from beaminfer.ingest.geometry import spacecraft, spacecraft_source
 from beaminfer.ingest.timescale import to_jd_tdb
 
 __all__ = [
+    "CUT_BLOCK",
     "OVERLAP_TOLERANCE_S",
     "TimelineFile",
     "expand_inputs",
@@ -58,6 +59,10 @@ __all__ = [
 
 #: Two samples of overlapping files are the same sample when their times agree this well (s).
 OVERLAP_TOLERANCE_S = 1e-6
+#: A file is cut in blocks of this many samples (the cut's temporaries, ~0.3 kB a sample,
+#: stay ~150 MB); the kept samples do not depend on it (the directions of the candidates
+#: are computed exactly).
+CUT_BLOCK = 500_000
 
 
 @dataclass(frozen=True)
@@ -431,8 +436,12 @@ def import_timeline(
                 if table is not None:
                     orbit.require_span(files[0].jd_first_tdb, jd1, "the timeline")
             here = orbit
-        if ext.n:
-            pieces.append(cut_samples(ext, planet, cut, ephemeris=ephemeris, body=body, orbit=here))
+        for lo in range(0, ext.n, CUT_BLOCK):
+            block = take(ext, slice(lo, lo + CUT_BLOCK)) if ext.n > CUT_BLOCK else ext
+            pieces.append(
+                cut_samples(block, planet, cut, ephemeris=ephemeris, body=body, orbit=here)
+            )
+            del block
         nxt = files[k + 1].jd_first_tdb if k + 1 < len(files) else np.inf
         tol_d = OVERLAP_TOLERANCE_S / SECONDS_PER_DAY
         tail = take(ext, ext.jd_tdb >= nxt - tol_d) if ext.n else None
