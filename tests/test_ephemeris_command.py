@@ -115,3 +115,21 @@ def test_focalplane_detectors_and_a_refused_overwrite(written, tmp_path, capsys)
     assert main(["ephemeris", str(sc_path), "--out", str(tmp_path / "x.csv"), "--step-h", "0"]) == 2
     assert not (tmp_path / "x.csv").exists() and not (tmp_path / "x_transits.csv").exists()
     assert math.isfinite(float(_read(target)[0]["ra_deg"]))
+
+
+def test_a_spacecraft_table_that_misses_the_mission(tmp_path, capsys):
+    """mission.spacecraft_ephemeris covering 5 of the 40 days: one line, exit 2, no file."""
+    from test_ephemeris_files import _to_icrs, write_horizons
+
+    sc0 = loads(_scenario_text())
+    geom = build_geometry(sc0)
+    jd = geom.jd_start + np.arange(0.0, 5.0, 1.0 / 24.0)
+    pos, vel = geom.orbit.position_km(jd), geom.orbit.velocity_km_s(jd)
+    write_horizons(tmp_path / "sc.csv", jd, _to_icrs(pos), _to_icrs(vel))
+    text = _scenario_text().replace("[scanning]", 'spacecraft_ephemeris = "sc.csv"\n\n[scanning]')
+    (tmp_path / "s.toml").write_text(text)
+    out = tmp_path / "t.csv"
+    assert main(["ephemeris", str(tmp_path / "s.toml"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "covers" in err and "\n" not in err, err
+    assert not out.exists() and not (tmp_path / "t_transits.csv").exists()

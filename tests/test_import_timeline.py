@@ -219,3 +219,35 @@ def test_blocks_of_a_file_do_not_change_the_import(whole, monkeypatch, tmp_path)
     monkeypatch.setattr(timeline, "CUT_BLOCK", 97)
     assert _import([whole[1]], tmp_path / "out") == 0
     _same_tod(read_tod(tmp_path / "out" / "jupiter_1_det_a.nc"), whole[0])
+
+
+@pytest.mark.parametrize("case", ["frame", "time scale", "order", "span"])
+def test_bad_horizons_files_given_to_import(case, whole, tmp_path, capsys):
+    """Wrong frame, wrong time scale, times out of order, a span that misses the transit:
+    one line, exit 2, nothing written."""
+    from astropy.time import Time
+    from test_ephemeris_files import _to_icrs, write_horizons
+
+    from beaminfer.geometry.ephemeris import L2_ORIGIN_BODY, Orbit, tabulate_body
+
+    jd0 = Time(EPOCH_UTC, scale="utc").tdb.jd
+    jd = jd0 - 0.5 + np.arange(0, 2.0, 1.0 / 24.0)
+    orbit = Orbit(tabulate_body("sun", jd[0], jd[-1]), tabulate_body(L2_ORIGIN_BODY, jd[0], jd[-1]))
+    pos, vel = _to_icrs(orbit.position_km(jd)), _to_icrs(orbit.velocity_km_s(jd))
+    opts, needle = {
+        "frame": ({"frame": "FK4/B1950.0"}, "reference frame"),
+        "time scale": ({"time_col": "JDUT"}, "time scale"),
+        "order": ({}, "not increasing"),
+        "span": ({}, "covers"),
+    }[case]
+    if case == "order":
+        jd = jd.copy()
+        jd[[5, 6]] = jd[[6, 5]]
+    if case == "span":
+        jd, pos, vel = jd[-10:], pos[-10:], vel[-10:]  # starts after the transit's samples
+    f = write_horizons(tmp_path / "sc.csv", jd, pos, vel, **opts)
+    out = tmp_path / "out"
+    assert _import([whole[1]], out, "--spacecraft-ephemeris", str(f)) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and "\n" not in err, err
+    assert not out.exists()
