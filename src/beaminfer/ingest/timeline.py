@@ -445,6 +445,10 @@ def import_timeline(
         nxt = files[k + 1].jd_first_tdb if k + 1 < len(files) else np.inf
         tol_d = OVERLAP_TOLERANCE_S / SECONDS_PER_DAY
         tail = take(ext, ext.jd_tdb >= nxt - tol_d) if ext.n else None
+        if k == 0 and first.n > 2:
+            # keep the first file's metadata and end times, not its samples (memory), and
+            # no positions: the orbit of later files without positions is not the file's
+            first = take(first, np.array([0, first.n - 1]))
         del ext
     kept = _concat(pieces, first)
     if kept.ext.n == 0:
