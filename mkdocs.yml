@@ -57,6 +57,7 @@ nav:
       - Straylight (Sect. 4): straylight.md
       - CMB-convolved TOD (Sect. 3.3): cmb_convolution.md
       - Bring your own TOD (import): ingest.md
+      - The mission's own geometry (ephemeris): ephemeris.md
   - Physics:
       - Conventions: conventions.md
       - Beams: beams.md
