@@ -1,8 +1,10 @@
 """Peak memory of a many-file import (issue 30): 30 days of 32.5 Hz pointings, one file a day.
 
 A LiteBIRD-like continuous scan (spin axis 45 deg about a fixed anti-solar direction,
-192.348 min; boresight 50 deg, 20 min spin), turned rigidly so that the detector crosses
-Jupiter in the middle of the span, is written as one generic-format file per day
+192.348 min; boresight 50 deg, 20 min spin) is computed for one day; day d is that day
+turned about the anti-solar axis by the precession phase d days add (the spin phase repeats:
+72 spins a day), and the whole stream is turned rigidly so that the detector crosses
+Jupiter in the middle day. It is written as one generic-format file per day
 (``day_NN.nc``: UTC times since one epoch, quaternions, a K_CMB signal): 30 x 2.808 M =
 84.24 M samples. ``beaminfer import generic DIR/day_*.nc`` then runs in a child process,
 which streams the files in time order and keeps the samples within 5 FWHM of the beam
@@ -29,45 +31,43 @@ import numpy as np
 
 EPOCH_UTC = "2026-03-01T00:00:00"
 FWHM_ARCMIN = 30.0
+#: The scan's precession period (min), ``spin_precession_quaternions``'s default.
+PRECESSION_MIN = 192.348
 
 
-def _scan_turn(jd_mid: float, antisolar: np.ndarray) -> np.ndarray:
-    """The rotation (quaternion) that points the scan's boresight at Jupiter at ``jd_mid``."""
-    from beaminfer.geometry.ephemeris import L2_ORIGIN_BODY, Orbit, tabulate_body
-    from beaminfer.geometry.spacecraft import planet_seen
-    from beaminfer.ingest import quaternions as quat
-    from beaminfer.ingest.synthetic import spin_precession_quaternions
-
-    jd = np.array([jd_mid])
-    orbit = Orbit(
-        tabulate_body("sun", jd_mid - 1, jd_mid + 1),
-        tabulate_body(L2_ORIGIN_BODY, jd_mid - 1, jd_mid + 1),
-    )
-    body = tabulate_body("jupiter", jd_mid - 1, jd_mid + 1)
-    g, _ = planet_seen(body, orbit, jd)
-    z_mid = quat.axes(spin_precession_quaternions(jd, antisolar)[0])[2]
-    axis = np.cross(z_mid, g[0])
-    angle = np.arcsin(np.linalg.norm(axis))
-    return np.concatenate([axis / np.linalg.norm(axis) * np.sin(angle / 2), [np.cos(angle / 2)]])
+def _about(axis: np.ndarray, angle: float) -> np.ndarray:
+    """The quaternion (scalar last) of a rotation by ``angle`` about the unit ``axis``."""
+    return np.concatenate([axis * np.sin(angle / 2), [np.cos(angle / 2)]])
 
 
 def write_days(folder: Path, days: int, rate_hz: float) -> int:
-    """Write ``days`` one-day files of the turned scan; returns the samples written."""
+    """Write ``days`` one-day files of the scan (module docstring); returns the samples."""
     from astropy.time import Time
 
     from beaminfer.geometry.ephemeris import L2_ORIGIN_BODY, Orbit, tabulate_body
+    from beaminfer.geometry.spacecraft import planet_seen
     from beaminfer.ingest import quaternions as quat
     from beaminfer.ingest.generic import write_generic
     from beaminfer.ingest.synthetic import spin_precession_quaternions
 
     per_day = int(round(86400 * rate_hz))
     jd0 = Time(EPOCH_UTC, scale="utc").tdb.jd
-    jd_mid = jd0 + days / 2.0
-    orbit = Orbit(
-        tabulate_body("sun", jd0, jd0 + days), tabulate_body(L2_ORIGIN_BODY, jd0, jd0 + days)
-    )
-    antisolar = orbit.antisolar_unit(np.array([jd_mid]))[0]
-    turn = _scan_turn(jd_mid, antisolar)
+    sun, emb = tabulate_body("sun", jd0, jd0 + days), tabulate_body(L2_ORIGIN_BODY, jd0, jd0 + days)
+    orbit = Orbit(sun, emb)
+    mid = days // 2
+    antisolar = orbit.antisolar_unit(np.array([jd0 + mid + 0.5]))[0]
+    # day 0's scan, once (the costly part); day d is it turned about the anti-solar axis by
+    # the precession phase d days add (the spin phase repeats: 72 spins a day)
+    q0 = spin_precession_quaternions(jd0 + np.arange(per_day) / rate_hz / 86400.0, antisolar)
+    turns = [
+        _about(antisolar, 2 * np.pi * (d * 1440.0 / PRECESSION_MIN % 1.0)) for d in range(days)
+    ]
+    # the whole stream turned rigidly so that the boresight meets Jupiter in the middle day
+    jd_mid = np.array([jd0 + mid + 0.5])
+    g, _ = planet_seen(tabulate_body("jupiter", jd0, jd0 + days), orbit, jd_mid)
+    z_mid = quat.axes(quat.multiply(turns[mid], q0[per_day // 2]))[2]
+    axis = np.cross(z_mid, g[0])
+    aim = _about(axis / np.linalg.norm(axis), np.arcsin(np.linalg.norm(axis)))
     rng = np.random.default_rng(0)
     attrs = {
         "detector": "bench",
@@ -81,11 +81,9 @@ def write_days(folder: Path, days: int, rate_hz: float) -> int:
         "fwhm_arcmin": FWHM_ARCMIN,
     }
     for d in range(days):
-        k = np.arange(d * per_day, (d + 1) * per_day)
-        t = k / rate_hz
-        jd = jd0 + t / 86400.0  # TDB to ~1 ms: enough to aim the scan
-        q = quat.multiply(turn, spin_precession_quaternions(jd, antisolar))
-        data = {"time": t, "quaternion": q, "signal": rng.normal(0.0, 1e-4, k.size)}
+        t = np.arange(d * per_day, (d + 1) * per_day) / rate_hz
+        q = quat.multiply(quat.multiply(aim, turns[d]), q0)
+        data = {"time": t, "quaternion": q, "signal": rng.normal(0.0, 1e-4, per_day)}
         write_generic(folder / f"day_{d:02d}.nc", data, attrs, force=True)
         del q, data
     return days * per_day

@@ -20,6 +20,7 @@ Every output TOD records the files and their checksums, one a line in time order
 
 from __future__ import annotations
 
+import gc
 import glob
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -450,6 +451,7 @@ def import_timeline(
             # no positions: the orbit of later files without positions is not the file's
             first = take(first, np.array([0, first.n - 1]))
         del ext
+        gc.collect()  # the reader's xarray objects hold cycles: free the file's buffers now
     kept = _concat(pieces, first)
     if kept.ext.n == 0:
         days = files[-1].jd_last_tdb - files[0].jd_first_tdb
