@@ -251,3 +251,44 @@ def test_bad_horizons_files_given_to_import(case, whole, tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert needle in err and "\n" not in err, err
     assert not out.exists()
+
+
+def test_the_files_own_positions_are_used_and_recorded(whole, raster, tmp_path):
+    """A file with spacecraft_position_km uses them (even with --spacecraft-ephemeris)."""
+    from astropy.time import Time, TimeDelta
+    from test_ephemeris_files import write_horizons
+
+    from beaminfer.geometry.ephemeris import L2_ORIGIN_BODY, Orbit, tabulate_body
+
+    jd = (Time(EPOCH_UTC, scale="utc") + TimeDelta(raster["t"], format="sec")).tdb.jd
+    orbit = Orbit(tabulate_body("sun", jd[0], jd[-1]), tabulate_body(L2_ORIGIN_BODY, jd[0], jd[-1]))
+    from beaminfer.ingest.generic import write_generic
+
+    data = {
+        "time": raster["t"],
+        "quaternion": raster["q"],
+        "signal": raster["signal_mk"] * 1e-3,
+        "spacecraft_position_km": orbit.position_km(jd),
+    }
+    attrs = {
+        "detector": "det_a",
+        "time_scale": "UTC",
+        "time_epoch": EPOCH_UTC,
+        "pointing_frame": "ecliptic",
+        "signal_unit": "K_RJ",
+        "noise_sigma": SIGMA_MK * 1e-3,
+        "sample_rate_hz": 1.0,
+        "fwhm_arcmin": FWHM_ARCMIN,
+    }
+    f = write_generic(tmp_path / "with_pos.nc", data, attrs)
+    far = write_horizons(  # a table far from the truth: must not be used
+        tmp_path / "sc.csv", jd[0] - 1 + np.arange(6.0), np.full((6, 3), 1e9), np.zeros((6, 3))
+    )
+    out = tmp_path / "out"
+    assert _import([f], out, "--spacecraft-ephemeris", str(far)) == 0
+    ds = read_tod(out / "jupiter_1_det_a.nc")
+    assert ds.attrs["import_spacecraft"] == "file"
+    ref = whole[0]
+    np.testing.assert_array_equal(ds.time_s.values, ref.time_s.values)
+    assert np.max(np.abs(ds.x_t.values - ref.x_t.values)) < 1e-9
+    assert np.max(np.abs(ds.distance_km.values / ref.distance_km.values - 1)) < 1e-9
