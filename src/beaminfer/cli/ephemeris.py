@@ -24,7 +24,7 @@ def add_parser(sub) -> None:
     p.add_argument("--planet", nargs="+", default=None, help="planets (default: the targets)")
     p.add_argument("--focalplane", default=None, help="focal-plane TOML: its detectors' transits")
     p.add_argument("--force", action="store_true", help="overwrite existing files")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, out_folder=lambda args: None)  # --out is a file
 
 
 def run(args) -> int:

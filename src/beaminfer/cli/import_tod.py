@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from beaminfer.cli.args import NONNEG, POS, number
+
 
 def add_parser(sub) -> None:
     """Register ``beaminfer import`` (the module cannot be named ``import``)."""
@@ -25,28 +27,22 @@ def add_parser(sub) -> None:
     p.add_argument("--detector", required=True, help="detector name")
     p.add_argument("--planet", default="jupiter", help="planet whose transits are kept")
     p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--patch-half-width-deg", type=float, default=4.15, help="patch half-width")
+    p.add_argument(
+        "--patch-half-width-deg", type=number(0.0, 90.0), default=4.15, help="patch half-width"
+    )
     p.add_argument(
         "--radius-fwhm",
-        type=float,
+        type=NONNEG,
         default=5.0,
         help="keep the samples within this many FWHM of the beam centre (the files' FWHM "
         "or --fwhm-arcmin; 0: the patch alone)",
     )
-    p.add_argument(
-        "--fwhm-arcmin", type=float, default=0.0, help="nominal FWHM (default: the files')"
-    )
-    p.add_argument("--radius-deg", type=float, default=None, help="the radius in degrees instead")
-    p.add_argument(
-        "--chunk-s", type=float, default=3600.0, help="pointing-offset chunk without rings (s)"
-    )
-    p.add_argument("--gap-days", type=float, default=5.0, help="gap that separates transits")
-    p.add_argument(
-        "--max-gap-s", type=float, default=0.0, help="longest gap between files accepted (s)"
-    )
-    p.add_argument(
-        "--ephemeris", default="builtin", help="'builtin', a JPL DE name ('de421') or kernel"
-    )
+    p.add_argument("--fwhm-arcmin", type=NONNEG, default=0.0, help="FWHM (default: the files')")
+    p.add_argument("--radius-deg", type=NONNEG, default=None, help="the radius in deg instead")
+    p.add_argument("--chunk-s", type=POS, default=3600.0, help="pointing-offset chunk (s)")
+    p.add_argument("--gap-days", type=POS, default=5.0, help="gap that separates transits")
+    p.add_argument("--max-gap-s", type=NONNEG, default=0.0, help="longest gap between files (s)")
+    p.add_argument("--ephemeris", default="builtin", help="'builtin', a DE name or a kernel")
     p.add_argument(
         "--spacecraft-ephemeris",
         default=None,
@@ -54,7 +50,9 @@ def add_parser(sub) -> None:
         "spacecraft positions",
     )
     p.add_argument("--force", action="store_true", help="overwrite existing TOD files")
-    p.set_defaults(func=run)
+    p.set_defaults(
+        func=run, identity=("format", "file", "detector", "planet", "spacecraft_ephemeris")
+    )
 
 
 def run(args) -> int:
