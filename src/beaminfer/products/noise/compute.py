@@ -40,6 +40,12 @@ class NoiseEstimate:
     n_samples: int
     neg_loglike: float
     converged: bool
+    #: "block-composite" (ring / every-circle blocks) or "welch-whittle" (any full-rate TOD)
+    method: str = "block-composite"
+    #: 2 Delta ln L of the 1/f model over white alone (NaN where not computed)
+    delta_chi2_white: float = math.nan
+    #: the 1/f part is detected: ``--noise auto`` picks the correlated likelihood
+    f_knee_significant: bool = False
 
 
 def _objective(blocks: NoiseBlocks):
@@ -136,4 +142,5 @@ def estimate_noise(blocks: NoiseBlocks, f_knee0_hz: float = 0.05) -> NoiseEstima
         n_samples=int(blocks.values_mk.size),
         neg_loglike=float(res.fun),
         converged=bool(res.success),
+        f_knee_significant=bool(fk > 3.0 * fk * float(err[1])),
     )

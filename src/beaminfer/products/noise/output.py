@@ -16,14 +16,22 @@ from beaminfer.formats.files import refuse_existing, sha256_file, write_json_ato
 from beaminfer.formats.products import read_json
 from beaminfer.formats.provenance import version_record
 from beaminfer.products.noise.compute import NoiseEstimate
-from beaminfer.products.noise.read import NoiseBlocks
 
 FORMAT_NAME = "beaminfer-noise-estimate"
 FORMAT_VERSION = 1
-LIKELIHOOD = (
-    "block-composite Gaussian: ring-averaged (ring mode) or raw (every-circle mode) "
-    "white + sum-of-OU 1/f covariance, per-block offset marginalised (docs/noise.md)"
-)
+LIKELIHOOD = {
+    "block-composite": (
+        "block-composite Gaussian: ring-averaged (ring mode) or raw (every-circle mode) "
+        "white + sum-of-OU 1/f covariance, per-block offset marginalised (docs/noise.md)"
+    ),
+    "welch-whittle": (
+        "Whittle likelihood of the Welch periodogram of the off-beam, unflagged runs "
+        "(Hann-tapered chunks, the gaps not interpolated over), P(f) = P_w (1 + "
+        "(f_knee/f)^slope) (docs/noise.md)"
+    ),
+}
+#: ``make_noise``'s methods: the ring / every-circle blocks, the full-rate periodograms
+METHODS = ("auto", "blocks", "welch")
 #: TOD attributes copied as the truth, when present.
 TRUTH_ATTRS = ("noise_sigma_mk", "noise_white_raw_mk", "f_knee_hz", "noise_slope")
 
@@ -48,9 +56,7 @@ def noise_path(tod_path, out_dir=None) -> Path:
     return folder / f"noise_{tod_path.stem}.json"
 
 
-def write_noise(
-    tod_path, attrs, blocks: NoiseBlocks, est: NoiseEstimate, out_dir=None, force=False
-) -> Path:
+def write_noise(tod_path, attrs, blocks, est: NoiseEstimate, out_dir=None, force=False) -> Path:
     """Write the estimate of one TOD (atomically); returns its path.
 
     Parameters
@@ -59,8 +65,8 @@ def write_noise(
         The TOD the estimate is of.
     attrs : dict
         The TOD's attributes (for the true values of a simulation).
-    blocks : NoiseBlocks
-        The data used.
+    blocks : NoiseBlocks or WelchSpectrum
+        The data used (its ``selection()`` is recorded).
     est : NoiseEstimate
         The estimate.
     out_dir : path-like, optional
@@ -81,16 +87,8 @@ def write_noise(
         "version": FORMAT_VERSION,
         **version_record(),
         "inputs": [{"path": str(tod_path), "sha256": sha256_file(tod_path)}],
-        "selection": {
-            "radius_rad": blocks.radius_rad,
-            "n_rings": blocks.n_rings,
-            "block_samples": int(blocks.time_s.size),
-            "n_circles_averaged": blocks.n_circles,
-            "spin_period_s": blocks.period_s,
-            "sample_rate_hz": blocks.sample_rate_hz,
-            "f_min_hz": blocks.f_min_hz,
-        },
-        "likelihood": LIKELIHOOD,
+        "selection": blocks.selection(),
+        "likelihood": LIKELIHOOD[est.method],
         "estimate": dataclasses.asdict(est),
         "truth": {k: attrs[k] for k in TRUTH_ATTRS if k in attrs},
     }
@@ -121,7 +119,79 @@ def read_noise(path) -> dict:
     return doc
 
 
-def make_noise(tods, out_dir=None, *, radius_arcmin=None, force=False, n_phase=48):
+def noise_method(attrs, method: str = "auto") -> str:
+    """The estimate's method for a TOD: ``blocks`` or ``welch``.
+
+    ``auto``: ``blocks`` for beaminfer's ring-mode TODs and its every-circle TODs (their
+    blocks of consecutive circles see the lags across circles, which short in-patch
+    arcs' periodograms do not), ``welch`` for any other full-rate TOD (imported data).
+
+    Parameters
+    ----------
+    attrs : dict
+        The TOD's attributes (``sampling``, ``phase_step_rad``).
+    method : {"auto", "blocks", "welch"}
+        The choice.
+
+    Returns
+    -------
+    str
+        ``"blocks"`` or ``"welch"``.
+    """
+    if method not in METHODS:
+        raise BeamInferError(f"noise method must be one of {METHODS}, got {method!r}")
+    if method != "auto":
+        return method
+    own = str(attrs.get("sampling", "")) in ("ring", "circle") and "phase_step_rad" in attrs
+    return "blocks" if own else "welch"
+
+
+def estimate_dataset(ds, radius_rad=None, *, method="auto", n_phase=48, prior_sigma_arcmin=None):
+    """The noise estimate of one TOD Dataset: (the data used, the NoiseEstimate).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        The TOD.
+    radius_rad : float, optional
+        Off-beam radius (direction cosines); default
+        :func:`~beaminfer.products.noise.read.default_radius_rad`.
+    method : {"auto", "blocks", "welch"}
+        See :func:`noise_method`.
+    n_phase : int
+        Blocks: most consecutive spin phases per circle used.
+    prior_sigma_arcmin : float, optional
+        For a TOD without a true beam: the priors' median sigma, for the default radius.
+
+    Returns
+    -------
+    tuple
+        ``(NoiseBlocks or WelchSpectrum, NoiseEstimate)``.
+    """
+    from beaminfer.products.noise.compute import estimate_noise
+    from beaminfer.products.noise.read import default_radius_rad, off_beam_blocks
+    from beaminfer.products.noise.welch import welch_spectrum
+    from beaminfer.products.noise.whittle import whittle_fit
+
+    if radius_rad is None:
+        radius_rad = default_radius_rad(ds.attrs, prior_sigma_arcmin)
+    if noise_method(ds.attrs, method) == "blocks":
+        blocks = off_beam_blocks(ds, radius_rad, n_phase=n_phase)
+        return blocks, estimate_noise(blocks)
+    spec = welch_spectrum(ds, radius_rad)
+    return spec, whittle_fit(spec)
+
+
+def make_noise(
+    tods,
+    out_dir=None,
+    *,
+    radius_arcmin=None,
+    force=False,
+    n_phase=48,
+    method="auto",
+    prior_sigma_arcmin=None,
+):
     """Estimate the noise of each TOD and write its ``noise_<stem>.json``.
 
     Parameters
@@ -132,11 +202,15 @@ def make_noise(tods, out_dir=None, *, radius_arcmin=None, force=False, n_phase=4
         Output folder (default: each TOD's own folder).
     radius_arcmin : float, optional
         Off-beam radius from the nominal beam centre (arcmin); default 6 sigma_+ of a
-        simulated Gaussian beam (required for other TODs).
+        simulated Gaussian beam (required for other TODs unless ``prior_sigma_arcmin``).
     force : bool
         Overwrite existing files.
     n_phase : int
-        Most consecutive spin phases per circle used.
+        Most consecutive spin phases per circle used (blocks).
+    method : {"auto", "blocks", "welch"}
+        See :func:`noise_method`.
+    prior_sigma_arcmin : float, optional
+        See :func:`estimate_dataset`.
 
     Returns
     -------
@@ -146,8 +220,6 @@ def make_noise(tods, out_dir=None, *, radius_arcmin=None, force=False, n_phase=4
     import math
 
     from beaminfer.formats.tod import read_tod
-    from beaminfer.products.noise.compute import estimate_noise
-    from beaminfer.products.noise.read import off_beam_blocks
 
     if not tods:
         raise BeamInferError("no TOD file given")
@@ -156,9 +228,10 @@ def make_noise(tods, out_dir=None, *, radius_arcmin=None, force=False, n_phase=4
     out = []
     for tod in tods:
         ds = read_tod(tod)
-        blocks = off_beam_blocks(ds, radius, n_phase=n_phase)
-        est = estimate_noise(blocks)
-        out.append((write_noise(tod, dict(ds.attrs), blocks, est, out_dir, force=True), est))
+        data, est = estimate_dataset(
+            ds, radius, method=method, n_phase=n_phase, prior_sigma_arcmin=prior_sigma_arcmin
+        )
+        out.append((write_noise(tod, dict(ds.attrs), data, est, out_dir, force=True), est))
     return out
 
 
@@ -180,5 +253,7 @@ def format_noise(path, est: NoiseEstimate) -> str:
     return (
         f"{path}: sigma {est.sigma_mk:.5g} +- {est.sigma_err_mk:.2g} mK per sample, "
         f"f_knee {est.f_knee_hz:.4g} +- {est.f_knee_err_hz:.2g} Hz, "
-        f"slope {est.slope:.3f} +- {est.slope_err:.3f} ({est.n_blocks} blocks)"
+        f"slope {est.slope:.3f} +- {est.slope_err:.3f} ({est.n_blocks} "
+        f"{'chunks, Welch-Whittle' if est.method == 'welch-whittle' else 'blocks'}; 1/f "
+        f"{'detected' if est.f_knee_significant else 'not detected'})"
     )

@@ -35,13 +35,53 @@ class NoiseBlocks:
     radius_rad: float
     n_rings: int
 
+    def selection(self) -> dict:
+        """The selection settings, JSON-able (``noise_<stem>.json``'s ``selection``)."""
+        return {
+            "method": "blocks",
+            "radius_rad": self.radius_rad,
+            "n_rings": self.n_rings,
+            "block_samples": int(self.time_s.size),
+            "n_circles_averaged": self.n_circles,
+            "spin_period_s": self.period_s,
+            "sample_rate_hz": self.sample_rate_hz,
+            "f_min_hz": self.f_min_hz,
+        }
 
-def default_radius_rad(attrs) -> float:
-    """The off-beam radius for a simulated Gaussian beam: 6 sigma_+ (direction cosines)."""
+
+#: Without a true beam: the radius in units of the prior's median sigma, widened by this
+#: factor (the prior allows a wider beam than its median).
+PRIOR_MARGIN = 1.5
+
+
+def default_radius_rad(attrs, prior_sigma_arcmin: float | None = None) -> float:
+    """The off-beam radius: 6 sigma_+ of a simulated Gaussian beam (direction cosines).
+
+    Parameters
+    ----------
+    attrs : dict
+        The TOD's attributes (``true_sigma_arcmin``, ``true_r`` of a simulation).
+    prior_sigma_arcmin : float, optional
+        For a TOD without a true beam (imported data): the priors' median beam sigma;
+        the radius is then :data:`RADIUS_SIGMAS` x :data:`PRIOR_MARGIN` of it.
+
+    Returns
+    -------
+    float
+        The radius.
+
+    Raises
+    ------
+    BeamInferError
+        When neither a true beam nor a prior width is known.
+    """
     if "true_sigma_arcmin" not in attrs:
-        raise BeamInferError(
-            "this TOD names no Gaussian beam width: give the off-beam radius (--radius-arcmin)"
-        )
+        if prior_sigma_arcmin is None:
+            raise BeamInferError(
+                "this TOD names no Gaussian beam width: give the off-beam radius "
+                "(beaminfer noise --radius-arcmin R)"
+            )
+        return RADIUS_SIGMAS * PRIOR_MARGIN * math.radians(prior_sigma_arcmin / 60.0)
     s_plus = attrs["true_sigma_arcmin"] * math.sqrt(attrs.get("true_r", 1.0))
     return RADIUS_SIGMAS * math.radians(s_plus / 60.0)
 
