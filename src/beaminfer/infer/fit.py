@@ -8,6 +8,7 @@ squares is the generalised (GLS) MAP and chi2 = r^T C^-1 r is on whitened residu
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import jax
@@ -17,6 +18,7 @@ from scipy.optimize import least_squares
 
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.provenance import version_record
+from beaminfer.infer import noise_crossings
 from beaminfer.infer.checks import (
     PatchTooSmallError,
     UnconstrainedError,
@@ -28,6 +30,9 @@ from beaminfer.infer.checks import (
 )
 from beaminfer.infer.models import BeamModel
 from beaminfer.infer.params import REPORTED, natural, reported
+
+#: the MAP fit's likelihood choices (:func:`fit_map`)
+MAP_LIKELIHOODS = ("auto", "exact")
 
 
 def reported_vector_fn(model: BeamModel):
@@ -87,7 +92,24 @@ def delta_method(vals: dict, jac: dict, cov) -> dict:
     return out
 
 
-def fit_map(model: BeamModel, *, max_nfev: int = 200, strict: bool = True) -> dict:
+def _solve(residuals, jac, x0, n_params: int, max_nfev: int):
+    """scipy's least squares on a jitted objective (LM for few parameters, else TRF)."""
+    return least_squares(
+        lambda v: np.asarray(residuals(jnp.asarray(v))),
+        x0,
+        jac=lambda v: np.asarray(jac(jnp.asarray(v))),
+        method="lm" if n_params <= 32 else "trf",  # MINPACK is slow for many,
+        x_scale="jac",
+        max_nfev=max_nfev,
+        xtol=1e-12,
+        ftol=1e-12,
+        gtol=1e-10,
+    )
+
+
+def fit_map(
+    model: BeamModel, *, max_nfev: int = 200, strict: bool = True, likelihood: str = "auto"
+) -> dict:
     """MAP estimate, Hessian errors and chi2/DOF of a :class:`BeamModel`, checked.
 
     The checks of :mod:`beaminfer.infer.checks` are recorded in the result:
@@ -106,6 +128,12 @@ def fit_map(model: BeamModel, *, max_nfev: int = 200, strict: bool = True) -> di
         Refuse (raise) a fit whose data do not constrain the beam or whose beam is
         too wide for the patch; False says so in a warning on stderr and goes on.
         A chi2/DOF outside its band is always a warning.
+    likelihood : {"auto", "exact"}
+        Full-rate correlated noise: ``auto`` fits on the crossings' likelihood
+        (:mod:`beaminfer.infer.noise_crossings`: a white fit locates the crossings,
+        then each is conditioned on its off-beam context), ``exact`` on the whole
+        series' O(N) likelihood (:mod:`beaminfer.infer.quasisep`); chi2 is on every
+        sample's exact whitened residual either way. Other models: the same.
 
     Returns
     -------
@@ -122,28 +150,40 @@ def fit_map(model: BeamModel, *, max_nfev: int = 200, strict: bool = True) -> di
         ``strict`` and the patch half-width is below 3.4 fitted major-axis sigmas.
     """
     t0 = time.perf_counter()
-    residuals, jac = model.map_objective
-    x0 = model.initial_vector()
-    sol = least_squares(
-        lambda v: np.asarray(residuals(jnp.asarray(v))),
-        x0,
-        jac=lambda v: np.asarray(jac(jnp.asarray(v))),
-        method="lm" if model.n_params <= 32 else "trf",  # MINPACK is slow for many,
-        x_scale="jac",
-        max_nfev=max_nfev,
-        xtol=1e-12,
-        ftol=1e-12,
-        gtol=1e-10,
-    )
+    if likelihood not in MAP_LIKELIHOODS:
+        raise BeamInferError(f"likelihood must be one of {MAP_LIKELIHOODS}, got {likelihood!r}")
+    fast = likelihood == "auto" and noise_crossings.is_full_rate(model)
+    if fast:  # full rate, correlated: locate with the white fit, then the crossings
+        white = dataclasses.replace(
+            model, noise="white", noise_factors=None, likelihood_arrays=None, whitening=None
+        )
+        wres, wjac = white.map_objective
+        wsol = _solve(wres, wjac, model.initial_vector(), model.n_params, max_nfev)
+        jw = np.asarray(wjac(jnp.asarray(wsol.x)))
+        located = model.whiten(wsol.x, np.linalg.inv(jw.T @ jw))
+        # a transit whose crossings are too long for blocks keeps the exact series
+        fast = all("w_inv" in a for a in located.likelihood_arrays)
+    if fast:
+        residuals, jac = noise_crossings.crossing_objective(model, located)
+        sol = _solve(residuals, jac, wsol.x, model.n_params, max_nfev)
+        sol.nfev += wsol.nfev
+    else:
+        residuals, jac = model.map_objective
+        sol = _solve(residuals, jac, model.initial_vector(), model.n_params, max_nfev)
     vec = sol.x
     if not np.all(np.isfinite(vec)):
         raise BeamInferError("MAP fit diverged (non-finite parameters)")
     jm = np.asarray(jac(jnp.asarray(vec)))
     hess = jm.T @ jm
     cov = np.linalg.inv(hess)
-    chi2 = float(np.sum(np.asarray(model.data_residuals(jnp.asarray(vec))) ** 2))
+    # chi2 on every sample (the exact O(N) whitening at the full rate): one pass
+    data_res = model.map_objective[0](jnp.asarray(vec))[: model.n_data] if fast else None
+    if data_res is None:
+        data_res = model.data_residuals(jnp.asarray(vec))
+    chi2 = float(np.sum(np.asarray(data_res) ** 2))
+    n_data_rows = jm.shape[0] - model.n_params
     n_free = model.n_params
-    jd = jm[: model.n_data]
+    jd = jm[:n_data_rows]
     # effective number of parameters tr(F_data C_post): 1 for a parameter the data fix,
     # less for one (a far ring's pointing offset) that mostly its prior holds
     p_eff = float(np.trace(jd.T @ jd @ cov))
@@ -157,6 +197,7 @@ def fit_map(model: BeamModel, *, max_nfev: int = 200, strict: bool = True) -> di
         "smearing": model.smearing,
         "noise": model.noise_record(),
         "noise_line": model.noise_line(),
+        "map_likelihood": _map_likelihood_name(model, fast),
         "files": [t.path for t in model.transits],
         "events": [t.event for t in model.transits],
         "n_data": model.n_data,
@@ -175,6 +216,17 @@ def fit_map(model: BeamModel, *, max_nfev: int = 200, strict: bool = True) -> di
         "_cov": cov,
         "_vec": vec,
     }
+
+
+def _map_likelihood_name(model: BeamModel, fast: bool) -> str:
+    """The MAP fit's likelihood, in words (recorded in the fit)."""
+    if fast:
+        return f"correlated: {noise_crossings.NAME} (MAP located by a white fit)"
+    if model.noise == "white":
+        return "white: independent Gaussian samples"
+    if noise_crossings.is_full_rate(model):
+        return "correlated: exact O(N) series (celerite)"
+    return "correlated: per-ring Gaussian blocks"
 
 
 def _checks(model: BeamModel, params: dict, cov, chi2_dof: float, dof: float, strict: bool):

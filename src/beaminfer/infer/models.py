@@ -20,9 +20,11 @@ The noise model (``noise``): ``white`` (each sample N(model, sigma^2), independe
 ``correlated`` (white plus the TOD's 1/f noise, its parameters fixed, docs/noise.md):
 in ring mode each ring's samples are one Gaussian block whose inverse Cholesky factor
 is precomputed (:func:`beaminfer.infer.noise_cov.ring_whiteners`), optionally with a
-per-ring baseline offset marginalised (``noise_offset_sd_mk`` > 0); in every-circle
-mode the whole series is one Gaussian with the O(N) celerite factorisation of
-:mod:`beaminfer.infer.quasisep`.
+per-ring baseline offset marginalised (``noise_offset_sd_mk`` > 0); at the full rate
+(every circle, imported) the whole series is one Gaussian with the O(N) celerite
+factorisation of :mod:`beaminfer.infer.quasisep` (chi2, the exact MAP), and the MAP fit
+and the sampler take each planet crossing conditioned on its off-beam context
+(:mod:`beaminfer.infer.noise_crossings`).
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ from beaminfer.config.scenario import Priors
 from beaminfer.constants import PLANETS, RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.tod import TransitData
-from beaminfer.infer import noise_cov
+from beaminfer.infer import noise_cov, noise_crossings
 from beaminfer.infer.params import BEAM_NAMES, GAUSSIAN_NAMES, reported
 from beaminfer.infer.physics import transit_model
 
@@ -189,12 +191,14 @@ class BeamModel:
             raise BeamInferError(
                 f"{t.path}: no 'sample_rate_hz' attribute, which the correlated noise needs"
             )
-        if spec.sampling == "circle":
+        if spec.sampling != "ring":  # full rate: every circle, imported, continuous
             if self.noise_offset_sd_mk > 0:
                 raise BeamInferError(
                     "per-ring noise offsets are a ring-mode option (every-circle data: "
                     "use the correlated likelihood without offsets)"
                 )
+            if keep is not None:  # the sampler's: crossings conditioned on their context
+                return noise_crossings.crossing_whiteners(spec, t.time_s, keep, t.obs_mk)
             return noise_cov.series_factor(spec, t.time_s)
         return noise_cov.ring_whiteners(
             spec,
@@ -210,16 +214,29 @@ class BeamModel:
         """The noise model and its fixed parameters, JSON-able (every output records it)."""
         return {
             "model": self.noise,
+            "likelihood": self.noise_likelihood_name(),
             "offset_sd_mk": self.noise_offset_sd_mk,
             "transits": [s.record() for s in self.noise_specs],
         }
+
+    def noise_likelihood_name(self) -> str:
+        """The likelihood used, in words (products and reports record it)."""
+        if self.noise == "white":
+            return "white: independent Gaussian samples"
+        if self.noise_specs[0].sampling == "ring":
+            return "correlated: per-ring Gaussian blocks"
+        return f"correlated: {noise_crossings.NAME} (MAP, sampler), chi2 on the exact O(N) series"
 
     def noise_line(self) -> str:
         """One line naming the noise model, for tables and reports."""
         if self.noise == "white":
             return "noise: white (independent samples, sigma from the TOD)"
         s = self.noise_specs[0]
-        mode = "per-ring blocks" if s.sampling == "ring" else "O(N) celerite series"
+        mode = (
+            "per-ring blocks"
+            if s.sampling == "ring"
+            else f"full rate: {noise_crossings.NAME}, chi2 on the O(N) celerite series"
+        )
         off = (
             f", per-ring offset sd {self.noise_offset_sd_mk:g} mK"
             if self.noise_offset_sd_mk
@@ -331,9 +348,6 @@ class BeamModel:
         bound["log_sigma"] = p["log_sigma"] + np.log(widen)
         likelihood_arrays = []
         for t, arr, spec in zip(self.transits, self.arrays, self.noise_specs, strict=True):
-            if self.noise == "correlated" and spec.sampling == "circle":
-                likelihood_arrays.append(arr)  # the series is not pruned: O(N) anyway
-                continue
             host = {"x_t": t.x_t, "y_t": t.y_t, "dist_corr": t.dist_corr}
             j = transit_model(bound, host, self.x_star_nominal, self.y_star_nominal, 0.0, xp=np)
             keep = np.flatnonzero(j / t.dist_corr > prune_below)
@@ -353,7 +367,11 @@ class BeamModel:
                 "obs": np.where(pad, 0.0, t.obs_mk[idx]),
             }
             if self.noise == "correlated":  # the pruned samples are conditioned on
-                sub.update(self._noise_factors(t, spec, keep=keep))
+                try:
+                    sub.update(self._noise_factors(t, spec, keep=keep))
+                except noise_crossings.CrossingsTooLong:  # in-patch arcs: the whole series
+                    likelihood_arrays.append(arr)
+                    continue
             sub = {k: jnp.asarray(v) for k, v in sub.items()}
             sub["sigma"] = arr["sigma"]
             likelihood_arrays.append(sub)

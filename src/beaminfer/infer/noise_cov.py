@@ -299,7 +299,9 @@ def noise_spec(attrs, time_s=None, estimate: dict | None = None, source: str = "
         The sample times, for f_min = 1 / span when the TOD records none.
     estimate : dict, optional
         A ``beaminfer noise`` file's content: its ``estimate`` (sigma_mk, f_knee_hz,
-        slope) and ``selection`` (f_min_hz) replace the TOD's values.
+        slope, or their ``likelihood_*`` versions where it has them: the Welch-Whittle
+        fit in the likelihood's convention) and ``selection`` (f_min_hz) replace the
+        TOD's values.
     source : str
         Recorded as :attr:`NoiseSpec.source`.
 
@@ -321,6 +323,12 @@ def noise_spec(attrs, time_s=None, estimate: dict | None = None, source: str = "
     if estimate is not None:
         est = estimate["estimate"]
         sigma, f_knee, slope = (float(est[k]) for k in ("sigma_mk", "f_knee_hz", "slope"))
+        # a Welch-Whittle estimate also gives them in the likelihood's own convention
+        lik = [
+            float(est.get(f"likelihood_{k}", math.nan)) for k in ("sigma_mk", "f_knee_hz", "slope")
+        ]
+        if all(math.isfinite(v) for v in lik):
+            sigma, f_knee, slope = lik
         f_min = float(estimate.get("selection", {}).get("f_min_hz", f_min or 0.0)) or f_min
     if f_min is None:
         span = float(np.ptp(time_s)) if time_s is not None and len(time_s) else 0.0

@@ -67,6 +67,77 @@ def noise_estimates(tods, files=None) -> list | None:
     return out if any(e is not None for e in out) else None
 
 
+def correlated_estimates(tods, estimates, noise, scenario=None) -> list | None:
+    """``--noise correlated`` never runs white in disguise: estimate the noise where needed.
+
+    A TOD with no ``beaminfer noise`` estimate whose attributes record no 1/f noise
+    (no ``f_knee_hz``, or 0: imported data, a white simulation) gets its estimate made
+    here (:func:`beaminfer.products.noise.estimate_dataset`, in memory), and a line on
+    stderr says so; where none can be made the error says how to make one.
+
+    Parameters
+    ----------
+    tods : sequence of path-like
+        The TOD files.
+    estimates : list or None
+        :func:`noise_estimates`' answer.
+    noise : str or None
+        The ``--noise`` choice; only ``"correlated"`` makes estimates.
+    scenario : str, optional
+        The priors' scenario (their median beam sigma sets the off-beam radius of a TOD
+        that names no true beam).
+
+    Returns
+    -------
+    list or None
+        ``estimates`` with the made ones filled in (``(source, estimate dict)``).
+
+    Raises
+    ------
+    BeamInferError
+        No estimate can be made (the message names ``beaminfer noise`` and its options).
+    """
+    import dataclasses
+    import math
+    import sys
+
+    from beaminfer.errors import BeamInferError
+    from beaminfer.formats.tod import load_transits, read_tod
+    from beaminfer.infer.products import priors_for
+    from beaminfer.products.noise import estimate_dataset
+
+    if noise != "correlated":
+        return estimates
+    out = list(estimates) if estimates else [None] * len(tods)
+    for k, tod in enumerate(tods):
+        if out[k] is not None:
+            continue
+        ds = read_tod(tod)
+        f_knee = float(ds.attrs.get("f_knee_hz", 0.0) or 0.0)
+        if math.isfinite(f_knee) and f_knee > 0:
+            continue
+        try:
+            prior_sigma = priors_for(load_transits([ds]), scenario).sigma_median_arcmin
+            data, est = estimate_dataset(ds, prior_sigma_arcmin=prior_sigma)
+        except BeamInferError as exc:
+            raise BeamInferError(
+                f"--noise correlated: {tod} records no 1/f noise (f_knee_hz) and has no noise "
+                f"estimate, and none could be made here ({exc}). Make one with `beaminfer "
+                f"noise {tod} --radius-arcmin R` (R: a radius outside the beam), or fit with "
+                "--noise white"
+            ) from exc
+        print(
+            f"beaminfer: --noise correlated: {tod} has no noise estimate and records no 1/f "
+            f"noise: estimated it now ({est.method}): sigma {est.sigma_mk:.4g} mK, f_knee "
+            f"{est.f_knee_hz:.4g} +- {est.f_knee_err_hz:.2g} Hz, slope {est.slope:.3g}; "
+            f"`beaminfer noise {tod}` saves it",
+            file=sys.stderr,
+        )
+        doc = {"estimate": dataclasses.asdict(est), "selection": data.selection()}
+        out[k] = (f"estimated now ({est.method})", doc)
+    return out
+
+
 def fit_products(
     tods,
     kind: str,
@@ -116,7 +187,9 @@ def fit_products(
         smearing=smearing,
         scenario=scenario,
         noise=noise,
-        noise_estimates=noise_estimates(tods, noise_estimate),
+        noise_estimates=correlated_estimates(
+            tods, noise_estimates(tods, noise_estimate), noise, scenario
+        ),
         noise_offset_sd_mk=noise_offset_sd_mk,
     )
     result = fit_map(model)
@@ -200,7 +273,9 @@ def sample_products(
         smearing=smearing,
         scenario=scenario,
         noise=noise,
-        noise_estimates=noise_estimates(tods, noise_estimate),
+        noise_estimates=correlated_estimates(
+            tods, noise_estimates(tods, noise_estimate), noise, scenario
+        ),
         noise_offset_sd_mk=noise_offset_sd_mk,
     )
     fit = fit_map(model)

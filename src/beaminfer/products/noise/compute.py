@@ -46,6 +46,12 @@ class NoiseEstimate:
     delta_chi2_white: float = math.nan
     #: the 1/f part is detected: ``--noise auto`` picks the correlated likelihood
     f_knee_significant: bool = False
+    #: the parameters the correlated likelihood takes (NaN: the ones above); the
+    #: Welch-Whittle fit gives them in the likelihood's sampled-OU convention
+    #: (:mod:`beaminfer.products.noise.whittle`)
+    likelihood_sigma_mk: float = math.nan
+    likelihood_f_knee_hz: float = math.nan
+    likelihood_slope: float = math.nan
 
 
 def _objective(blocks: NoiseBlocks):

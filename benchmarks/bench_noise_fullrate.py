@@ -1,0 +1,174 @@
+"""Full-rate 1/f noise (issue 29): the noise estimate and the correlated vs white MAP.
+
+A continuous-scan Jupiter transit from the independent spectral synthesis of
+tests/psd_synthesis.py (32.5 Hz, one circle a minute, ``--circles`` 820: 1.60 M samples,
+1/f noise with ``--f-knee`` 0.1 Hz, slope 1, white 2 mK) is built in memory, then
+
+1. the noise estimate of ``beaminfer noise`` (Welch periodogram of the off-beam,
+   unflagged runs + Whittle fits, :func:`beaminfer.products.noise.estimate_dataset`),
+   timed, with its f_knee against the input;
+2. the white and the correlated model (the correlated one from that estimate; its build
+   is the O(N) celerite factorisation), each MAP-fitted twice in one process (the
+   second fit is the warm one: compiled programs kept); the correlated MAP runs on the
+   crossings' likelihood (:mod:`beaminfer.infer.noise_crossings`) and, for reference,
+   on the exact O(N) series; the ratios correlated / white are printed, and the
+   crossings' MAP and errors against the exact series' (|d mean| / sd, sd ratio);
+3. with ``--nuts``: NUTS ``--chains`` x (``--warmup`` + ``--draws``) with both
+   likelihoods, twice each with one program cache (the second run warm), side by side.
+
+Run: python benchmarks/bench_noise_fullrate.py [--circles 820] [--f-knee 0.1] [--nuts]
+     [--chains 4 --warmup 500 --draws 1000]
+(figures go to docs/benchmarks.md, section "Full-rate 1/f noise").
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+
+
+def timed(fn, *args, **kwargs):
+    t = time.perf_counter()
+    out = fn(*args, **kwargs)
+    return out, time.perf_counter() - t
+
+
+def main() -> None:
+    from psd_synthesis import TRUTH, continuous_transit
+
+    from beaminfer.infer.fit import fit_map, truth_vector
+    from beaminfer.infer.products import build_model
+    from beaminfer.products.noise import estimate_dataset
+    from beaminfer.runtime import configure
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--circles", type=int, default=820)
+    p.add_argument("--f-knee", type=float, default=0.1)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--nuts", action="store_true")
+    p.add_argument("--chains", type=int, default=4)
+    p.add_argument("--warmup", type=int, default=500)
+    p.add_argument("--draws", type=int, default=1000)
+    args = p.parse_args()
+    configure(compile_cache=False)
+    out = {
+        "machine": platform.platform(),
+        "cpus": os.cpu_count(),
+        "load_average_1m": os.getloadavg()[0],
+        "python": platform.python_version(),
+        "date_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
+    }
+    ds, out["synthesis_s"] = timed(
+        continuous_transit, args.seed, f_knee_hz=args.f_knee, n_circles=args.circles
+    )
+    out["n_samples"] = int(ds.sizes["sample"])
+    radius = math.radians(6 * TRUTH["sigma_arcmin"] * math.sqrt(TRUTH["r"]) / 60.0)
+    (data, est), out["noise_estimate_s"] = timed(estimate_dataset, ds, radius)
+    out["noise_estimate"] = {
+        "sigma_mk": est.sigma_mk,
+        "f_knee_hz": est.f_knee_hz,
+        "f_knee_err_hz": est.f_knee_err_hz,
+        "slope": est.slope,
+        "slope_err": est.slope_err,
+        "f_knee_rel_err": est.f_knee_hz / args.f_knee - 1,
+        "chunks": data.n_chunks,
+        "chunk_samples": data.chunk_samples,
+    }
+    print(json.dumps(out, indent=1), flush=True)
+    doc = {"estimate": dataclasses.asdict(est), "selection": data.selection()}
+    white, out["white_build_s"] = timed(build_model, [ds], "elliptical", noise="white")
+    corr, out["correlated_build_s"] = timed(
+        build_model, [ds], "elliptical", noise="correlated", noise_estimates=[("bench", doc)]
+    )
+    fits = {}
+    for name, model, kw in (
+        ("white", white, {}),
+        ("correlated", corr, {}),
+        ("correlated_exact", corr, {"likelihood": "exact"}),
+    ):
+        first, t1 = timed(fit_map, model, strict=False, **kw)
+        fit, t2 = timed(fit_map, model, strict=False, **kw)
+        fits[name] = fit
+        sd = np.sqrt(np.diag(fit["_cov"]))
+        out[name] = {
+            "map_first_s": t1,
+            "map_warm_s": t2,
+            "evaluations": fit["n_evaluations"],
+            "chi2_dof": fit["chi2_dof"],
+            "chi2_outside_band": fit["chi2_outside_band"],
+            "max_abs_pull": float(np.max(np.abs((fit["_vec"] - truth_vector(model)) / sd))),
+            "map_likelihood": fit["map_likelihood"],
+        }
+        print(name, json.dumps(out[name], indent=1), flush=True)
+    sd = np.sqrt(np.diag(fits["correlated_exact"]["_cov"]))
+    out["crossings_vs_exact"] = {
+        "max_abs_dmean_over_sd": float(
+            np.max(np.abs(fits["correlated"]["_vec"] - fits["correlated_exact"]["_vec"]) / sd)
+        ),
+        "max_abs_sd_ratio_minus_1": float(
+            np.max(np.abs(np.sqrt(np.diag(fits["correlated"]["_cov"])) / sd - 1))
+        ),
+    }
+    for k in ("first", "warm"):
+        out[f"ratio_map_{k}_correlated_over_white"] = (
+            out["correlated"][f"map_{k}_s"] / out["white"][f"map_{k}_s"]
+        )
+        out[f"ratio_map_{k}_exact_over_white"] = (
+            out["correlated_exact"][f"map_{k}_s"] / out["white"][f"map_{k}_s"]
+        )
+    if args.nuts:
+        out["nuts"] = nuts(args, {"white": white, "correlated": corr}, fits)
+    print(json.dumps(out, indent=1, default=float))
+
+
+def nuts(args, models, fits) -> dict:
+    from beaminfer.infer.programs import ProgramCache
+    from beaminfer.infer.sample import run_nuts, summarize, to_inference_data
+
+    res = {}
+    for name, model in models.items():
+        cache = ProgramCache()
+        walls = []
+        for seed in (0, 1):
+            t = time.perf_counter()
+            mcmc, info = run_nuts(
+                model,
+                chains=args.chains,
+                draws=args.draws,
+                warmup=args.warmup,
+                seed=seed,
+                progress=False,
+                map_result=fits[name],
+                program_cache=cache,
+            )
+            walls.append(time.perf_counter() - t)
+        _, diag = summarize(to_inference_data(model, mcmc, info), quiet=True)
+        res[name] = {
+            "nuts_first_s": walls[0],
+            "nuts_warm_s": walls[1],
+            "n_likelihood_samples": info["n_likelihood_samples"],
+            "max_r_hat": diag["max_r_hat"],
+            "min_ess_bulk": diag["min_ess_bulk"],
+            "divergences": diag["divergences"],
+        }
+        print(name, "NUTS", json.dumps(res[name], indent=1), flush=True)
+    res["ratio_warm_correlated_over_white"] = (
+        res["correlated"]["nuts_warm_s"] / res["white"]["nuts_warm_s"]
+    )
+    return res
+
+
+if __name__ == "__main__":
+    main()
