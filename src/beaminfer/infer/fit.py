@@ -8,7 +8,6 @@ squares is the generalised (GLS) MAP and chi2 = r^T C^-1 r is on whitened residu
 
 from __future__ import annotations
 
-import dataclasses
 import time
 
 import jax
@@ -154,9 +153,7 @@ def fit_map(
         raise BeamInferError(f"likelihood must be one of {MAP_LIKELIHOODS}, got {likelihood!r}")
     fast = likelihood == "auto" and noise_crossings.is_full_rate(model)
     if fast:  # full rate, correlated: locate with the white fit, then the crossings
-        white = dataclasses.replace(
-            model, noise="white", noise_factors=None, likelihood_arrays=None, whitening=None
-        )
+        white = noise_crossings.locating_model(model)
         wres, wjac = white.map_objective
         wsol = _solve(wres, wjac, model.initial_vector(), model.n_params, max_nfev)
         jw = np.asarray(wjac(jnp.asarray(wsol.x)))

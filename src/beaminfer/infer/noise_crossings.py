@@ -376,3 +376,64 @@ def crossing_objective(model, whitened) -> tuple:
     res_j = jax.jit(residuals)
     jac_j = jax.jit(jax.jacfwd(residuals))
     return (lambda v: res_j(jnp.asarray(v), consts), lambda v: jac_j(jnp.asarray(v), consts))
+
+
+#: the locating fit's radius, in the prior's widest beam sigmas (the sampler's pruning
+#: reaches 1.3 x 7.4 = 9.6 sigmas of the MAP beam)
+LOCATE_SIGMAS = 12.5
+
+
+def locating_model(model):
+    """A white model of the samples near the planet only, to locate the crossings fast.
+
+    The samples kept lie within LOCATE_SIGMAS of the prior's widest beam (the median
+    sigma times e^{3 sigma_log_sd}, times sqrt(r) for r = e^{3 ln_r_sd}) plus 5 prior sds
+    of the centroid, from the prior's centroid. Elsewhere the model is 0 for every beam the
+    prior allows, so these samples' white MAP is that of all samples.
+
+    Parameters
+    ----------
+    model : BeamModel
+        The full model.
+
+    Returns
+    -------
+    BeamModel
+        A white model of the same kind and priors on the kept samples (``model`` itself
+        made white where nothing is left out).
+    """
+    import dataclasses
+
+    from beaminfer.constants import RAD_PER_ARCMIN
+
+    p = model.priors
+    s_hi = p.sigma_median_arcmin * math.exp(3 * p.sigma_log_sd + 1.5 * p.ln_r_sd)
+    radius = (LOCATE_SIGMAS * s_hi + 5 * p.centroid_sd_arcmin) * RAD_PER_ARCMIN
+    cx = model.x_star_nominal + model.prior.mean["dx_arcmin"] * RAD_PER_ARCMIN
+    cy = model.y_star_nominal + model.prior.mean["dy_arcmin"] * RAD_PER_ARCMIN
+    transits = []
+    for t in model.transits:
+        idx = np.flatnonzero(np.hypot(t.x_t - cx, t.y_t - cy) < radius)
+        if idx.size == 0:
+            idx = np.arange(t.n)
+        transits.append(
+            dataclasses.replace(
+                t,
+                x_t=t.x_t[idx],
+                y_t=t.y_t[idx],
+                dist_corr=t.dist_corr[idx],
+                obs_mk=t.obs_mk[idx],
+                ring=t.ring[idx],
+                jac=t.jac[:, idx],
+                smear=t.smear[:, idx],
+                time_s=None if t.time_s is None else t.time_s[idx],
+            )
+        )
+    return dataclasses.replace(
+        model,
+        transits=transits,
+        noise="white",
+        noise_factors=None,
+        likelihood_arrays=None,
+        whitening=None,
+    )
