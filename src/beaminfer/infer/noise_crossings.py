@@ -56,7 +56,9 @@ FAR = 64
 CONTEXT_S = 600.0
 
 #: the largest crossing block (samples); beyond it the exact O(N) series is used
-MAX_BLOCK = 2500
+MAX_BLOCK = 5000
+#: the most entries of the padded factors (blocks x longest^2: 200 MB); beyond, the series
+MAX_ENTRIES = 25_000_000
 
 #: the name of this likelihood in products and reports
 NAME = "crossings conditioned on their off-beam context"
@@ -178,7 +180,8 @@ def crossing_whiteners(
     fixed_resid : array, shape (n,)
         The residuals of the samples (the not-kept ones are conditioned on).
     max_block : int
-        The longest block allowed (:func:`merge_unscreened`).
+        The longest block allowed (:func:`merge_unscreened`); the padded factors may
+        hold at most :data:`MAX_ENTRIES` entries.
     **context
         ``near``, ``far``, ``context_s``, ``join_s`` (module docstring).
 
@@ -193,7 +196,7 @@ def crossing_whiteners(
     BeamInferError
         When no sample is kept.
     CrossingsTooLong
-        When a block is longer than ``max_block``.
+        When a block is longer than ``max_block``, or the factors too large.
     """
     join_s = context.pop("join_s", JOIN_S)
     t = np.asarray(time_s, dtype=float)
@@ -214,10 +217,11 @@ def crossing_whiteners(
     near = context.get("near", NEAR)
     groups = merge_unscreened([k_sorted[g] for g in crossings(t_sorted[k_sorted], join_s)], near)
     big = max(g.size for g in groups)
-    if big > max_block:
+    if big > max_block or len(groups) * big * big > MAX_ENTRIES:
         raise CrossingsTooLong(
             f"a block of {big} samples near the planet with fewer than {near} off-beam "
-            f"samples between its crossings (more than {max_block}): the exact series is used"
+            f"samples between its crossings (at most {max_block}, and {len(groups)} blocks "
+            f"x {big}^2 at most {MAX_ENTRIES:.3g} entries): the exact series is used"
         )
     m = max(g.size for g in groups)
     n_x = len(groups)
