@@ -16,19 +16,10 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from beaminfer.errors import BeamInferError
-from beaminfer.formats.provenance import version_record
 from beaminfer.infer import noise_crossings
-from beaminfer.infer.checks import (
-    PatchTooSmallError,
-    UnconstrainedError,
-    chi2_check,
-    contraction,
-    patch_check,
-    unconstrained_message,
-    warn,
-)
 from beaminfer.infer.models import BeamModel
 from beaminfer.infer.params import REPORTED, natural, reported
+from beaminfer.infer.record import FitRecord, fit_record
 
 #: the MAP fit's likelihood choices (:func:`fit_map`)
 MAP_LIKELIHOODS = ("auto", "exact")
@@ -108,7 +99,7 @@ def _solve(residuals, jac, x0, n_params: int, max_nfev: int):
 
 def fit_map(
     model: BeamModel, *, max_nfev: int = 200, strict: bool = True, likelihood: str = "auto"
-) -> dict:
+) -> FitRecord:
     """MAP estimate, Hessian errors and chi2/DOF of a :class:`BeamModel`, checked.
 
     The checks of :mod:`beaminfer.infer.checks` are recorded in the result:
@@ -178,41 +169,23 @@ def fit_map(
     if data_res is None:
         data_res = model.data_residuals(jnp.asarray(vec))
     chi2 = float(np.sum(np.asarray(data_res) ** 2))
-    n_data_rows = jm.shape[0] - model.n_params
-    n_free = model.n_params
-    jd = jm[:n_data_rows]
+    jd = jm[: jm.shape[0] - model.n_params]
     # effective number of parameters tr(F_data C_post): 1 for a parameter the data fix,
     # less for one (a far ring's pointing offset) that mostly its prior holds
     p_eff = float(np.trace(jd.T @ jd @ cov))
-    dof = model.n_data - p_eff
-    params = propagate(model, vec, cov)
-    checks = _checks(model, params, cov, chi2 / dof, dof, strict)
-    return {
-        **version_record(),
-        "model": model.kind,
-        "pointing": model.pointing,
-        "smearing": model.smearing,
-        "noise": model.noise_record(),
-        "noise_line": model.noise_line(),
-        "map_likelihood": _map_likelihood_name(model, fast),
-        "files": [t.path for t in model.transits],
-        "events": [t.event for t in model.transits],
-        "n_data": model.n_data,
-        "n_params": n_free,
-        "p_eff": p_eff,
-        "dof": dof,
-        "chi2": chi2,
-        "chi2_dof": chi2 / dof,
-        "params": params,
-        "natural": {"names": [n for n, _ in model.layout()], "vector": vec.tolist()},
-        "covariance": cov.tolist() if n_free <= 64 else None,
-        "converged": bool(sol.success),
-        "n_evaluations": int(sol.nfev),
-        "wall_time_s": time.perf_counter() - t0,
-        **checks,
-        "_cov": cov,
-        "_vec": vec,
-    }
+    return fit_record(
+        model,
+        vec=vec,
+        cov=cov,
+        chi2=chi2,
+        p_eff=p_eff,
+        params=propagate(model, vec, cov),
+        converged=sol.success,
+        n_evaluations=sol.nfev,
+        wall_time_s=time.perf_counter() - t0,
+        strict=strict,
+        likelihood=_map_likelihood_name(model, fast),
+    )
 
 
 def _map_likelihood_name(model: BeamModel, fast: bool) -> str:
@@ -224,37 +197,6 @@ def _map_likelihood_name(model: BeamModel, fast: bool) -> str:
     if noise_crossings.is_full_rate(model):
         return "correlated: exact O(N) series (celerite)"
     return "correlated: per-ring Gaussian blocks"
-
-
-def _checks(model: BeamModel, params: dict, cov, chi2_dof: float, dof: float, strict: bool):
-    """The fit's checks (:mod:`beaminfer.infer.checks`): raise, or warn, and record."""
-    _, sd = model.prior_vectors()
-    contr = contraction(model.layout(), np.diag(cov), sd)
-    patches = [patch_check(params, t.attrs) for t in model.transits]
-    patches = [p for p in patches if p is not None]
-    patch = min(patches, key=lambda p: p["patch_half_width_deg"]) if patches else None
-    chi2 = chi2_check(chi2_dof, dof)
-    messages = []
-    for error, message in (
-        (UnconstrainedError, unconstrained_message(contr, "MAP fit")),
-        (PatchTooSmallError, patch["message"] if patch and patch["too_small"] else None),
-    ):
-        if message is None:
-            continue
-        if strict:
-            raise error(message)
-        messages.append(message)
-    messages += [chi2["message"]] if chi2["outside"] else []
-    for message in messages:
-        warn(message)
-    return {
-        "contraction": contr,
-        "constrained": unconstrained_message(contr, "MAP fit") is None,
-        "chi2_band": chi2["band"],
-        "chi2_outside_band": chi2["outside"],
-        "patch": patch,
-        "warnings": messages,
-    }
 
 
 def format_table(result: dict, truth: dict | None = None) -> str:
