@@ -7,8 +7,11 @@ N(model, sigma^2), independent. ``correlated``: white plus the TOD's 1/f noise, 
 parameters fixed (docs/noise.md): in ring mode each ring's samples are one Gaussian
 block whose inverse Cholesky factor is precomputed
 (:func:`beaminfer.infer.noise_cov.ring_whiteners`), optionally with a per-ring baseline
-offset marginalised (``offset_sd_mk`` > 0); in every-circle mode the whole series is one
-Gaussian with the O(N) celerite factorisation of :mod:`beaminfer.infer.quasisep`.
+offset marginalised (``offset_sd_mk`` > 0); at the full rate (every circle, imported)
+the whole series is one Gaussian with the O(N) celerite factorisation of
+:mod:`beaminfer.infer.quasisep` (chi2, the exact MAP), and the MAP fit and the sampler
+take each planet crossing conditioned on its off-beam context
+(:mod:`beaminfer.infer.noise_crossings`).
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ import numpyro
 import numpyro.distributions as dist
 
 from beaminfer.errors import BeamInferError
-from beaminfer.infer import noise_cov
+from beaminfer.infer import noise_cov, noise_crossings
 
 
 @dataclass(frozen=True)
@@ -116,28 +119,35 @@ class NoiseLikelihood:
         spec : NoiseSpec
             Its noise parameters.
         keep : numpy.ndarray, optional
-            The samples the likelihood keeps (the others are conditioned on).
+            The samples the likelihood keeps (the others are conditioned on); at the full
+            rate the sampler's crossings, each conditioned on its off-beam context.
 
         Returns
         -------
         dict
-            ``q_*`` series factors (every-circle data) or ``w_*`` ring blocks.
+            ``q_*`` series factors (full rate, all samples), the crossings' whiteners
+            (full rate, ``keep``) or ``w_*`` ring blocks.
 
         Raises
         ------
         BeamInferError
             No sample rate, or per-ring offsets asked of every-circle data.
+        noise_crossings.CrossingsTooLong
+            Full rate with ``keep``: the crossings are too long for blocks (the caller
+            keeps the whole series).
         """
         if not math.isfinite(spec.sample_rate_hz):
             raise BeamInferError(
                 f"{t.path}: no 'sample_rate_hz' attribute, which the correlated noise needs"
             )
-        if spec.sampling == "circle":
+        if spec.sampling != "ring":  # full rate: every circle, imported, continuous
             if self.offset_sd_mk > 0:
                 raise BeamInferError(
                     "per-ring noise offsets are a ring-mode option (every-circle data: "
                     "use the correlated likelihood without offsets)"
                 )
+            if keep is not None:  # the sampler's: crossings conditioned on their context
+                return noise_crossings.crossing_whiteners(spec, t.time_s, keep, t.obs_mk)
             return noise_cov.series_factor(spec, t.time_s)
         return noise_cov.ring_whiteners(
             spec,
@@ -153,16 +163,29 @@ class NoiseLikelihood:
         """The noise model and its fixed parameters, JSON-able (every output records it)."""
         return {
             "model": self.kind,
+            "likelihood": self.name(),
             "offset_sd_mk": self.offset_sd_mk,
             "transits": [s.record() for s in self.specs],
         }
+
+    def name(self) -> str:
+        """The likelihood used, in words (products and reports record it)."""
+        if self.kind == "white":
+            return "white: independent Gaussian samples"
+        if self.specs[0].sampling == "ring":
+            return "correlated: per-ring Gaussian blocks"
+        return f"correlated: {noise_crossings.NAME} (MAP, sampler), chi2 on the exact O(N) series"
 
     def line(self) -> str:
         """One line naming the noise model, for tables and reports."""
         if self.kind == "white":
             return "noise: white (independent samples, sigma from the TOD)"
         s = self.specs[0]
-        mode = "per-ring blocks" if s.sampling == "ring" else "O(N) celerite series"
+        mode = (
+            "per-ring blocks"
+            if s.sampling == "ring"
+            else f"full rate: {noise_crossings.NAME}, chi2 on the O(N) celerite series"
+        )
         off = f", per-ring offset sd {self.offset_sd_mk:g} mK" if self.offset_sd_mk else ""
         return (
             f"noise: correlated ({mode}; sigma {s.sigma_mk:.4g} mK, f_knee {s.f_knee_hz:.4g} Hz, "

@@ -20,9 +20,11 @@ The noise model (``noise``): ``white`` (each sample N(model, sigma^2), independe
 ``correlated`` (white plus the TOD's 1/f noise, its parameters fixed, docs/noise.md):
 in ring mode each ring's samples are one Gaussian block whose inverse Cholesky factor
 is precomputed (:func:`beaminfer.infer.noise_cov.ring_whiteners`), optionally with a
-per-ring baseline offset marginalised (``noise_offset_sd_mk`` > 0); in every-circle
-mode the whole series is one Gaussian with the O(N) celerite factorisation of
-:mod:`beaminfer.infer.quasisep`.
+per-ring baseline offset marginalised (``noise_offset_sd_mk`` > 0); at the full rate
+(every circle, imported) the whole series is one Gaussian with the O(N) celerite
+factorisation of :mod:`beaminfer.infer.quasisep` (chi2, the exact MAP), and the MAP fit
+and the sampler take each planet crossing conditioned on its off-beam context
+(:mod:`beaminfer.infer.noise_crossings`).
 
 :class:`BeamModel` is small: it composes three parts, the way tinygp composes a kernel,
 a noise model and a solver: the beam family (:class:`~beaminfer.beams.family.BeamFamily`:
@@ -50,6 +52,7 @@ from beaminfer.config.scenario import Priors
 from beaminfer.constants import PLANETS, RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.tod import TransitData
+from beaminfer.infer import noise_crossings
 from beaminfer.infer.likelihood import NoiseLikelihood
 from beaminfer.infer.params import BEAM_NAMES, GAUSSIAN_NAMES, reported
 from beaminfer.infer.physics import transit_model
@@ -190,6 +193,10 @@ class BeamModel:
         """The noise model and its fixed parameters, JSON-able (every output records it)."""
         return self.likelihood.record()
 
+    def noise_likelihood_name(self) -> str:
+        """The likelihood used, in words (products and reports record it)."""
+        return self.likelihood.name()
+
     def noise_line(self) -> str:
         """One line naming the noise model, for tables and reports."""
         return self.likelihood.line()
@@ -279,9 +286,6 @@ class BeamModel:
         bound["log_sigma"] = p["log_sigma"] + np.log(widen)
         likelihood_arrays = []
         for t, arr, spec in zip(self.transits, self.arrays, self.noise_specs, strict=True):
-            if self.noise == "correlated" and spec.sampling == "circle":
-                likelihood_arrays.append(arr)  # the series is not pruned: O(N) anyway
-                continue
             host = {"x_t": t.x_t, "y_t": t.y_t, "dist_corr": t.dist_corr}
             j = transit_model(bound, host, self.x_star_nominal, self.y_star_nominal, 0.0, xp=np)
             keep = np.flatnonzero(j / t.dist_corr > prune_below)
@@ -301,7 +305,11 @@ class BeamModel:
                 "obs": np.where(pad, 0.0, t.obs_mk[idx]),
             }
             if self.noise == "correlated":  # the pruned samples are conditioned on
-                sub.update(self._noise_factors(t, spec, keep=keep))
+                try:
+                    sub.update(self._noise_factors(t, spec, keep=keep))
+                except noise_crossings.CrossingsTooLong:  # in-patch arcs: the whole series
+                    likelihood_arrays.append(arr)
+                    continue
             sub = {k: jnp.asarray(v) for k, v in sub.items()}
             sub["sigma"] = arr["sigma"]
             likelihood_arrays.append(sub)

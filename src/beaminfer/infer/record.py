@@ -133,12 +133,15 @@ class FitRecord(Mapping):
     patch: dict | None
     warnings: list
     map_engine: str | None = None
+    #: the MAP fit's likelihood in words (the single fit names it; None: not recorded)
+    map_likelihood: str | None = None
     cov: np.ndarray = field(default=None, repr=False)
     vec: np.ndarray = field(default=None, repr=False)
 
     def _keys(self) -> tuple:
         engine = ("map_engine",) if self.map_engine is not None else ()
-        return (*self.stamp, *_HEAD, *engine, *_CHECKS, "_cov", "_vec")
+        lik = ("map_likelihood",) if self.map_likelihood is not None else ()
+        return (*self.stamp, *_HEAD, *engine, *lik, *_CHECKS, "_cov", "_vec")
 
     def __getitem__(self, key: str):
         """The value under fit_<stem>.json's key (``_cov``/``_vec``: the arrays)."""
@@ -148,6 +151,8 @@ class FitRecord(Mapping):
             return getattr(self, key[1:])
         if key in _HEAD or key in _CHECKS or (key == "map_engine" and self.map_engine):
             return getattr(self, key)
+        if key == "map_likelihood" and self.map_likelihood is not None:
+            return self.map_likelihood
         raise KeyError(key)
 
     def __iter__(self) -> Iterator[str]:
@@ -229,6 +234,7 @@ def fit_record(
     strict: bool,
     stamp: dict | None = None,
     engine: str | None = None,
+    likelihood: str | None = None,
 ) -> FitRecord:
     """The record of a MAP fit from what its solver found (checks run here).
 
@@ -256,6 +262,8 @@ def fit_record(
         The version record (default: made now; a batch shares one).
     engine : str, optional
         ``map_engine`` (the batched solver's name).
+    likelihood : str, optional
+        ``map_likelihood`` (the likelihood the MAP was found on, in words).
 
     Returns
     -------
@@ -292,6 +300,7 @@ def fit_record(
         n_evaluations=int(n_evaluations),
         wall_time_s=wall_time_s,
         map_engine=engine,
+        map_likelihood=likelihood,
         cov=cov,
         vec=vec,
         **checks,
