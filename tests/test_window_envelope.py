@@ -214,6 +214,6 @@ def test_run_window_step_writes_the_envelope_and_the_cli_too(tmp_path, capsys):
     assert main(argv) == 0
     js = json.loads((cli_out / "window.json").read_text())
     assert js["settings"]["envelope"]["models"] == ["wide", "wider"]
-    with pytest.raises(SystemExit) as exc:  # one or the other
-        main([*argv, "--stack", "--force"])
-    assert exc.value.code == 2 and "not allowed with" in capsys.readouterr().err
+    # one or the other: a usage error, exit 2 (the command returns it, issue 28)
+    assert main([*argv, "--stack", "--force"]) == 2
+    assert "not allowed with" in capsys.readouterr().err
