@@ -47,7 +47,7 @@ PRODUCTS = [
     "window.fits",
     "window.csv",
     "window.png",
-    "window_eigenmodes.csv",
+    "window.txt",
     "window.json",
 ]
 WINDOW_FILES = [n for n in PRODUCTS if n.startswith("window")]

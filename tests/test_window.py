@@ -164,8 +164,9 @@ def test_window_stats_bands_and_floor():
     at = 500
     expect = 2 * at * (at + 1) * (14.0 * RAD_PER_ARCMIN) ** 2 * 0.002
     assert st.frac_err_bl2[at] == pytest.approx(expect, rel=0.05)
-    with pytest.raises(BeamInferError, match="too small"):
-        window_stats(gaussian_window(sig, sig, 300))
+    # the user's lmax is the user's: short of the floor, l_floor is lmax, flagged
+    short = window_stats(gaussian_window(sig, sig, 300))
+    assert not short.floor_reached and short.l_floor == 300 and st.floor_reached
 
 
 # -- a NUTS posterior of paper Jupiter I ---------------------------------------------------------
@@ -210,7 +211,8 @@ def test_products_files(jupiter1_posterior, tmp_path):
     assert [p.name for p in paths] == list(OUTPUT_NAMES) and all(p.is_file() for p in paths)
     sha = sha256_file(path)
     with fits.open(paths[0]) as hdul:
-        tab, hdr = hdul[1].data, hdul[1].header
+        assert hdul[1].columns.names == ["TEMPERATURE"]
+        tab, hdr = hdul["BANDS"].data, hdul[1].header
         names = tab.columns.names
         assert names[:2] == ["L", "BL_MEDIAN"] and "FRAC_ERR_BL2" in names
         assert {"BL_LO68", "BL_HI95", "BL2_MEDIAN", "BL2_LO95", "BL_TRUE"} <= set(names)
@@ -218,15 +220,16 @@ def test_products_files(jupiter1_posterior, tmp_path):
         np.testing.assert_array_equal(tab["L"], np.arange(901))
         bl_med = np.array(tab["BL_MEDIAN"])
     cls = hp.read_cl(str(paths[0]))
-    assert cls.shape[1] == 901
-    np.testing.assert_allclose(cls[1], bl_med)
+    assert cls.shape == (901,)
+    np.testing.assert_allclose(cls, bl_med)
     assert bl_med[0] == 1.0 and bl_med[1] == pytest.approx(0.98, abs=1e-3)
     csv = paths[1].read_text()
     assert sha in csv and "beaminfer_version" in csv
     rows = [ln for ln in csv.splitlines() if not ln.startswith("#")]
     assert len(rows) == 902
-    eig = paths[3].read_text()
-    assert sha in eig and "variance_fraction" in eig
+    txt = paths[3].read_text()
+    assert sha in txt and "variance_fraction" in txt
+    np.testing.assert_allclose(np.loadtxt(paths[3])[:, 1], bl_med, rtol=1e-14)
     summary = json.loads(paths[4].read_text())
     assert summary["inputs"][0]["sha256"] == sha and summary["beaminfer_version"]
     assert summary["lmax"] == 900 and summary["n_draws"] == 600
@@ -257,7 +260,6 @@ def test_cli(jupiter1_posterior, tmp_path, capsys):
         ("tod", "a TOD, not a posterior"),
         ("no_sigma", "no sigma_arcmin"),
         ("no_eps", "no r and eps_deg"),
-        ("lmax_small", "too small for this beam"),
         ("lmax_1", "lmax must be an integer >= 2"),
         ("missing", "not found"),
     ],
@@ -266,7 +268,7 @@ def test_bad_input_writes_nothing(jupiter1_posterior, tmp_path, case, match):
     from beaminfer.formats.posterior import write_posterior
 
     path, tod, idata = jupiter1_posterior
-    lmax = {"lmax_small": 400, "lmax_1": 1}.get(case, 1000)
+    lmax = {"lmax_1": 1}.get(case, 1000)
     src = {"tod": tod, "missing": tmp_path / "nope.nc"}.get(case, path)
     if case in ("no_sigma", "no_eps"):
         drop = ["sigma_arcmin"] if case == "no_sigma" else ["eps_deg"]

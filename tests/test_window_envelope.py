@@ -151,8 +151,8 @@ def test_window_products_carry_the_simultaneous_band(tmp_path):
     out = tmp_path / "w"
     window_products([pa], out, lmax=LMAX)
     with fits.open(out / "window.fits") as hdul:
-        cols = hdul[1].columns.names
-        lo, hi = hdul[1].data["BL2_SLO95"], hdul[1].data["BL2_SHI95"]
+        cols = hdul["BANDS"].columns.names
+        lo, hi = hdul["BANDS"].data["BL2_SLO95"], hdul["BANDS"].data["BL2_SHI95"]
     assert cols[:2] == ["L", "BL_MEDIAN"] and {"BL2_SLO95", "BL2_SHI95"} <= set(cols)
     x = _bl2(ia)
     assert np.all((x >= lo - 1e-15) & (x <= hi + 1e-15), axis=1).mean() >= 0.95

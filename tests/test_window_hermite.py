@@ -227,7 +227,7 @@ def test_hermite_posterior_window_products_with_sidelobes(tmp_path):
     from astropy.io import fits
 
     with fits.open(tmp_path / "w" / "window.fits") as hdul:
-        with_sl = np.asarray(hdul[1].data["BL_MEDIAN"])
+        with_sl = np.asarray(hdul["BANDS"].data["BL_MEDIAN"])
     assert with_sl[0] == 1.0
     np.testing.assert_allclose(with_sl[1:700] / bl_med[1:700], 0.98, atol=0.004)
     # the centroid is reported and lies off the Gaussian's centre (the coma terms)

@@ -16,7 +16,7 @@ def add_parser(subparsers) -> None:
         "l >= 1); the median and 68/95 % bands of B_l and B_l^2, sd(B_l^2)/B_l^2 and the "
         "leading eigenmodes of cov(B_l), and a simultaneous 95 % band of B_l^2 (95 % of the "
         "draws inside at every l at once). Writes window.fits, window.csv, window.png, "
-        "window_eigenmodes.csv and window.json. See docs/window.md.",
+        "window.txt and window.json. See docs/window.md.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument(

@@ -193,10 +193,14 @@ def headline(
             for ell in WINDOW_ELLS
             if str(ell) in at
         )
+        reach = (
+            f"= {window['bl2_floor']:g} at l = {window['l_bl2_floor']}"
+            if window["l_bl2_floor"] is not None
+            else f"still above {window['bl2_floor']:g} at l<sub>max</sub> = {window['lmax']}"
+        )
         items.append(
-            f"<li>Beam window: B<sub>l</sub><sup>2</sup> = {window['bl2_floor']:g} at "
-            f"l = {window['l_bl2_floor']}; fractional error of B<sub>l</sub><sup>2</sup> {errs}"
-            "</li>"
+            f"<li>Beam window: B<sub>l</sub><sup>2</sup> {reach}; fractional error of "
+            f"B<sub>l</sub><sup>2</sup> {errs}</li>"
         )
     return (
         '<section id="headline" class="headline"><h2>Results at a glance</h2>'
@@ -343,7 +347,7 @@ def csv_table(path, table_id: str) -> str:
 def _window_rows(window: dict) -> list[str]:
     at = window.get("at_l", {})
     floor = window["l_bl2_floor"]
-    ells = sorted({*(x for x in WINDOW_ELLS if str(x) in at), floor})
+    ells = sorted({*(x for x in WINDOW_ELLS if str(x) in at), *([] if floor is None else [floor])})
     rows = []
     for ell in ells:
         a = at.get(str(ell))
@@ -416,9 +420,14 @@ def window_section(d: Path) -> str:
     parts = [
         f"<p>B<sub>l</sub> of {window['n_draws']} posterior draws to l<sub>max</sub> = "
         f"{window['lmax']}, {html.escape(fsl_text)}; {html.escape(str(s.get('definition', '')))}."
-        f" The median B<sub>l</sub><sup>2</sup> reaches {window['bl2_floor']:g} at "
-        f'<b id="window-lfloor" data-value="{window["l_bl2_floor"]}">'
-        f"l = {window['l_bl2_floor']}</b>.</p>",
+        + (
+            f" The median B<sub>l</sub><sup>2</sup> reaches {window['bl2_floor']:g} at "
+            f'<b id="window-lfloor" data-value="{window["l_bl2_floor"]}">'
+            f"l = {window['l_bl2_floor']}</b>.</p>"
+            if window["l_bl2_floor"] is not None
+            else f" The median B<sub>l</sub><sup>2</sup> is still above {window['bl2_floor']:g}"
+            f' at <b id="window-lfloor" data-value="none">l<sub>max</sub></b>.</p>'
+        ),
         table(
             ["l", "median B_l²", "68 %", "95 %", "fractional error [%]"],
             _window_rows(window),

@@ -168,7 +168,7 @@ def window_step(posterior_path, out_dir, params: dict, candidates=None) -> list[
     Returns
     -------
     list of Path
-        ``window.fits``, ``window.csv``, ``window.png``, ``window_eigenmodes.csv``,
+        ``window.fits``, ``window.csv``, ``window.png``, ``window.txt``,
         ``window.json``.
     """
     if candidates is not None and len(candidates) > 1:

@@ -145,7 +145,8 @@ def envelope_window_result(
     from beaminfer.products.window.products import (
         _centroid,
         input_truth,
-        require_lmax,
+        lmax_note,
+        run_provenance,
         sidelobe_setup,
         truth_check,
     )
@@ -159,8 +160,7 @@ def envelope_window_result(
         least=1,
         what="--envelope",
     )
-    for d in draws:
-        require_lmax(d, lmax)
+    short = sorted({n for n in (lmax_note(d, lmax) for d in draws) if n is not None})
     side, side_settings, side_notes = sidelobe_setup(
         draws, lmax, sidelobe_fraction, sidelobe_rel_error, sidelobe_beam
     )
@@ -187,7 +187,7 @@ def envelope_window_result(
     stats = envelope_stats(per_model, window_stats(mix, n_modes))
     centres = [_centroid(d) for d in draws]
     truth, note, notes = input_truth(draws[0].attrs, lmax, sidelobe_fraction, side)
-    notes = notes + side_notes
+    notes = notes + side_notes + short
     models = [d.inputs[0]["model"] for d in draws]
     counts = edge_counts(per_model, stats.l_floor)
     envelope = {
@@ -242,6 +242,7 @@ def envelope_window_result(
         "settings": settings,
         "n_draws": int(mix.shape[0]),
         "notes": notes,
+        "provenance": run_provenance(draws[0].attrs),
         "simultaneous_rule": "the union of the models' simultaneous 95 % bands (each: "
         "median_l +- c_k sd_l over model k's draws, c_k in settings.envelope)",
     }

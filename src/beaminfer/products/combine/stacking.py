@@ -341,7 +341,8 @@ def stacked_window_result(
     from beaminfer.products.window.products import (
         _centroid,
         input_truth,
-        require_lmax,
+        lmax_note,
+        run_provenance,
         sidelobe_setup,
         truth_check,
     )
@@ -360,8 +361,7 @@ def stacked_window_result(
         names, w = [d.inputs[0]["model"] for d in draws], check_weights(weights, len(paths))
         how = "given"
     live = [(d, wk) for d, wk in zip(draws, w, strict=True) if wk > 0]
-    for d, _ in live:
-        require_lmax(d, lmax)
+    short = sorted({n for n in (lmax_note(d, lmax) for d, _ in live) if n is not None})
     side, side_settings, side_notes = sidelobe_setup(
         [d for d, _ in live], lmax, sidelobe_fraction, sidelobe_rel_error, sidelobe_beam
     )
@@ -383,7 +383,7 @@ def stacked_window_result(
     cx = float(sum(wk * _centroid(d)[0] for d, wk in live))
     cy = float(sum(wk * _centroid(d)[1] for d, wk in live))
     truth, note, notes = input_truth(draws[0].attrs, lmax, sidelobe_fraction, side)
-    notes = notes + side_notes
+    notes = notes + side_notes + short
     models = [d.inputs[0]["model"] for d in draws]
     stacking = {
         "weights_from": how,
@@ -419,6 +419,7 @@ def stacked_window_result(
         "settings": settings,
         "n_draws": int(bl.shape[0]),
         "notes": notes,
+        "provenance": run_provenance(draws[0].attrs),
     }
 
 

@@ -454,6 +454,11 @@ class WindowStats:
     simultaneous_c : float or tuple of float
         c of the simultaneous band (:func:`simultaneous_factor`); an envelope's, one per
         model (:mod:`.envelope`).
+    covariance : numpy.ndarray, shape (lmax + 1, lmax + 1), or None
+        cov(B_l, B_l') over the draws (what the eigenmodes are the leading part of).
+    floor_reached : bool
+        Whether the median B_l^2 reaches :data:`BL2_FLOOR` by lmax (else ``l_floor`` is
+        lmax: the bands are checked and reported up to lmax).
     """
 
     ell: np.ndarray
@@ -466,6 +471,8 @@ class WindowStats:
     n_draws: int
     l_floor: int
     simultaneous_c: float | tuple = math.nan
+    covariance: np.ndarray | None = None
+    floor_reached: bool = True
 
     @property
     def modes(self) -> np.ndarray:
@@ -482,7 +489,26 @@ def _quantiles(x: np.ndarray) -> dict:
     return out
 
 
-def eigenmodes(bl_draws: np.ndarray, n_modes: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def window_covariance(bl_draws: np.ndarray) -> np.ndarray:
+    """cov(B_l, B_l') over draws (ddof 1).
+
+    Parameters
+    ----------
+    bl_draws : numpy.ndarray, shape (n_draws, lmax + 1)
+        Window draws.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (lmax + 1, lmax + 1).
+    """
+    x = bl_draws - bl_draws.mean(axis=0)
+    return (x.T @ x) / max(x.shape[0] - 1, 1)
+
+
+def eigenmodes(
+    bl_draws: np.ndarray, n_modes: int, cov: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The leading eigenpairs of the covariance of B_l over draws.
 
     Parameters
@@ -491,6 +517,8 @@ def eigenmodes(bl_draws: np.ndarray, n_modes: int) -> tuple[np.ndarray, np.ndarr
         Window draws.
     n_modes : int
         How many eigenpairs to keep.
+    cov : numpy.ndarray, optional
+        Their covariance, where already computed (:func:`window_covariance`).
 
     Returns
     -------
@@ -500,8 +528,8 @@ def eigenmodes(bl_draws: np.ndarray, n_modes: int) -> tuple[np.ndarray, np.ndarr
     """
     from scipy.linalg import eigh
 
-    x = bl_draws - bl_draws.mean(axis=0)
-    cov = (x.T @ x) / max(x.shape[0] - 1, 1)
+    if cov is None:
+        cov = window_covariance(bl_draws)
     k = min(int(n_modes), cov.shape[0])
     w, v = eigh(cov, subset_by_index=[cov.shape[0] - k, cov.shape[0] - 1])
     w, v = w[::-1], v[:, ::-1]
@@ -529,8 +557,8 @@ def window_stats(bl_draws: np.ndarray, n_modes: int = 5) -> WindowStats:
     Raises
     ------
     WindowError
-        Fewer than 2 draws, or the median B_l^2 still above :data:`BL2_FLOOR` at lmax
-        (lmax too small for the beam).
+        Fewer than 2 draws. (An lmax where the median B_l^2 is still above
+        :data:`BL2_FLOOR` is the user's: ``floor_reached`` is then False.)
     """
     bl_draws = np.asarray(bl_draws, dtype=np.float64)
     if bl_draws.ndim != 2 or bl_draws.shape[0] < 2:
@@ -542,14 +570,10 @@ def window_stats(bl_draws: np.ndarray, n_modes: int = 5) -> WindowStats:
     bl2["slo95"], bl2["shi95"] = bl2["median"] - c * sd2, bl2["median"] + c * sd2
     lmax = bl_draws.shape[1] - 1
     l_floor = first_below(bl2["median"])
-    if l_floor is None:
-        raise WindowError(
-            f"lmax = {lmax} is too small for this beam: B_l^2 = {bl2['median'][-1]:.3g} at "
-            f"lmax is still above {BL2_FLOOR:g}"
-        )
     with np.errstate(invalid="ignore", divide="ignore"):
         frac = sd2 / bl2["median"]
-    w, share, v = eigenmodes(bl_draws, n_modes)
+    cov = window_covariance(bl_draws)
+    w, share, v = eigenmodes(bl_draws, n_modes, cov)
     return WindowStats(
         ell=np.arange(lmax + 1),
         bl=bl,
@@ -559,8 +583,10 @@ def window_stats(bl_draws: np.ndarray, n_modes: int = 5) -> WindowStats:
         variance_fraction=share,
         eigenvectors=v,
         n_draws=bl_draws.shape[0],
-        l_floor=l_floor,
+        l_floor=lmax if l_floor is None else l_floor,
         simultaneous_c=c,
+        covariance=cov,
+        floor_reached=l_floor is not None,
     )
 
 

@@ -1,4 +1,4 @@
-"""The window function's files: a FITS table, CSVs, a figure and a JSON summary.
+"""The window function's files: healpy FITS, a text window, a CSV table, a figure, a JSON summary.
 
 Every file records the package version and the inputs' SHA-256 checksums, and is
 written atomically (:mod:`beaminfer.formats.files`).
@@ -14,6 +14,7 @@ import numpy as np
 from beaminfer import __version__
 from beaminfer.formats.files import write_atomic, write_json_atomic, write_text_atomic
 from beaminfer.formats.provenance import version_record
+from beaminfer.formats.window_files import NORMALISATION, PIXEL_WINDOW
 from beaminfer.products.window.compute import (
     BANDS,
     BL2_FLOOR,
@@ -26,7 +27,7 @@ OUTPUT_NAMES = (
     "window.fits",
     "window.csv",
     "window.png",
-    "window_eigenmodes.csv",
+    "window.txt",
     "window.json",
 )
 _STATS = ("median", *(f"{side}{name}" for name, _, _ in BANDS for side in ("lo", "hi")))
@@ -74,8 +75,88 @@ def _provenance_lines(result: dict) -> list[str]:
     return lines
 
 
+def window_file(result: dict):
+    """The window result as the format layer's record (:mod:`beaminfer.formats.window_files`).
+
+    Parameters
+    ----------
+    result : dict
+        See :func:`table_columns`.
+
+    Returns
+    -------
+    beaminfer.formats.window_files.WindowFile
+        The median B_l, the band table, the 1-sigma eigenmodes, cov(B_l) and the metadata
+        (LMAX, normalisation, pixel window, beam model, inputs with checksums, version,
+        scenario, seeds, the sidelobe settings).
+    """
+    from beaminfer.formats.window_files import WindowFile, WindowMeta
+
+    st, s = result["stats"], result["settings"]
+    cards = []
+    f_sl = s["sidelobe_fraction"]
+    cards.append(("FSL", -1.0 if f_sl is None else float(f_sl), "sidelobe fraction (-1: none)"))
+    side = s.get("sidelobes")
+    if side:
+        cards.append(("FSLERR", side["f_sl_sd"], "1-sigma error of FSL (drawn per draw)"))
+        cards.append(("SLTREAT", side["treatment"], "B_l(sidelobes): model or far"))
+        rad = side["radius_arcmin"]
+        cards.append(("MBRADAM", -1.0 if rad is None else rad, "main-beam radius, arcmin"))
+        if side["f_grid"] is not None:
+            cards.append(("FSLGRID", side["f_grid"], "part of FSL in the model's grid"))
+    for key, name in (("CENTX", "centroid_x_star"), ("CENTY", "centroid_y_star")):
+        if name in s:
+            cards.append((key, float(s[name]), f"{name} (direction cosine)"))
+    prov = result.get("provenance", {})
+    seeds = {"window": int(s.get("seed", 0))}
+    if prov.get("sample_seed") is not None:
+        seeds["sample"] = int(prov["sample_seed"])
+    meta = WindowMeta(
+        lmax=int(s["lmax"]),
+        model=str(s["model"]),
+        n_draws=int(result["n_draws"]),
+        version=__version__,
+        scenario=str(prov.get("scenario", "")),
+        seeds=seeds,
+        inputs=tuple((str(r["path"]), str(r.get("sha256", ""))) for r in result["inputs"]),
+        l_floor=int(st.l_floor) if st.floor_reached else None,
+        label=str(prov.get("label", "BEAM")),
+        cards=tuple(cards),
+    )
+    return WindowFile(
+        bl=st.bl["median"],
+        bands=table_columns(result),
+        modes=st.modes,
+        eigenvalues=st.eigenvalues,
+        covariance=st.covariance,
+        meta=meta,
+    )
+
+
 def write_fits(path, result: dict, *, force: bool = True) -> Path:
-    """The window table as a FITS binary table (``healpy.read_cl`` reads it back).
+    """``window.fits`` in healpy's layout (``healpy.read_cl(path)`` is the median B_l).
+
+    Parameters
+    ----------
+    path : path-like
+        Output file.
+    result : dict
+        See :func:`table_columns`.
+    force : bool
+        Overwrite an existing file.
+
+    Returns
+    -------
+    Path
+        ``path``. The HDUs: :func:`beaminfer.formats.window_files.window_hdus`.
+    """
+    from beaminfer.formats.window_files import write_window_fits
+
+    return write_window_fits(path, window_file(result), force=force)
+
+
+def write_text_window(path, result: dict, *, force: bool = True) -> Path:
+    """``window.txt``: ``ell B_ell dB_1 ... dB_n``, ``#`` metadata (``numpy.loadtxt`` reads it).
 
     Parameters
     ----------
@@ -91,38 +172,14 @@ def write_fits(path, result: dict, *, force: bool = True) -> Path:
     Path
         ``path``.
     """
-    from astropy.io import fits
+    from beaminfer.formats.window_files import write_window_text
 
-    cols = [
-        fits.Column(name=k, format="K" if k == "L" else "D", array=v)
-        for k, v in table_columns(result).items()
+    st = result["stats"]
+    lines = [
+        "variance_fraction = " + " ".join(f"{f:.6f}" for f in st.variance_fraction),
+        f"definition: {result['settings'].get('definition', '')}",
     ]
-    hdu = fits.BinTableHDU.from_columns(cols, name="WINDOW")
-    h = hdu.header
-    h["BEAMINF"] = (__version__, "beaminfer version")
-    h["LMAX"] = (result["settings"]["lmax"], "largest multipole")
-    h["NDRAWS"] = (result["n_draws"], "posterior draws")
-    h["LFLOOR"] = (result["stats"].l_floor, f"first l with median B_l^2 <= {BL2_FLOOR:g}")
-    f_sl = result["settings"]["sidelobe_fraction"]
-    h["FSL"] = (-1.0 if f_sl is None else float(f_sl), "sidelobe fraction (-1: main beam only)")
-    side = result["settings"].get("sidelobes")
-    if side:
-        h["FSLERR"] = (side["f_sl_sd"], "1-sigma error of FSL (drawn per draw)")
-        h["SLTREAT"] = (side["treatment"], "B_l(sidelobes): beam model or far (0, l >= 1)")
-        rad = side["radius_arcmin"]
-        h["MBRADAM"] = (-1.0 if rad is None else rad, "main-beam radius, arcmin (-1: none)")
-        if side["f_grid"] is not None:
-            h["FSLGRID"] = (side["f_grid"], "part of FSL in the model's grid (rest: far)")
-    h["NINPUT"] = (len(result["inputs"]), "posterior files")
-    for i, rec in enumerate(result["inputs"], 1):
-        h[f"INP{i}"] = rec["path"]
-        h[f"SHA{i}"] = rec["sha256"]
-    h["COMMENT"] = "Azimuthally symmetrised beam window B_l (B_0 = 1) with credible bands."
-
-    def writer(tmp: Path) -> None:
-        hdu.writeto(tmp, overwrite=True)
-
-    return write_atomic(path, writer, force=force)
+    return write_window_text(path, window_file(result), lines, force=force)
 
 
 def _csv(header: list[str], columns: dict) -> str:
@@ -150,32 +207,6 @@ def window_csv(result: dict) -> str:
         The CSV text.
     """
     return _csv(_provenance_lines(result), table_columns(result))
-
-
-def eigenmodes_csv(result: dict) -> str:
-    """The 1-sigma eigenmodes of the B_l covariance as CSV text.
-
-    B_l = mean(B_l) + sum_k g_k MODE_k(l), g_k independent unit normals, reproduces the
-    covariance of B_l over the draws up to the modes left out.
-
-    Parameters
-    ----------
-    result : dict
-        See :func:`table_columns`.
-
-    Returns
-    -------
-    str
-        Columns ``L``, ``MODE1`` ...; the eigenvalues and variance shares in comments.
-    """
-    st = result["stats"]
-    header = _provenance_lines(result) + [
-        "MODE_k = sqrt(eigenvalue_k) * unit eigenvector_k of cov(B_l) over draws",
-        "eigenvalues = " + " ".join(f"{w:.6e}" for w in st.eigenvalues),
-        "variance_fraction = " + " ".join(f"{f:.6f}" for f in st.variance_fraction),
-    ]
-    cols = {"L": st.ell} | {f"MODE{k + 1}": st.modes[:, k] for k in range(st.modes.shape[1])}
-    return _csv(header, cols)
 
 
 def plot_window(result: dict):
@@ -244,7 +275,8 @@ def window_summary(result: dict) -> dict:
         Ready for ``json.dump``.
     """
     st = result["stats"]
-    at = [int(x) for x in (100, 300, 600, 1000, st.l_floor) if x <= st.ell[-1]]
+    floor = int(st.l_floor) if st.floor_reached else None
+    at = [int(x) for x in (100, 300, 600, 1000, floor) if x is not None and x <= st.ell[-1]]
     return {
         **version_record(),
         "product": "beam window function",
@@ -253,7 +285,17 @@ def window_summary(result: dict) -> dict:
         "lmax": int(st.ell[-1]),
         "n_draws": st.n_draws,
         "bl2_floor": BL2_FLOOR,
-        "l_bl2_floor": st.l_floor,
+        "l_bl2_floor": floor,
+        "bl2_floor_reached": bool(st.floor_reached),
+        "conventions": {
+            "normalisation": NORMALISATION,
+            "pixel_window": PIXEL_WINDOW,
+            "window.fits": "HDU 1 WINDOW: TEMPERATURE = median B_l, l = 0 ... lmax "
+            "(healpy.read_cl); BANDS: L and the band columns; BEAMWF_<c>X<c>: BL (Planck "
+            "RIMO); EIGENMODES: image (NMODES, lmax + 1) of dB_i; COVARIANCE: cov(B_l)",
+            "window.txt": "ell B_ell dB_1 ... dB_n (numpy.loadtxt); B + sum a_i dB_i, "
+            "a_i ~ N(0, 1), is a draw",
+        },
         "at_l": {
             str(x): {
                 "bl2_median": float(st.bl2["median"][x]),
@@ -320,6 +362,9 @@ def _c_record(c):
 def write_window(result: dict, out, *, force: bool = False) -> list[Path]:
     """Write the five window products into ``out``.
 
+    ``window.fits`` (healpy/RIMO layout, eigenmodes, covariance), ``window.csv`` (the band
+    table), ``window.png``, ``window.txt`` (``ell B_ell dB_1 ... dB_n``) and ``window.json``.
+
     Parameters
     ----------
     result : dict
@@ -347,6 +392,6 @@ def write_window(result: dict, out, *, force: bool = False) -> list[Path]:
     write_atomic(
         paths[2], lambda p: fig.savefig(p, format="png", dpi=120, metadata=meta), force=force
     )
-    write_text_atomic(paths[3], eigenmodes_csv(result), force=force)
+    write_text_window(paths[3], result, force=force)
     write_json_atomic(paths[4], window_summary(result), force=force)
     return paths

@@ -156,7 +156,8 @@ def window_result(
         Posterior files of one beam fit (pooled: see
         :func:`~beaminfer.products.window.read.read_window_draws`).
     lmax : int
-        Largest multipole (>= 2; the median B_l^2 must reach 1e-3 by lmax).
+        Largest multipole (>= 2; where the median B_l^2 does not reach 1e-3 by lmax,
+        ``notes`` says so).
     sidelobe_fraction : float, optional
         f_sl: the window of main beam plus sidelobes, normalised over 4 pi; None:
         the main beam alone.
@@ -183,7 +184,7 @@ def window_result(
     Raises
     ------
     BeamInferError
-        Bad options, an unusable posterior, or lmax too small for the beam.
+        Bad options or an unusable posterior.
     """
     lmax = check_lmax(lmax)
     if isinstance(n_modes, bool) or not isinstance(n_modes, int) or n_modes < 1:
@@ -195,7 +196,7 @@ def window_result(
     if sidelobe_fraction is not None:
         rel = 0.0 if sidelobe_rel_error is None else sidelobe_rel_error
         f_sl = sidelobe_draws(draws.n_draws, sidelobe_fraction, rel, seed)
-    require_lmax(draws, lmax)
+    short = lmax_note(draws, lmax)
     side, side_settings, side_notes = sidelobe_setup(
         [draws], lmax, sidelobe_fraction, sidelobe_rel_error, sidelobe_beam
     )
@@ -209,7 +210,7 @@ def window_result(
     stats = window_stats(bl, n_modes)
     centre = _centroid(draws)
     truth, note, notes = input_truth(draws.attrs, lmax, sidelobe_fraction, side)
-    notes = notes + side_notes
+    notes = notes + side_notes + ([] if short is None else [short])
     settings = {
         "lmax": lmax,
         "sidelobe_fraction": sidelobe_fraction,
@@ -236,11 +237,15 @@ def window_result(
         "settings": settings,
         "n_draws": draws.n_draws,
         "notes": notes,
+        "provenance": run_provenance(draws.attrs),
     }
 
 
-def require_lmax(draws, lmax: int) -> None:
-    """Refuse an lmax below where the median draw's Gaussian part reaches B_l^2 = 1e-3.
+def lmax_note(draws, lmax: int) -> str | None:
+    """A note where lmax is below the l at which the median draw's B_l^2 reaches 1e-3.
+
+    The user's lmax is the user's: the window is written to it all the same, and
+    ``window.json`` says where (or that not by lmax) B_l^2 reaches the floor.
 
     Parameters
     ----------
@@ -249,10 +254,10 @@ def require_lmax(draws, lmax: int) -> None:
     lmax : int
         Largest multipole.
 
-    Raises
-    ------
-    WindowError
-        ``lmax`` too small for the beam.
+    Returns
+    -------
+    str or None
+        The note, None when the Gaussian part reaches B_l^2 = 1e-3 by lmax.
     """
     sp, sm = sky_sigmas(
         np.median(draws.sigma_arcmin),
@@ -262,11 +267,12 @@ def require_lmax(draws, lmax: int) -> None:
         float(np.mean(draws.y_star)),
     )
     need = needed_lmax(float(sp), float(sm))
-    if need > lmax:
-        raise WindowError(
-            f"lmax = {lmax} is too small for this beam: B_l^2 is still above {BL2_FLOOR:g} "
-            f"at lmax (it reaches it at l = {need}; use --lmax {need} or more)"
-        )
+    if need <= lmax:
+        return None
+    return (
+        f"lmax = {lmax}: the window is written to it, but B_l^2 is still above {BL2_FLOOR:g} "
+        f"at lmax (it reaches it at l = {need} for the median beam's Gaussian part)"
+    )
 
 
 def input_truth(attrs, lmax: int, sidelobe_fraction: float | None, side=None) -> tuple:
@@ -317,6 +323,35 @@ def input_truth(attrs, lmax: int, sidelobe_fraction: float | None, side=None) ->
     return truth, note, notes
 
 
+def run_provenance(attrs) -> dict:
+    """The scenario name, sampler seed and channel label a posterior's attributes give.
+
+    Parameters
+    ----------
+    attrs : mapping
+        The posterior's attributes.
+
+    Returns
+    -------
+    dict
+        ``scenario`` ("" without an embedded scenario), ``sample_seed`` (None where not
+        recorded), ``label`` (the scenario name, for the RIMO extension's name).
+    """
+    from beaminfer.infer.products import embedded_scenario
+
+    try:
+        sc = embedded_scenario(attrs, "<posterior scenario>")
+    except BeamInferError:
+        sc = None
+    name = "" if sc is None else str(sc.name)
+    seed = attrs.get("seed")
+    try:
+        seed = None if seed is None else int(seed)
+    except (TypeError, ValueError):
+        seed = None
+    return {"scenario": name, "sample_seed": seed, "label": name or "BEAM"}
+
+
 def _centroid(draws) -> tuple[float, float]:
     """Median over draws of the beam centroid (direction cosines)."""
     x, y = draws.x_star, draws.y_star
@@ -365,7 +400,7 @@ def window_products(
     Returns
     -------
     list of Path
-        ``window.fits``, ``window.csv``, ``window.png``, ``window_eigenmodes.csv``,
+        ``window.fits``, ``window.csv``, ``window.png``, ``window.txt``,
         ``window.json``.
 
     Raises
