@@ -254,6 +254,29 @@ def test_cli(jupiter1_posterior, tmp_path, capsys):
     assert not (tmp_path / "t").exists()
 
 
+def test_cli_lmax_below_the_floor_is_written_with_one_warning(jupiter1_posterior, tmp_path, capsys):
+    """The user's lmax is the user's: --lmax 600 on the 30 GHz Jupiter posterior (median
+    B_l^2 reaches 1e-3 only near l = 650) writes B_l to 600, exit 0, one warning line."""
+    import healpy as hp
+
+    from beaminfer.cli import main
+
+    path, _, _ = jupiter1_posterior
+    out = tmp_path / "short"
+    assert main(["window", str(path), "--lmax", "600", "--out", str(out)]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "warning" in err[0] and "lmax = 600" in err[0]
+    assert "still above" in err[0]
+    bl = hp.read_cl(str(out / "window.fits"))
+    assert bl.shape == (601,) and bl[0] == 1.0 and bl[600] ** 2 > 1e-3
+    summary = json.loads((out / "window.json").read_text())
+    assert summary["l_bl2_floor"] is None and summary["bl2_floor_reached"] is False
+    assert summary["lmax"] == 600
+    # above the floor: no warning
+    assert main(["window", str(path), "--lmax", "800", "--out", str(tmp_path / "ok")]) == 0
+    assert capsys.readouterr().err == ""
+
+
 @pytest.mark.parametrize(
     ("case", "match"),
     [

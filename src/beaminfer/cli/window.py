@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 
@@ -39,7 +40,8 @@ def add_parser(subparsers) -> None:
         help="the posteriors are alternative beam models of one data set: the union of "
         "their bands (what run --model auto writes for its LOO-equivalent models)",
     )
-    p.add_argument("--lmax", type=int, required=True, help="largest multipole (>= 2)")
+    lmax_help = "largest multipole (>= 2; written as asked, warned if B_l^2 > 1e-3 there)"
+    p.add_argument("--lmax", type=int, required=True, help=lmax_help)
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     p.add_argument(
         "--sidelobe-fraction", type=float, default=None, help="f_sl (None: main beam only)"
@@ -57,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``beaminfer window``."""
     from beaminfer.products.combine.envelope import envelope_window_products
     from beaminfer.products.combine.stacking import stacked_window_products
+    from beaminfer.products.window.lmax import lmax_warning
     from beaminfer.products.window.products import window_products
 
     products = window_products
@@ -74,4 +77,7 @@ def run(args: argparse.Namespace) -> int:
     )
     for path in paths:
         print(f"wrote {path}")
+    warning = lmax_warning(paths[-1])
+    if warning is not None:
+        print(f"beaminfer window: warning: {warning}", file=sys.stderr)
     return 0
