@@ -215,3 +215,94 @@ def gaussian_blm(
     response = elliptical_gaussian(sigma_arcmin, r, eps_deg)
     theta_max = float(n_sigma) * float(sigma_arcmin) * np.sqrt(float(r)) * RAD_PER_ARCMIN
     return blm_from_offsets(response, lmax, mmax, x0=x0, y0=y0, theta_max_rad=theta_max, **kwargs)
+
+
+def elliptical_gaussian_blm(
+    sigma_plus_rad, sigma_minus_rad, psi_rad, lmax: int, mmax: int
+) -> np.ndarray:
+    """b_lm of elliptical Gaussians in the small-angle closed form (Planck LevelS's).
+
+    With the beam at the pole and its major axis (sigma_+) at angle psi from x_B towards
+    y_B (the beam frame of :func:`beam_frame_basis`),
+
+        b_lm = sqrt((2l + 1) / (4 pi)) exp(-l(l+1) sigma_-^2 / 2)
+               ive(m/2, l(l+1) (sigma_+^2 - sigma_-^2) / 4) exp(-i m psi)
+
+    for even m, 0 for odd m (``ive`` the scaled modified Bessel function); m = 0 is the
+    window of :func:`beaminfer.products.window.compute.gaussian_window` times
+    sqrt((2l + 1) / (4 pi)), and the intensity part of litebird_sim's
+    ``gauss_beam_to_alm(fwhm_rad, ellipticity=sigma_+/sigma_-, psi_ell_rad=psi)``. The
+    exact transform of the direction-cosine Gaussian (:func:`gaussian_blm`) differs by
+    the small-angle terms, 2.4e-5 in B_l at most for sigma = 20'.
+
+    Parameters
+    ----------
+    sigma_plus_rad, sigma_minus_rad, psi_rad : float or array_like, shape (n,)
+        Principal dispersions on the sky (rad, sigma_+ >= sigma_-) and major-axis angle.
+    lmax, mmax : int
+        Band limit and largest m kept (0 <= mmax <= lmax).
+
+    Returns
+    -------
+    numpy.ndarray
+        complex128, healpy ordering for (lmax, mmax): shape (nalm,) for scalars, else
+        (n, nalm); b_00 = 1 / sqrt(4 pi) (unit integral).
+    """
+    from scipy.special import ive
+
+    lmax, mmax = int(lmax), int(mmax)
+    if lmax < 0 or not 0 <= mmax <= lmax:
+        raise BeamInferError(f"need 0 <= mmax <= lmax, got lmax={lmax}, mmax={mmax}")
+    sp = np.asarray(sigma_plus_rad, dtype=np.float64)
+    sm = np.asarray(sigma_minus_rad, dtype=np.float64)
+    psi = np.asarray(psi_rad, dtype=np.float64)
+    scalar = sp.ndim == 0 and sm.ndim == 0 and psi.ndim == 0
+    sp, sm, psi = (np.atleast_1d(a) for a in np.broadcast_arrays(sp, sm, psi))
+    if not (np.all(sm > 0) and np.all(sp >= sm) and np.all(np.isfinite(psi))):
+        raise BeamInferError("need sigma_+ >= sigma_- > 0 and a finite psi")
+    ell = np.arange(lmax + 1, dtype=np.float64)
+    ll = ell * (ell + 1.0)
+    norm = np.sqrt((2.0 * ell + 1.0) / (4.0 * np.pi))
+    base = norm[None, :] * np.exp(-0.5 * ll[None, :] * sm[:, None] ** 2)
+    z = 0.25 * ll[None, :] * (sp[:, None] ** 2 - sm[:, None] ** 2)
+    out = np.zeros((sp.size, (mmax + 1) * (2 * lmax + 2 - mmax) // 2), dtype=np.complex128)
+    for m in range(0, mmax + 1, 2):
+        start = m * (2 * lmax + 1 - m) // 2
+        phase = np.exp(-1j * m * psi)[:, None]
+        out[:, start + m : start + lmax + 1] = (base * ive(m // 2, z))[:, m:] * phase
+    return out[0] if scalar else out
+
+
+def gaussian_mmax(sigma_plus_rad, sigma_minus_rad, lmax: int, tol: float = 1e-6) -> int:
+    """The m that :func:`elliptical_gaussian_blm` needs: every |b_lm| beyond it below ``tol``.
+
+    Parameters
+    ----------
+    sigma_plus_rad, sigma_minus_rad : float or array_like
+        Principal dispersions (rad); the most elliptical of them decides.
+    lmax : int
+        Band limit.
+    tol : float
+        Largest |b_lm| (m > mmax, any l <= lmax) relative to the largest |b_l0| left out.
+
+    Returns
+    -------
+    int
+        0 for circular beams, else an even m <= lmax.
+    """
+    from scipy.special import ive
+
+    sp = np.atleast_1d(np.asarray(sigma_plus_rad, dtype=np.float64))
+    sm = np.atleast_1d(np.asarray(sigma_minus_rad, dtype=np.float64))
+    k = int(np.argmax(sp**2 - sm**2))
+    if not sp[k] > sm[k]:
+        return 0
+    ell = np.arange(int(lmax) + 1, dtype=np.float64)
+    ll = ell * (ell + 1.0)
+    base = np.sqrt((2.0 * ell + 1.0) / (4.0 * np.pi)) * np.exp(-0.5 * ll * sm[k] ** 2)
+    z = 0.25 * ll * (sp[k] ** 2 - sm[k] ** 2)
+    top = float(np.max(base * ive(0, z)))
+    m = 0
+    while m + 2 <= lmax and np.max((base * ive((m + 2) // 2, z))[m + 2 :]) > tol * top:
+        m += 2
+    return m

@@ -29,6 +29,7 @@ COMMANDS = (
     "straylight",
     "cmb",
     "window",
+    "export",
     "import_tod",
     "noise",
     "paper",

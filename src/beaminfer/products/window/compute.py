@@ -130,8 +130,8 @@ def gaussian_window(sigma_plus_rad, sigma_minus_rad, lmax: int) -> np.ndarray:
     return out[0] if scalar else out
 
 
-def sky_sigmas(sigma_arcmin, r, eps_deg, x_star: float, y_star: float):
-    """Principal dispersions on the sky of Eq. 1 beams fitted in direction cosines.
+def sky_ellipse(sigma_arcmin, r, eps_deg, x_star: float, y_star: float):
+    """Principal dispersions and major-axis angle on the sky of Eq. 1 beams.
 
     The direction-cosine offsets (dx, dy) of a beam centred at (x*, y*) are a linear
     map M of the beam-frame tangent-plane coordinates (the frame of
@@ -150,7 +150,9 @@ def sky_sigmas(sigma_arcmin, r, eps_deg, x_star: float, y_star: float):
     Returns
     -------
     tuple of numpy.ndarray
-        (sigma_+, sigma_-) on the sky in radians, each of the broadcast shape.
+        (sigma_+, sigma_-) on the sky in radians and psi, the major axis's angle in the
+        beam frame (from x_B towards y_B, radians in (-pi/2, pi/2]), each of the
+        broadcast shape.
     """
     sig = np.asarray(sigma_arcmin, dtype=np.float64) * RAD_PER_ARCMIN
     r = np.asarray(r, dtype=np.float64)
@@ -168,7 +170,29 @@ def sky_sigmas(sigma_arcmin, r, eps_deg, x_star: float, y_star: float):
     sxy = a * cc * cxx + (a * d + b * cc) * cxy + b * d * cyy
     half_tr, det = 0.5 * (sxx + syy), sxx * syy - sxy**2
     disc = np.sqrt(np.maximum(half_tr**2 - det, 0.0))
-    return np.sqrt(half_tr + disc), np.sqrt(np.maximum(half_tr - disc, 0.0))
+    psi = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+    return np.sqrt(half_tr + disc), np.sqrt(np.maximum(half_tr - disc, 0.0)), psi
+
+
+def sky_sigmas(sigma_arcmin, r, eps_deg, x_star: float, y_star: float):
+    """Principal dispersions on the sky of Eq. 1 beams fitted in direction cosines.
+
+    The first two of :func:`sky_ellipse` (see there).
+
+    Parameters
+    ----------
+    sigma_arcmin, r, eps_deg : float or array_like, shape (n,)
+        Eq. 1 parameters: sigma = sqrt(s+ s-), r = s+ / s-, major-axis angle.
+    x_star, y_star : float
+        Beam centre in telescope direction cosines (0, 0: no projection).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (sigma_+, sigma_-) on the sky in radians, each of the broadcast shape.
+    """
+    sp, sm, _ = sky_ellipse(sigma_arcmin, r, eps_deg, x_star, y_star)
+    return sp, sm
 
 
 #: The points a window can be symmetrised about (see :func:`grid_window`).

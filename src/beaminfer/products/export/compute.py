@@ -1,0 +1,320 @@
+"""The exported beam's numbers: b_lm of the draws and of their mean, maps, the beam record.
+
+Every draw of an Eq. 1 posterior (elliptical or circular) is put at the pole of the beam
+frame (:func:`beaminfer.beams.harmonics.beam_frame_basis` about the posterior-mean
+centroid, so psi = 0 is the projection of x_T), projected to the sky as the window does
+(:func:`beaminfer.products.window.compute.sky_ellipse`), and transformed in the closed
+form of :func:`beaminfer.beams.harmonics.elliptical_gaussian_blm`: its m = 0 part is the
+draw's B_l of ``window.fits`` exactly. The posterior-mean beam is the mean of the draws'
+unit-integral beams, so its b_lm is the mean of theirs and its B_l the mean of their B_l
+(``window.fits``' TEMPERATURE is their median). The centroid's spread is not in the beam:
+it is the pointing's, reported in the record.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from beaminfer.beams.harmonics import (
+    elliptical_gaussian,
+    elliptical_gaussian_blm,
+    gaussian_mmax,
+    offaxis_beam_function,
+)
+from beaminfer.beams.shapelets import sphere_solid_angle_sr
+from beaminfer.constants import RAD_PER_ARCMIN
+from beaminfer.errors import BeamInferError
+from beaminfer.products.window.compute import shape_coordinates, sky_ellipse
+
+#: FWHM / sigma of a Gaussian.
+FWHM_PER_SIGMA = math.sqrt(8.0 * math.log(2.0))
+#: Largest |b_lm| left out above mmax, relative to the largest |b_l0| (default mmax).
+MMAX_TOL = 1e-6
+#: Radius of the beam maps, in sigma_+ of the widest draw (exp(-18) of the peak there).
+MAP_RADIUS_SIGMA = 6.0
+#: Chunk of draws transformed at once (memory: chunk x nalm complex numbers).
+CHUNK = 64
+
+
+class ExportError(BeamInferError):
+    """The beam cannot be exported as asked."""
+
+
+@dataclass(frozen=True)
+class SkyBeams:
+    """The draws' Gaussian beams on the sky, in the beam frame about the mean centroid.
+
+    Attributes
+    ----------
+    sigma_plus, sigma_minus : numpy.ndarray, shape (n,)
+        Principal dispersions on the sky (rad).
+    psi : numpy.ndarray, shape (n,)
+        Major axis from x_B towards y_B (rad, within pi/2 of the draws' axial mean).
+    x0, y0 : float
+        The posterior-mean centroid (telescope direction cosines), the beam frame's pole.
+    """
+
+    sigma_plus: np.ndarray
+    sigma_minus: np.ndarray
+    psi: np.ndarray
+    x0: float
+    y0: float
+
+    @property
+    def n(self) -> int:
+        """Number of draws."""
+        return int(self.sigma_plus.size)
+
+
+def _axial(psi: np.ndarray) -> np.ndarray:
+    """Axial angles (mod pi) unwrapped to within pi/2 of their axial mean."""
+    centre = 0.5 * math.atan2(float(np.mean(np.sin(2 * psi))), float(np.mean(np.cos(2 * psi))))
+    return centre + (psi - centre + 0.5 * np.pi) % np.pi - 0.5 * np.pi
+
+
+def sky_beams(draws) -> SkyBeams:
+    """The draws of an Eq. 1 posterior as sky Gaussians in the beam frame.
+
+    Parameters
+    ----------
+    draws : beaminfer.products.window.read.WindowDraws
+        The pooled draws (``order`` 0).
+
+    Returns
+    -------
+    SkyBeams
+
+    Raises
+    ------
+    ExportError
+        A Gauss-Hermite posterior (its b_lm are not exported yet).
+    """
+    if getattr(draws, "order", 0):
+        raise ExportError(
+            f"b_lm export covers the Eq. 1 models (elliptical, circular); this posterior is "
+            f"a Gauss-Hermite order-{draws.order} model: export the window (beaminfer window) "
+            "or refit with --model elliptical"
+        )
+    x0, y0 = float(np.mean(draws.x_star)), float(np.mean(draws.y_star))
+    sp, sm, psi = sky_ellipse(draws.sigma_arcmin, draws.r, draws.eps_deg, x0, y0)
+    sp, sm, psi = (np.atleast_1d(np.asarray(a, dtype=np.float64)) for a in (sp, sm, psi))
+    return SkyBeams(sp, np.minimum(sm, sp), _axial(psi), x0, y0)
+
+
+def choose_mmax(beams: SkyBeams, lmax: int, mmax: int | None = None) -> int:
+    """The m the b_lm keep: the given one, else :func:`gaussian_mmax` at :data:`MMAX_TOL`.
+
+    Parameters
+    ----------
+    beams : SkyBeams
+        The draws.
+    lmax : int
+        Band limit.
+    mmax : int, optional
+        Asked for (0 ... lmax).
+
+    Returns
+    -------
+    int
+    """
+    if mmax is None:
+        return gaussian_mmax(beams.sigma_plus, beams.sigma_minus, lmax, MMAX_TOL)
+    if isinstance(mmax, bool) or not isinstance(mmax, int | np.integer) or not 0 <= mmax <= lmax:
+        raise ExportError(f"mmax must be an integer in 0 ... lmax = {lmax}, got {mmax!r}")
+    return int(mmax)
+
+
+def draw_blms(beams: SkyBeams, index, lmax: int, mmax: int) -> np.ndarray:
+    """b_lm of the draws ``index``.
+
+    Parameters
+    ----------
+    beams : SkyBeams
+        The draws.
+    index : array_like of int
+        Which draws.
+    lmax, mmax : int
+        Band limit and largest m.
+
+    Returns
+    -------
+    numpy.ndarray
+        complex128, shape (len(index), nalm), healpy ordering.
+    """
+    i = np.asarray(index, dtype=np.int64)
+    return elliptical_gaussian_blm(
+        beams.sigma_plus[i], beams.sigma_minus[i], beams.psi[i], lmax, mmax
+    ).reshape(i.size, -1)
+
+
+def mean_blm(beams: SkyBeams, lmax: int, mmax: int) -> np.ndarray:
+    """b_lm of the posterior-mean beam: the mean of every draw's b_lm.
+
+    Parameters
+    ----------
+    beams : SkyBeams
+        The draws.
+    lmax, mmax : int
+        Band limit and largest m.
+
+    Returns
+    -------
+    numpy.ndarray
+        complex128, shape (nalm,).
+    """
+    total = None
+    for start in range(0, beams.n, CHUNK):
+        part = draw_blms(beams, np.arange(start, min(start + CHUNK, beams.n)), lmax, mmax)
+        total = part.sum(axis=0) if total is None else total + part.sum(axis=0)
+    return total / beams.n
+
+
+def map_radius(beams: SkyBeams) -> float:
+    """Radius (rad) of the beam maps: :data:`MAP_RADIUS_SIGMA` sigma_+ of the widest draw."""
+    return MAP_RADIUS_SIGMA * float(np.max(beams.sigma_plus))
+
+
+def default_nside(beams: SkyBeams) -> int:
+    """The smallest power-of-2 nside whose pixels are at most FWHM / 10 of the mean beam."""
+    fwhm = FWHM_PER_SIGMA * float(np.sqrt(np.mean(beams.sigma_plus * beams.sigma_minus)))
+    nside = 1
+    while math.sqrt(4 * math.pi / (12 * nside * nside)) > fwhm / 10 and nside < 2**20:
+        nside *= 2
+    return nside
+
+
+def beam_model_on_sphere(draws, beams: SkyBeams, theta, phi) -> np.ndarray:
+    """The posterior-mean beam (unit integral, sr^-1) at beam-frame directions, exactly.
+
+    Each draw's Eq. 1 response (in direction cosines, centred at the mean centroid) is
+    mapped onto the sphere exactly (:func:`beaminfer.beams.harmonics.offaxis_beam_function`)
+    and divided by its sphere solid angle (:func:`beaminfer.beams.shapelets.sphere_solid_angle_sr`).
+
+    Parameters
+    ----------
+    draws : WindowDraws
+        The pooled draws.
+    beams : SkyBeams
+        Their sky beams (the centroid).
+    theta, phi : numpy.ndarray
+        Beam-frame colatitude and azimuth (rad).
+
+    Returns
+    -------
+    numpy.ndarray
+        The mean over draws, shape of ``theta``.
+    """
+    g1, g2 = shape_coordinates(draws.r, draws.eps_deg)
+    omega, _ = sphere_solid_angle_sr(
+        draws.sigma_arcmin * RAD_PER_ARCMIN, g1, g2, beams.x0, beams.y0, {}, 0
+    )
+    total = np.zeros(np.shape(theta))
+    for k in range(draws.n_draws):
+        resp = elliptical_gaussian(draws.sigma_arcmin[k], draws.r[k], draws.eps_deg[k])
+        total += offaxis_beam_function(resp, beams.x0, beams.y0)(theta, phi) / omega[k]
+    return total / draws.n_draws
+
+
+def beam_model_on_plane(draws, beams: SkyBeams, du, dv) -> np.ndarray:
+    """The posterior-mean beam in direction-cosine offsets from the mean centroid.
+
+    Parameters
+    ----------
+    draws : WindowDraws
+        The pooled draws.
+    beams : SkyBeams
+        Their sky beams (the centroid).
+    du, dv : numpy.ndarray
+        Offsets x_T - x0, y_T - y0.
+
+    Returns
+    -------
+    numpy.ndarray
+        The mean of the draws' Eq. 1 responses over their plane integrals (sr^-1).
+    """
+    total = np.zeros(np.shape(du))
+    for k in range(draws.n_draws):
+        resp = elliptical_gaussian(draws.sigma_arcmin[k], draws.r[k], draws.eps_deg[k])
+        sig = draws.sigma_arcmin[k] * RAD_PER_ARCMIN
+        total += resp(du, dv) / (2.0 * math.pi * sig * sig)
+    return total / draws.n_draws
+
+
+def _stats(x) -> dict:
+    x = np.asarray(x, dtype=np.float64)
+    q = np.quantile(x, [0.025, 0.16, 0.5, 0.84, 0.975])
+    return {
+        "mean": float(np.mean(x)),
+        "sd": float(np.std(x, ddof=1)) if x.size > 1 else 0.0,
+        "median": float(q[2]),
+        "ci68": [float(q[1]), float(q[3])],
+        "ci95": [float(q[0]), float(q[4])],
+    }
+
+
+def beam_record(draws, beams: SkyBeams) -> dict:
+    """The instrument-database parameters of the beam, each with its posterior statistics.
+
+    Parameters
+    ----------
+    draws : WindowDraws
+        The pooled draws.
+    beams : SkyBeams
+        Their sky beams.
+
+    Returns
+    -------
+    dict
+        ``parameters``: name -> {``mean``, ``sd``, ``median``, ``ci68``, ``ci95``,
+        ``unit``, ``definition``}; the FWHM (geometric mean of the sky axes, and each
+        axis), the ellipticity (litebird_sim's and Planck's: FWHM_max / FWHM_min on the
+        sky), beaminfer's r and eps_deg (as fitted, direction cosines), litebird_sim's
+        psi_rad (major axis in the beam frame), the sphere solid angle and the centroid.
+    """
+    sp, sm = beams.sigma_plus, beams.sigma_minus
+    g1, g2 = shape_coordinates(draws.r, draws.eps_deg)
+    omega, _ = sphere_solid_angle_sr(
+        draws.sigma_arcmin * RAD_PER_ARCMIN, g1, g2, draws.x_star, draws.y_star, {}, 0
+    )
+    arcmin = FWHM_PER_SIGMA / RAD_PER_ARCMIN
+    eps = _axial(np.deg2rad(draws.eps_deg))
+    table = {
+        "fwhm_arcmin": (
+            arcmin * np.sqrt(sp * sm),
+            "arcmin",
+            "sqrt(8 ln 2) sqrt(sigma_+ sigma_-) on the sky (litebird_sim fwhm_arcmin; RIMO FWHM)",
+        ),
+        "fwhm_major_arcmin": (arcmin * sp, "arcmin", "sqrt(8 ln 2) sigma_+ on the sky"),
+        "fwhm_minor_arcmin": (arcmin * sm, "arcmin", "sqrt(8 ln 2) sigma_- on the sky"),
+        "ellipticity": (
+            sp / sm,
+            "1",
+            "FWHM_max / FWHM_min on the sky, >= 1 (litebird_sim ellipticity; RIMO ellipticity)",
+        ),
+        "r": (draws.r, "1", "beaminfer's r = sigma_+ / sigma_- in direction cosines (Eq. 1)"),
+        "eps_deg": (
+            np.rad2deg(eps),
+            "deg",
+            "beaminfer's psi: major axis from x_T towards y_T in direction cosines (Eq. 1)",
+        ),
+        "psi_rad": (
+            beams.psi,
+            "rad",
+            "litebird_sim psi_rad / psi_ell_rad: major axis on the sky from x_B towards y_B "
+            "of the beam frame (x_B: x_T projected at the beam axis); RIMO psi_ell likewise",
+        ),
+        "solid_angle_sr": (
+            omega,
+            "sr",
+            "integral of the peak-normalised beam over the sphere (Eq. 1, exact projection)",
+        ),
+        "x_star": (draws.x_star, "1", "beam centroid, telescope direction cosine x_T"),
+        "y_star": (draws.y_star, "1", "beam centroid, telescope direction cosine y_T"),
+    }
+    params = {}
+    for name, (values, unit, definition) in table.items():
+        params[name] = {**_stats(values), "unit": unit, "definition": definition}
+    return {"n_draws": int(draws.n_draws), "parameters": params}
