@@ -19,7 +19,6 @@ from beaminfer.products.window.compute import (
     BANDS,
     BL2_FLOOR,
     SIMULTANEOUS_LEVEL,
-    SIMULTANEOUS_RULE,
 )
 
 #: The files :func:`write_window` writes, in order.
@@ -33,13 +32,13 @@ OUTPUT_NAMES = (
 _STATS = ("median", *(f"{side}{name}" for name, _, _ in BANDS for side in ("lo", "hi")))
 
 
-def table_columns(result: dict) -> dict:
+def table_columns(result) -> dict:
     """The window table's columns, in order.
 
     Parameters
     ----------
-    result : dict
-        What :func:`beaminfer.products.window.products.window_result` returns.
+    result : WindowResult
+        A window (:func:`beaminfer.products.window.pipeline.window_pipeline`).
 
     Returns
     -------
@@ -49,38 +48,38 @@ def table_columns(result: dict) -> dict:
         (the simultaneous 95 % band), and ``BL_TRUE``, ``BL2_TRUE`` where the input beam
         is known.
     """
-    st = result["stats"]
+    st = result.stats
     cols = {"L": st.ell.astype(np.int64)}
     for prefix, q in (("BL", st.bl), ("BL2", st.bl2)):
         for k in _STATS:
             cols[f"{prefix}_{k.upper()}"] = q[k]
     cols["FRAC_ERR_BL2"] = st.frac_err_bl2
     cols["BL2_SLO95"], cols["BL2_SHI95"] = st.bl2["slo95"], st.bl2["shi95"]
-    if result["truth"] is not None:
-        cols["BL_TRUE"] = result["truth"]
-        cols["BL2_TRUE"] = result["truth"] ** 2
+    if result.truth is not None:
+        cols["BL_TRUE"] = result.truth
+        cols["BL2_TRUE"] = result.truth**2
     return cols
 
 
-def _provenance_lines(result: dict) -> list[str]:
+def _provenance_lines(result) -> list[str]:
     lines = [f"beaminfer_version = {__version__}"]
-    for i, rec in enumerate(result["inputs"], 1):
+    for i, rec in enumerate(result.inputs, 1):
         lines.append(f"input {i} = {rec['path']} sha256 = {rec['sha256']}")
-    s = result["settings"]
+    s = result.settings
     lines.append(
-        f"lmax = {s['lmax']}, n_draws = {result['n_draws']}, "
+        f"lmax = {s['lmax']}, n_draws = {result.n_draws}, "
         f"sidelobe_fraction = {s['sidelobe_fraction']}, "
         f"sidelobe_rel_error = {s['sidelobe_rel_error']}"
     )
     return lines
 
 
-def window_file(result: dict):
+def window_file(result):
     """The window result as the format layer's record (:mod:`beaminfer.formats.window_files`).
 
     Parameters
     ----------
-    result : dict
+    result : WindowResult
         See :func:`table_columns`.
 
     Returns
@@ -92,7 +91,7 @@ def window_file(result: dict):
     """
     from beaminfer.formats.window_files import WindowFile, WindowMeta
 
-    st, s = result["stats"], result["settings"]
+    st, s = result.stats, result.settings
     cards = []
     f_sl = s["sidelobe_fraction"]
     cards.append(("FSL", -1.0 if f_sl is None else float(f_sl), "sidelobe fraction (-1: none)"))
@@ -107,18 +106,18 @@ def window_file(result: dict):
     for key, name in (("CENTX", "centroid_x_star"), ("CENTY", "centroid_y_star")):
         if name in s:
             cards.append((key, float(s[name]), f"{name} (direction cosine)"))
-    prov = result.get("provenance", {})
+    prov = result.provenance
     seeds = {"window": int(s.get("seed", 0))}
     if prov.get("sample_seed") is not None:
         seeds["sample"] = int(prov["sample_seed"])
     meta = WindowMeta(
         lmax=int(s["lmax"]),
         model=str(s["model"]),
-        n_draws=int(result["n_draws"]),
+        n_draws=int(result.n_draws),
         version=__version__,
         scenario=str(prov.get("scenario", "")),
         seeds=seeds,
-        inputs=tuple((str(r["path"]), str(r.get("sha256", ""))) for r in result["inputs"]),
+        inputs=tuple((str(r["path"]), str(r.get("sha256", ""))) for r in result.inputs),
         l_floor=int(st.l_floor) if st.floor_reached else None,
         label=str(prov.get("label", "BEAM")),
         cards=tuple(cards),
@@ -133,14 +132,14 @@ def window_file(result: dict):
     )
 
 
-def write_fits(path, result: dict, *, force: bool = True) -> Path:
+def write_fits(path, result, *, force: bool = True) -> Path:
     """``window.fits`` in healpy's layout (``healpy.read_cl(path)`` is the median B_l).
 
     Parameters
     ----------
     path : path-like
         Output file.
-    result : dict
+    result : WindowResult
         See :func:`table_columns`.
     force : bool
         Overwrite an existing file.
@@ -155,14 +154,14 @@ def write_fits(path, result: dict, *, force: bool = True) -> Path:
     return write_window_fits(path, window_file(result), force=force)
 
 
-def write_text_window(path, result: dict, *, force: bool = True) -> Path:
+def write_text_window(path, result, *, force: bool = True) -> Path:
     """``window.txt``: ``ell B_ell dB_1 ... dB_n``, ``#`` metadata (``numpy.loadtxt`` reads it).
 
     Parameters
     ----------
     path : path-like
         Output file.
-    result : dict
+    result : WindowResult
         See :func:`table_columns`.
     force : bool
         Overwrite an existing file.
@@ -174,10 +173,10 @@ def write_text_window(path, result: dict, *, force: bool = True) -> Path:
     """
     from beaminfer.formats.window_files import write_window_text
 
-    st = result["stats"]
+    st = result.stats
     lines = [
         "variance_fraction = " + " ".join(f"{f:.6f}" for f in st.variance_fraction),
-        f"definition: {result['settings'].get('definition', '')}",
+        f"definition: {result.settings.get('definition', '')}",
     ]
     return write_window_text(path, window_file(result), lines, force=force)
 
@@ -193,12 +192,12 @@ def _csv(header: list[str], columns: dict) -> str:
     return buf.getvalue()
 
 
-def window_csv(result: dict) -> str:
+def window_csv(result) -> str:
     """The window table as CSV text, provenance in ``#`` comment lines.
 
     Parameters
     ----------
-    result : dict
+    result : WindowResult
         See :func:`table_columns`.
 
     Returns
@@ -209,12 +208,12 @@ def window_csv(result: dict) -> str:
     return _csv(_provenance_lines(result), table_columns(result))
 
 
-def plot_window(result: dict):
+def plot_window(result):
     """Figure: B_l^2 with its 68/95 % bands (and the true beam's), and sd(B_l^2)/B_l^2.
 
     Parameters
     ----------
-    result : dict
+    result : WindowResult
         See :func:`table_columns`.
 
     Returns
@@ -224,7 +223,7 @@ def plot_window(result: dict):
     """
     from matplotlib.figure import Figure
 
-    st, truth = result["stats"], result["truth"]
+    st, truth = result.stats, result.truth
     ell, q = st.ell, st.bl2
     fig = Figure(figsize=(8, 9), layout="constrained")
     ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True, height_ratios=[1.4, 1, 1])
@@ -261,12 +260,12 @@ def plot_window(result: dict):
     return fig
 
 
-def window_summary(result: dict) -> dict:
+def window_summary(result) -> dict:
     """The JSON summary: version, inputs with checksums, settings, key numbers.
 
     Parameters
     ----------
-    result : dict
+    result : WindowResult
         See :func:`table_columns`.
 
     Returns
@@ -274,14 +273,14 @@ def window_summary(result: dict) -> dict:
     dict
         Ready for ``json.dump``.
     """
-    st = result["stats"]
+    st = result.stats
     floor = int(st.l_floor) if st.floor_reached else None
     at = [int(x) for x in (100, 300, 600, 1000, floor) if x is not None and x <= st.ell[-1]]
     return {
         **version_record(),
         "product": "beam window function",
-        "inputs": list(result["inputs"]),
-        "settings": result["settings"],
+        "inputs": list(result.inputs),
+        "settings": result.settings,
         "lmax": int(st.ell[-1]),
         "n_draws": st.n_draws,
         "bl2_floor": BL2_FLOOR,
@@ -309,15 +308,15 @@ def window_summary(result: dict) -> dict:
         "simultaneous_95": {
             "level": SIMULTANEOUS_LEVEL,
             "c": _c_record(st.simultaneous_c),
-            "rule": result.get("simultaneous_rule", SIMULTANEOUS_RULE),
+            "rule": result.simultaneous_rule,
             "columns": ["BL2_SLO95", "BL2_SHI95"],
         },
         "eigenmodes": {
             "eigenvalues": [float(w) for w in st.eigenvalues],
             "variance_fraction": [float(f) for f in st.variance_fraction],
         },
-        "truth": result["truth_check"],
-        "notes": list(result["notes"]),
+        "truth": result.truth_check,
+        "notes": list(result.notes),
         "outputs": list(OUTPUT_NAMES),
     }
 
@@ -359,7 +358,7 @@ def _c_record(c):
     return float(c)
 
 
-def write_window(result: dict, out, *, force: bool = False) -> list[Path]:
+def write_window(result, out, *, force: bool = False) -> list[Path]:
     """Write the five window products into ``out``.
 
     ``window.fits`` (healpy/RIMO layout, eigenmodes, covariance), ``window.csv`` (the band
@@ -367,7 +366,7 @@ def write_window(result: dict, out, *, force: bool = False) -> list[Path]:
 
     Parameters
     ----------
-    result : dict
+    result : WindowResult
         See :func:`table_columns`.
     out : path-like
         Output folder (made if missing).
@@ -387,7 +386,7 @@ def write_window(result: dict, out, *, force: bool = False) -> list[Path]:
     fig.text(0.995, 0.002, f"beaminfer {__version__}", ha="right", va="bottom", fontsize=6)
     meta = {
         "Software": f"beaminfer {__version__}",
-        "Source": "; ".join(f"{r['path']} sha256 {r['sha256']}" for r in result["inputs"]),
+        "Source": "; ".join(f"{r['path']} sha256 {r['sha256']}" for r in result.inputs),
     }
     write_atomic(
         paths[2], lambda p: fig.savefig(p, format="png", dpi=120, metadata=meta), force=force
