@@ -52,6 +52,7 @@ nav:
       - Beam shape maps: shape.md
       - T_b error budget: budget.md
       - Window function: window.md
+      - Use the beam in your pipeline: pipelines.md
       - Validation ensembles: validation.md
       - Focal-plane campaigns: campaign.md
       - Straylight (Sect. 4): straylight.md
