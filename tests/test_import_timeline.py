@@ -292,3 +292,37 @@ def test_the_files_own_positions_are_used_and_recorded(whole, raster, tmp_path):
     np.testing.assert_array_equal(ds.time_s.values, ref.time_s.values)
     assert np.max(np.abs(ds.x_t.values - ref.x_t.values)) < 1e-9
     assert np.max(np.abs(ds.distance_km.values / ref.distance_km.values - 1)) < 1e-9
+
+
+def test_litebird_observations_in_several_files(raster, tmp_path):
+    """litebird_sim writes one file per observation: three files, each with its own
+    start time, import as the one file does (times to the MJD epochs' microsecond)."""
+    from astropy.time import Time, TimeDelta
+    from test_ingest import _litebird_file
+
+    det = "000_000_003_QA_040_T"
+    whole = _litebird_file(tmp_path / "all.h5", raster, with_pointings=False)
+    edges = [0, 566, 1133, raster["t"].size]
+    parts = []
+    for k in range(3):
+        sl = slice(edges[k], edges[k + 1])
+        piece = {key: raster[key][sl] for key in ("t", "q", "signal_mk")}
+        start = (Time(EPOCH_UTC, scale="utc") + TimeDelta(edges[k], format="sec")).isot
+        parts.append(
+            _litebird_file(
+                tmp_path / f"obs_{k:04d}.h5", piece, with_pointings=False, epoch_utc=start
+            )
+        )
+    argv = ["import", "litebird", "--detector", det, "--radius-deg", "1.0"]
+    assert main([*argv[:2], str(whole), *argv[2:], "--out", str(tmp_path / "one")]) == 0
+    assert (
+        main([*argv[:2], *map(str, parts[::-1]), *argv[2:], "--out", str(tmp_path / "many")]) == 0
+    )
+    a = read_tod(next((tmp_path / "one").glob("*.nc")))
+    b = read_tod(next((tmp_path / "many").glob("*.nc")))
+    assert a.sizes["sample"] == b.sizes["sample"] > 0
+    assert np.max(np.abs(a.time_s.values - b.time_s.values)) < 1e-5
+    assert np.max(np.abs(a.x_t.values - b.x_t.values)) < 1e-9
+    np.testing.assert_array_equal(a.total_mk.values, b.total_mk.values)
+    assert b.attrs["import_n_files"] == 3
+    assert b.attrs["import_source"].split("\n") == [p.name for p in parts]

@@ -316,7 +316,7 @@ def test_icrs_frame_is_rotated_to_the_ecliptic(raster, tmp_path):
 # ---------------------------------------------------------------- litebird_sim layout
 
 
-def _litebird_file(path, r, *, with_pointings: bool):
+def _litebird_file(path, r, *, with_pointings: bool, epoch_utc: str = EPOCH_UTC):
     """A file in write_list_of_observations' layout (litebird_sim io.write_one_observation)."""
     import h5py
     from astropy.time import Time
@@ -336,12 +336,12 @@ def _litebird_file(path, r, *, with_pointings: bool):
     flags[10:20] = 4
     with h5py.File(path, "w") as f:
         bq = f.create_dataset("pointing_provider_rot_quaternion", data=bore)
-        bq.attrs["start_time"] = str(Time(EPOCH_UTC, scale="utc"))
+        bq.attrs["start_time"] = str(Time(epoch_utc, scale="utc"))
         bq.attrs["sampling_rate_hz"] = rate
         for i in range(2):
             f.create_dataset(f"rot_quaternion_{i:04d}", data=det_q[None, :])
         tod = f.create_dataset("tod", data=np.stack([r["signal_mk"] * to_k_cmb] * 2))
-        tod.attrs["start_time"] = Time(EPOCH_UTC, scale="utc").to_value("mjd", subfmt="bytes")
+        tod.attrs["start_time"] = Time(epoch_utc, scale="utc").to_value("mjd", subfmt="bytes")
         tod.attrs["mjd_time"] = True
         tod.attrs["sampling_rate_hz"] = rate
         tod.attrs["detectors"] = json.dumps(dets)
