@@ -401,7 +401,7 @@ def import_timeline(
         raise BeamInferError("--chunk-s must be > 0")
     if cut is None and radius_deg is not None:
         cut = Cut.make(half_width_deg, radius_deg=radius_deg)
-    if cut is None:
+    if cut is None:  # the options checked before any file is read; the FWHM comes later
         Cut.make(half_width_deg, radius_fwhm=RADIUS_FWHM if radius_fwhm is None else radius_fwhm)
     paths = expand_inputs(inputs)
     if not paths:
