@@ -346,3 +346,21 @@ def test_spacecraft_table_outside_its_span_is_an_error(lissajous, tmp_path):
     orbit = tabulated_orbit(read_state_table(f), sun)
     with pytest.raises(EphemerisError, match="covers"):
         orbit.position_km(jd[-1] + 1.0)
+
+
+def test_the_scenario_text_carries_the_table_to_workers(lissajous, tmp_path, monkeypatch):
+    """validate's and campaign's workers rebuild the scenario from its text, elsewhere:
+    the relative mission.spacecraft_ephemeris was made absolute, the same orbit follows."""
+    jd, pos, vel = _hourly(lissajous, days=DAYS + 1)
+    (tmp_path / "orbit").mkdir()
+    write_horizons(tmp_path / "orbit" / "sc.csv", jd, _to_icrs(pos), _to_icrs(vel))
+    sc = loads(_scenario('spacecraft_ephemeris = "orbit/sc.csv"'), str(tmp_path / "s.toml"))
+    elsewhere = tmp_path / "worker"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    geom = build_geometry(loads(sc.text, "<ensemble scenario>"))
+    assert geom.ephemeris_attrs()["spacecraft_ephemeris"] == "sc.csv"
+    t = _off_grid(lissajous, seed=5)
+    g0, _ = lissajous.planet_direction("jupiter", t)
+    g1, _ = geom.planet_direction("jupiter", t)
+    assert _angle(g0, g1).max() < 0.01 * ARCMIN
