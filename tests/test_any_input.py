@@ -472,15 +472,17 @@ def test_another_run_of_a_command_in_the_same_folder_is_refused(tmp_path):
     from beaminfer.workflow.rundir import OWNER_NAME, claim_folder
 
     folder = tmp_path / "o"
+    claim_folder(folder, "simulate", {"seed": 1}, force=False).release()  # failed: no record
+    assert not folder.exists()  # made and left empty: removed
     folder.mkdir()
-    claim_folder(folder, "simulate", {"seed": 1}, force=False).release()
+    claim_folder(folder, "simulate", {"seed": 1}, force=False).release(succeeded=True)
     (folder / "jupiter_1.nc").write_text("x")
     claim_folder(folder, "simulate", {"seed": 1}, force=False).release()  # the same: resumes
     with pytest.raises(OutputExistsError, match="another simulate run .different seed."):
         claim_folder(folder, "simulate", {"seed": 2}, force=False)
     with pytest.raises(OutputExistsError, match="different scenario, seed"):
         claim_folder(folder, "simulate", {"seed": 2, "scenario": "b"}, force=False)
-    claim_folder(folder, "simulate", {"seed": 2}, force=True).release()
+    claim_folder(folder, "simulate", {"seed": 2}, force=True).release(succeeded=True)
     assert json.loads((folder / OWNER_NAME).read_text())["simulate"] == {"seed": 2}
 
 
@@ -633,3 +635,24 @@ def test_a_signal_in_runs_simulate_step_leaves_a_folder_that_reruns(tmp_path, si
     assert (out / "manifest.json").exists() and not (out / LOCK_NAME).exists() or signum == 9
     with RunDir(out, force=False) as rd:  # what the rerun opens: no --force needed
         assert isinstance(rd.manifest.get("steps"), dict)
+
+
+# -- run: what it needs of its scenario, before the simulation ----------------------------
+
+
+@pytest.mark.parametrize(
+    ("section", "key", "value", "words"),
+    [
+        ("noise", "white_sigma_mk", "0.0", "needs a noise level > 0"),
+        ("budget", "calibration", "-0.5", "[budget]: calibration must be >= 0"),
+        ("budget", "n_mc", "0", "[budget]: n_mc"),
+        ("budget", "calibraton", "0.01", "unknown key"),
+        ("budget", "exclude", '"radius"', "exclude must be a list"),
+    ],
+)
+def test_run_refuses_its_scenario_before_simulating(tmp_path, capsys, section, key, value, words):
+    path = tmp_path / "edited.toml"
+    path.write_text(_edit(section, key, value))
+    out = tmp_path / "out"
+    _one_line_refusal(capsys, main(["run", str(path), "--out", str(out)]), [words])
+    assert not out.exists()  # refused before the run directory was made
