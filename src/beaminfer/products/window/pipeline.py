@@ -156,8 +156,11 @@ def truth_check(truth, stats) -> dict:
     return out
 
 
-def require_lmax(draws, lmax: int) -> None:
-    """Refuse an lmax below where the median draw's Gaussian part reaches B_l^2 = 1e-3.
+def lmax_note(draws, lmax: int) -> str | None:
+    """A note where lmax is below the l at which the median draw's B_l^2 reaches 1e-3.
+
+    The user's lmax is the user's: the window is written to it all the same, and
+    ``window.json`` says where (or that not by lmax) B_l^2 reaches the floor.
 
     Parameters
     ----------
@@ -166,10 +169,10 @@ def require_lmax(draws, lmax: int) -> None:
     lmax : int
         Largest multipole.
 
-    Raises
-    ------
-    WindowError
-        ``lmax`` too small for the beam.
+    Returns
+    -------
+    str or None
+        The note, None when the Gaussian part reaches B_l^2 = 1e-3 by lmax.
     """
     sp, sm = sky_sigmas(
         np.median(draws.sigma_arcmin),
@@ -179,11 +182,41 @@ def require_lmax(draws, lmax: int) -> None:
         float(np.mean(draws.y_star)),
     )
     need = needed_lmax(float(sp), float(sm))
-    if need > lmax:
-        raise WindowError(
-            f"lmax = {lmax} is too small for this beam: B_l^2 is still above {BL2_FLOOR:g} "
-            f"at lmax (it reaches it at l = {need}; use --lmax {need} or more)"
-        )
+    if need <= lmax:
+        return None
+    return (
+        f"lmax = {lmax}: the window is written to it, but B_l^2 is still above {BL2_FLOOR:g} "
+        f"at lmax (it reaches it at l = {need} for the median beam's Gaussian part)"
+    )
+
+
+def run_provenance(attrs) -> dict:
+    """The scenario name, sampler seed and channel label a posterior's attributes give.
+
+    Parameters
+    ----------
+    attrs : mapping
+        The posterior's attributes.
+
+    Returns
+    -------
+    dict
+        ``scenario`` ("" without an embedded scenario), ``sample_seed`` (None where not
+        recorded), ``label`` (the scenario name, for the RIMO extension's name).
+    """
+    from beaminfer.infer.products import embedded_scenario
+
+    try:
+        sc = embedded_scenario(attrs, "<posterior scenario>")
+    except BeamInferError:
+        sc = None
+    name = "" if sc is None else str(sc.name)
+    seed = attrs.get("seed")
+    try:
+        seed = None if seed is None else int(seed)
+    except (TypeError, ValueError):
+        seed = None
+    return {"scenario": name, "sample_seed": seed, "label": name or "BEAM"}
 
 
 def input_truth(attrs, lmax: int, sidelobe_fraction: float | None, side=None) -> tuple:
@@ -278,6 +311,9 @@ class WindowResult:
         What a reader must know (input beam, sidelobes, weights).
     simultaneous_rule : str
         How the simultaneous 95 % band was formed.
+    provenance : dict
+        The first posterior's scenario name, sampler seed and channel label
+        (:func:`run_provenance`).
     """
 
     stats: WindowStats
@@ -288,6 +324,7 @@ class WindowResult:
     n_draws: int
     notes: list = field(default_factory=list)
     simultaneous_rule: str = SIMULTANEOUS_RULE
+    provenance: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -524,7 +561,8 @@ def window_pipeline(
     step : CombineStep, optional
         How the models combine; default :class:`SingleModel`.
     lmax : int
-        Largest multipole (>= 2; the median B_l^2 must reach 1e-3 by lmax).
+        Largest multipole (>= 2; where the median B_l^2 does not reach 1e-3 by lmax,
+        ``notes`` says so and the window is written to lmax all the same).
     sidelobe_fraction : float, optional
         f_sl: the window of main beam plus sidelobes, normalised over 4 pi; None:
         the main beam alone.
@@ -546,7 +584,7 @@ def window_pipeline(
     Raises
     ------
     BeamInferError
-        Bad options, an unusable posterior, or lmax too small for the beam.
+        Bad options or an unusable posterior.
     """
     step = SingleModel() if step is None else step
     lmax = check_lmax(lmax)
@@ -566,8 +604,7 @@ def window_pipeline(
         if weighting is None
         else [d for d, w in zip(draws, weighting.weights, strict=True) if w > 0]
     )
-    for d in live:
-        require_lmax(d, lmax)
+    short = sorted({n for n in (lmax_note(d, lmax) for d in live) if n is not None})
     side, side_settings, side_notes = sidelobe_setup(
         live, lmax, sidelobe_fraction, sidelobe_rel_error, sidelobe_beam
     )
@@ -583,6 +620,7 @@ def window_pipeline(
         inputs=tuple(r for d in draws for r in d.inputs),
         settings=window_settings(draws, combined, options, side_settings),
         n_draws=int(combined.n_draws),
-        notes=notes + side_notes + list(combined.notes),
+        notes=notes + side_notes + list(combined.notes) + short,
         simultaneous_rule=combined.simultaneous_rule,
+        provenance=run_provenance(draws[0].attrs),
     )

@@ -41,7 +41,7 @@ def window_result(
     Raises
     ------
     BeamInferError
-        Bad options, an unusable posterior, or lmax too small for the beam.
+        Bad options or an unusable posterior.
     """
     return window_pipeline(
         posterior_paths,
@@ -83,7 +83,7 @@ def window_products(
     Returns
     -------
     list of Path
-        ``window.fits``, ``window.csv``, ``window.png``, ``window_eigenmodes.csv``,
+        ``window.fits``, ``window.csv``, ``window.png``, ``window.txt``,
         ``window.json``.
 
     Raises
