@@ -39,12 +39,17 @@ class ScanLaw:
     pointing_period_h: float = 2.0
     #: "antisolar": s is the anti-solar direction at the start of each ring;
     #: "fixed_step": s steps by ``repointing_step_arcmin`` in longitude per ring,
-    #: from the anti-solar direction at the mission start.
+    #: from the anti-solar direction at the mission start; "precessing": s precesses
+    #: continuously about the anti-solar axis (kappa = ``precession_amplitude_deg``,
+    #: T_p = ``precession_period_days``) and every sample has its own pointing
+    #: (:mod:`beaminfer.geometry.precession`; LiteBIRD).
     spin_axis_law: str = "antisolar"
     repointing_step_arcmin: float = 5.0
     precession_amplitude_deg: float = 0.0
     precession_period_days: float = 182.625
     precession_phase_deg: float = 0.0
+    #: Spin phase phi_s0 at the mission start ("precessing" law).
+    spin_phase_deg: float = 0.0
 
     @property
     def spin_period_s(self) -> float:
@@ -106,6 +111,10 @@ class Beam:
     y_star: float = DESIGN_Y_STAR
     sidelobe_fraction: float = 0.0
     grid_file: str = ""  # GRASP .grd or physical-optics TOML, for kind = "grid"
+    #: The detector-to-boresight quaternion (x, y, z, w) of the "precessing" law: the
+    #: TOD's x_t, y_t are then the planet's direction cosines in this detector frame and
+    #: x_star, y_star the beam centre in it (its pointing offset).
+    detector_quat: tuple = (0.0, 0.0, 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -212,6 +221,32 @@ def _check(cond: bool, msg: str) -> None:
     require(cond, msg)
 
 
+#: The spin-axis laws of ``scanning.spin_axis_law``.
+SPIN_AXIS_LAWS = ("antisolar", "fixed_step", "precessing")
+
+
+def _check_precessing(sc: Scenario) -> None:
+    """What the continuous (precessing) law needs and does not yet model."""
+    s, b = sc.scanning, sc.beam
+    _check(
+        s.sampling == "circle",
+        "scanning.sampling must be 'circle' (every sample) with spin_axis_law = 'precessing'",
+    )
+    _check(
+        sc.noise.f_knee_hz == 0,
+        "noise.f_knee_hz must be 0 with spin_axis_law = 'precessing' (1/f noise across "
+        "passes hours apart is not modelled yet: use white noise, campaign --noise white)",
+    )
+    _check(b.kind == "gaussian", "beam.kind must be 'gaussian' with spin_axis_law = 'precessing'")
+    q = b.detector_quat
+    _check(
+        len(q) == 4 and all(_is_number(v) for v in q),
+        f"beam.detector_quat must be 4 numbers (x, y, z, w), got {list(q)!r}",
+    )
+    norm = math.sqrt(sum(float(v) ** 2 for v in q))
+    _check(abs(norm - 1.0) < 1e-6, f"beam.detector_quat must be a unit quaternion (|q| = {norm})")
+
+
 def validate(sc: Scenario) -> None:
     """Physical sanity of every value; raises ScenarioError naming the key."""
     m, s, b, t, n, y, p = (
@@ -242,9 +277,11 @@ def validate(sc: Scenario) -> None:
         "a ring would hold no complete circle",
     )
     _check(
-        s.spin_axis_law in ("antisolar", "fixed_step"),
-        "scanning.spin_axis_law must be 'antisolar' or 'fixed_step'",
+        s.spin_axis_law in SPIN_AXIS_LAWS,
+        f"scanning.spin_axis_law must be one of {', '.join(SPIN_AXIS_LAWS)}",
     )
+    if s.spin_axis_law == "precessing":
+        _check_precessing(sc)
     _check(s.sampling in ("ring", "circle"), "scanning.sampling must be 'ring' or 'circle'")
     _check(s.sample_step_arcmin > 0, "scanning.sample_step_arcmin must be > 0")
     _check(0 < s.patch_half_width_deg < 30, "scanning.patch_half_width_deg must lie in (0, 30)")

@@ -21,6 +21,10 @@ Ring basis (e1, e2, s), right-handed: e1 is the ecliptic north pole projected
 perpendicular to s, e2 = s x e1. The spin phase phi is measured from e1
 towards e2, so p(phi) = cos(alpha) s + sin(alpha) (cos(phi) e1 + sin(phi) e2).
 
+The ``"precessing"`` law (LiteBIRD) has no rings: every sample has its own pointing
+(:mod:`beaminfer.geometry.precession`); its "rings" are chunks of ``pointing_period_h``
+(the pointing model's offsets), their spin axes :func:`precess`'s at the chunk starts.
+
 The simulator draws every ring (:func:`spin_axes`); the straylight and CMB studies
 use the same law in the simple-circle mode of :mod:`beaminfer.geometry.circles`.
 """
@@ -193,7 +197,7 @@ def spin_axes(law: ScanLaw, orbit: Orbit, jd_mission_start: float, ring_index) -
     k = np.asarray(ring_index, dtype=np.int64)
     period_d = law.pointing_period_h / 24.0
     jd = jd_mission_start + k * period_d
-    if law.spin_axis_law == "antisolar":
+    if law.spin_axis_law in ("antisolar", "precessing"):  # precessing: s at the ring starts
         a = antisolar_axes(orbit.antisolar_unit(jd))
     elif law.spin_axis_law == "fixed_step":
         a0 = orbit.antisolar_unit(np.array([jd_mission_start]))[0]

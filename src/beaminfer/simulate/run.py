@@ -126,17 +126,47 @@ def transit_name(planet: str, number: int) -> str:
     return f"{planet.capitalize()} {ROMAN.get(number, str(number))}"
 
 
+def precessing(geom: MissionGeometry) -> bool:
+    """Whether the scan law is the continuous precessing one (:mod:`beaminfer.simulate.passes`)."""
+    return geom.law.spin_axis_law == "precessing"
+
+
+def planet_transits(sc: Scenario, geom: MissionGeometry, planet: str) -> list:
+    """The transits of ``planet`` in time order: ring-index arrays (ring laws) or chunk-index
+    arrays (precessing law, :func:`~beaminfer.simulate.passes.find_passes`)."""
+    if precessing(geom):
+        from beaminfer.simulate.passes import find_passes
+
+        return find_passes(sc, geom, planet)
+    h = math.radians(sc.scanning.patch_half_width_deg)
+    return find_transits(geom, planet, sc.beam.x_star, h)
+
+
 def simulate_transit(
     sc: Scenario, geom: MissionGeometry, planet: str, number: int, ring_ids, seed: int
 ):
-    """Simulate one transit; returns its TOD Dataset."""
+    """Simulate one transit; returns its TOD Dataset.
+
+    ``ring_ids`` is the transit of :func:`planet_transits`: its rings, or with the
+    precessing law its chunks (every pass of the season).
+    """
     beam = make_beam(sc)
     rng_point = np.random.default_rng([seed, PLANET_ORDER[planet], number, 0])
     rng_noise = np.random.default_rng([seed, PLANET_ORDER[planet], number, 1])
-    smp = sample_transit(sc, geom, planet, ring_ids, beam, rng_point)
-    if smp.jd.size == 0:
-        raise BeamInferError(f"{transit_name(planet, number)}: no sample falls in the patch")
-    check_coverage(smp, transit_name(planet, number))
+    extra = {}
+    if precessing(geom):
+        from beaminfer.simulate.passes import check_passes, pass_attrs, sample_passes
+
+        smp = sample_passes(sc, geom, planet, ring_ids, beam, rng_point)
+        if smp.jd.size == 0:
+            raise BeamInferError(f"{transit_name(planet, number)}: no sample falls in the patch")
+        check_passes(smp, transit_name(planet, number))
+        extra = pass_attrs(smp, sc)
+    else:
+        smp = sample_transit(sc, geom, planet, ring_ids, beam, rng_point)
+        if smp.jd.size == 0:
+            raise BeamInferError(f"{transit_name(planet, number)}: no sample falls in the patch")
+        check_coverage(smp, transit_name(planet, number))
     jd_mid = float(0.5 * (smp.jd.min() + smp.jd.max()))
     b_sub = float(
         sub_observer_latitude_rad(planet, jd_mid, geom.planet_direction(planet, jd_mid)[0])
@@ -205,6 +235,7 @@ def simulate_transit(
         "true_r_k_mk": true_r_k if rings["rings"] else 1e3 * t_b * area / mean_d**2 / omega4,
         **rings,
         "n_rings": int(1 + np.count_nonzero(smp.ring[1:] != smp.ring[:-1])),  # time order
+        **extra,
     }
     if sc.beam.kind == "gaussian":
         attrs.update(
@@ -267,8 +298,7 @@ def simulate(
     paths = {(p, k): out_dir / f"{p}_{k}.nc" for p, k in wanted}
     refuse_existing(paths.values(), force)
     geom = build_geometry(sc)
-    h = math.radians(sc.scanning.patch_half_width_deg)
-    found = {p: find_transits(geom, p, sc.beam.x_star, h) for p in sc.targets.planets}
+    found = {p: planet_transits(sc, geom, p) for p in sc.targets.planets}
     for p, k in wanted:
         if k > len(found[p]):
             raise BeamInferError(

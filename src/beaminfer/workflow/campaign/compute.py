@@ -213,17 +213,15 @@ class DetectorRunner:
 
     def simulate(self, det: Detector) -> tuple:
         """The detector's scenario and its transits' TOD Datasets (in memory)."""
-        from beaminfer.simulate.run import simulate_transit
-        from beaminfer.simulate.transits import find_transits
+        from beaminfer.simulate.run import planet_transits, simulate_transit
 
         sc = self.scenario(det)
         base = self._sc
         geom = self.geometry(sc)
-        h = math.radians(sc.scanning.patch_half_width_deg)
         seed = self.cfg.detector_seed(det.name, 0)
         out = []
         for planet in sc.targets.planets:
-            found = find_transits(geom, planet, sc.beam.x_star, h)
+            found = planet_transits(sc, geom, planet)
             for k in sc.targets.transits:
                 if k > len(found):
                     raise BeamInferError(
