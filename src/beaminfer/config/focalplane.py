@@ -49,6 +49,10 @@ class Detector:
     f_knee_hz: float = 0.0
     slope: float = 1.0
     sample_rate_hz: float = NAN
+    #: Detector-to-boresight quaternion (x, y, z, w), as litebird_sim's IMO ``quat``; empty:
+    #: not given. Its line of sight must be the centre (x*, y*); the precessing scanning
+    #: law takes it as the detector frame (``beam.detector_quat``).
+    quat: tuple = ()
 
     @property
     def beam_sigma_arcmin(self) -> float:
@@ -99,6 +103,8 @@ class FocalPlane:
 def detector_digest(det: Detector) -> str:
     """SHA-256 (16 hex digits) of a detector's values: part of its task's input hash."""
     rec = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in vars(det).items()}
+    if not det.quat:  # the digest of a plane without quaternions as before they existed
+        del rec["quat"]
     return hashlib.sha256(json.dumps(rec, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -136,6 +142,28 @@ def _check(det: Detector, where: str) -> None:
     require(0 < det.slope < 2, f"{w}: slope must lie in (0, 2)")
     require(
         math.isfinite(det.sample_rate_hz) and det.sample_rate_hz > 0, f"{w}: sample_rate_hz > 0"
+    )
+    if det.quat:
+        _check_quat(det, w)
+
+
+def _check_quat(det: Detector, w: str) -> None:
+    """A unit quaternion whose line of sight R(q) e_z is the detector's centre (x*, y*)."""
+    q = det.quat
+    require(
+        len(q) == 4 and all(isinstance(v, (int, float)) for v in q),
+        f"{w}: quat must be 4 numbers (x, y, z, w)",
+    )
+    qx, qy, qz, qw = (float(v) for v in q)
+    require(
+        abs(math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw) - 1.0) < 1e-6, f"{w}: quat |q| = 1"
+    )
+    # third column of R(q): the line of sight in the boresight frame
+    zx, zy = 2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx)
+    x, y = det.centre
+    require(
+        abs(zx - x) < 1e-9 and abs(zy - y) < 1e-9,
+        f"{w}: quat's line of sight ({zx:.9g}, {zy:.9g}) is not the centre ({x:.9g}, {y:.9g})",
     )
 
 
@@ -194,6 +222,13 @@ def dumps(fp_name: str, source: str, detectors) -> str:
         for k, v in vars(d).items():
             if isinstance(v, float) and math.isnan(v):
                 continue
-            lines.append(f"{k} = {json.dumps(v) if isinstance(v, str) else repr(v)}")
+            if isinstance(v, tuple) and not v:
+                continue
+            text = json.dumps(list(v) if isinstance(v, tuple) else v)
+            if isinstance(v, float):  # numpy scalars too: a plain TOML float
+                text = repr(float(v))
+            elif isinstance(v, int) and not isinstance(v, bool):
+                text = repr(int(v))
+            lines.append(f"{k} = {text}")
         lines.append("")
     return "\n".join(lines)

@@ -15,6 +15,11 @@ orientation, centre), its noise, its sample rate and its frequency. From those:
   model has the same compiled structure and detectors can be sampled in one batch;
 - the planets' T_b are the published ones at the detector's frequency
   (:func:`channel_tb_k`);
+- with the precessing scanning law (LiteBIRD, :mod:`beaminfer.simulate.passes`) the TODs
+  are in the detector's own frame: ``beam.detector_quat`` is the detector's ``quat`` (or
+  the smallest rotation taking the boresight to its centre), the beam centre and the
+  centroid prior are (0, 0) in that frame (the fit measures the pointing offset) and
+  ``psi_ell_deg`` is measured from the detector's x axis;
 - the noise is the detector's NET (or white level) and, unless the campaign fits white
   noise only, its 1/f noise (``f_knee_hz``, ``slope``: the simulator's ring-averaged 1/f
   noise, :mod:`beaminfer.instrument.noise`).
@@ -116,15 +121,19 @@ def detector_overrides(
         noise["white_sigma_mk"] = det.white_sigma_mk
     noise["f_knee_hz"] = det.f_knee_hz if one_over_f else 0.0
     tb = {p: channel_tb_k(sc, p, det.frequency_ghz)[0] for p in sc.targets.planets}
+    beam = {
+        "kind": "gaussian",
+        "sigma_arcmin": sigma,
+        "r": det.ellipticity,
+        "eps_deg": det.psi_ell_deg,
+        "x_star": x,
+        "y_star": y,
+    }
+    if sc.scanning.spin_axis_law == "precessing":
+        beam.update(detector_quat=detector_quaternion(det), x_star=0.0, y_star=0.0)
+        x = y = 0.0
     return {
-        "beam": {
-            "kind": "gaussian",
-            "sigma_arcmin": sigma,
-            "r": det.ellipticity,
-            "eps_deg": det.psi_ell_deg,
-            "x_star": x,
-            "y_star": y,
-        },
+        "beam": beam,
         "scanning": {
             "sample_step_arcmin": sample_step_arcmin(sc, det.sample_rate_hz),
             "patch_half_width_deg": patch,
@@ -133,6 +142,23 @@ def detector_overrides(
         "targets": {"t_b_k": tb},
         "priors": {"sigma_median_arcmin": sigma, "centroid_x_star": x, "centroid_y_star": y},
     }
+
+
+def detector_quaternion(det: Detector) -> tuple:
+    """The detector-to-boresight quaternion (x, y, z, w) of a detector.
+
+    Its ``quat`` if given; otherwise the smallest rotation taking the boresight e_z to the
+    line of sight (x*, y*, sqrt(1 - x*^2 - y*^2)): about the axis e_z x z_D.
+    """
+    if det.quat:
+        return tuple(float(v) for v in det.quat)
+    x, y = det.centre
+    rho = math.hypot(x, y)
+    if rho == 0.0:
+        return (0.0, 0.0, 0.0, 1.0)
+    half = 0.5 * math.asin(rho)
+    s = math.sin(half) / rho  # axis (-y, x, 0) / rho
+    return (-y * s, x * s, 0.0, math.cos(half))
 
 
 def detector_scenario(
