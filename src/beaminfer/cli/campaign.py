@@ -31,7 +31,9 @@ def add_parser(sub) -> None:
     p.add_argument("--workers", type=int, default=0, help="LocalCluster workers (0: one per core)")
     p.add_argument("--batch", type=int, default=8, help="detectors per Dask task (fitted together)")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--model", choices=registry.choices(hermite=False), default="elliptical")
+    auto = "or auto: per detector by PSIS-LOO, then NUTS on the kind kept (docs/campaign.md)"
+    p.add_argument("--model", choices=registry.choices(auto=True), default="elliptical", help=auto)
+    p.add_argument("--order-cap", type=int, default=registry.MAX_ORDER, help="auto: highest order")
     p.add_argument(
         "--noise",
         choices=("auto", "white", "correlated"),
@@ -66,7 +68,7 @@ def run(args) -> int:
         write_scenarios,
     )
 
-    keys = ("detectors", "chains", "draws", "warmup", "model", "seed", "noise", "tods")
+    keys = ("detectors", "chains", "draws", "warmup", "model", "seed", "noise", "tods", "order_cap")
     cfg = make_config(args.focalplane, args.scenario, **{k: getattr(args, k) for k in keys})
     if args.write_scenarios:
         print("\n".join(str(p) for p in write_scenarios(cfg, args.out)))

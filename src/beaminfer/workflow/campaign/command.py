@@ -37,17 +37,21 @@ def make_config(
     patch_sigmas: float | None = None,
     noise: str = "auto",
     tods=None,
+    order_cap: int | None = None,
 ) -> CampaignConfig:
     """The :class:`CampaignConfig` of a focal-plane file and a scenario file (both checked).
 
     ``noise`` is the campaign's noise model (``auto``, ``white``, ``correlated``:
     :data:`~beaminfer.workflow.campaign.compute.NOISE_CHOICES`); ``tods`` a folder of
-    imported TODs (``TODS/NAME/<planet>_<n>.nc``), None: simulate them.
+    imported TODs (``TODS/NAME/<planet>_<n>.nc``), None: simulate them; ``model`` a kind
+    of :func:`beaminfer.beams.registry.choices` or ``auto`` (up to ``order_cap``).
     """
     fp = load_focal_plane(focal_plane)
     fp.select(tuple(detectors))  # names checked now, with the file named
     sc = load_scenario(scenario or _default_scenario())
     extra = {} if patch_sigmas is None else {"patch_sigmas": patch_sigmas}
+    if order_cap is not None:
+        extra["order_cap"] = order_cap
     return CampaignConfig(
         fp.text,
         sc.text,

@@ -57,7 +57,12 @@ class CampaignConfig:
     nuts : NutsSettings
         Every detector's NUTS settings.
     model : str
-        The beam model (``"elliptical"`` or ``"circular"``).
+        The beam model: a kind of :func:`beaminfer.beams.registry.choices` (elliptical,
+        circular, ``hermite<n>``, ``hermite<n>w``), or ``"auto"``: per detector, the
+        sequence of :mod:`beaminfer.workflow.select` (elliptical, hermite3, ... up to
+        ``order_cap``) compared by PSIS-LOO on the Laplace approximation of each
+        candidate's MAP fit (:func:`~beaminfer.workflow.select.laplace_posterior`), then
+        NUTS on the kind kept (:func:`select_detector_model`).
     seed : int
         Campaign seed.
     patch_sigmas : float
@@ -67,6 +72,8 @@ class CampaignConfig:
     tod_dir : str
         A folder of imported TODs, ``tod_dir/NAME/<planet>_<n>.nc``
         (:mod:`beaminfer.workflow.campaign.tods`); empty: simulate them.
+    order_cap : int
+        ``model = "auto"``: the highest Gauss-Hermite order tried.
     """
 
     focal_plane_toml: str
@@ -78,11 +85,17 @@ class CampaignConfig:
     patch_sigmas: float = PATCH_SIGMAS
     noise: str = "auto"
     tod_dir: str = ""
+    order_cap: int = registry.MAX_ORDER
 
     def __post_init__(self):
-        if self.model not in registry.GAUSSIAN_KINDS:
+        if self.model not in registry.choices(auto=True):
             raise BeamInferError(
-                f"model must be one of {', '.join(registry.GAUSSIAN_KINDS)}, got {self.model!r}"
+                f"model must be one of {registry.describe_kinds()} or auto, got {self.model!r}"
+            )
+        if not registry.MIN_ORDER <= self.order_cap <= registry.MAX_ORDER:
+            raise BeamInferError(
+                f"order_cap must lie in [{registry.MIN_ORDER}, {registry.MAX_ORDER}], "
+                f"got {self.order_cap}"
             )
         if self.noise not in NOISE_CHOICES:
             raise BeamInferError(f"noise must be one of {', '.join(NOISE_CHOICES)}: {self.noise!r}")
@@ -114,6 +127,7 @@ class CampaignConfig:
             "patch_sigmas": self.patch_sigmas,
             "noise": self.noise,
             "tods": "imported" if self.tod_dir else "simulated",
+            **({"order_cap": self.order_cap} if self.model == registry.AUTO else {}),
         }
 
     def input_hash(self, det: Detector) -> str:
@@ -128,6 +142,14 @@ class CampaignConfig:
         return int(
             np.random.default_rng([self.seed, zlib.crc32(name.encode()), stream]).integers(2**31)
         )
+
+
+def _pass_record(attrs) -> dict:
+    """A precessing-law transit's pass count and crossing angles (deg), else nothing."""
+    if "n_passes" not in attrs:
+        return {}
+    ang = np.atleast_1d(np.asarray(attrs["crossing_angles_deg"], dtype=float))
+    return {"n_passes": int(attrs["n_passes"]), "crossing_angles_deg": [float(v) for v in ang]}
 
 
 def _thin(x: np.ndarray, n: int) -> np.ndarray:
@@ -277,13 +299,17 @@ class DetectorRunner:
             recs[name] = rec
             try:
                 sc, datasets = self.transits(det)
-                model = BeamModel(
-                    self.cfg.model,
-                    [load_transit(ds) for ds in datasets],
-                    priors=sc.priors,
-                    noise=self.cfg.noise,
-                )
+                transits = [load_transit(ds) for ds in datasets]
                 rec["timing_s"] = {"simulate": time.perf_counter() - t0}
+                if self.cfg.model == registry.AUTO:
+                    t_sel = time.perf_counter()
+                    kind, rec["selection"] = select_detector_model(
+                        transits, sc.priors, self.cfg.noise, self.cfg.order_cap
+                    )
+                    rec["timing_s"]["select"] = time.perf_counter() - t_sel
+                else:
+                    kind = self.cfg.model
+                model = BeamModel(kind, transits, priors=sc.priors, noise=self.cfg.noise)
                 rec["noise"] = model.noise
                 built.append((name, sc, model))
             except (BeamInferError, np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:
@@ -335,6 +361,70 @@ class DetectorRunner:
         return [recs[n] for n in names]
 
 
+def select_detector_model(transits, priors, noise: str, cap: int) -> tuple[str, dict]:
+    """``--model auto`` for one detector: the kind PSIS-LOO keeps, and how it was chosen.
+
+    The candidates of :func:`beaminfer.workflow.select.candidates` (elliptical, hermite3,
+    ... ``hermite<cap>``) are fitted (MAP) one by one and compared by PSIS-LOO (leave one
+    ring, here one pass, out) on the Laplace approximation of each fit, with the stopping
+    rule and the choice of :func:`beaminfer.workflow.select.select_sequence`. ``beaminfer
+    run --model auto`` samples every candidate with NUTS instead; a campaign samples only
+    the kind kept.
+
+    Parameters
+    ----------
+    transits : list of Transit
+        The detector's transits.
+    priors : Priors
+        Its priors.
+    noise : str
+        The campaign's noise model.
+    cap : int
+        The highest Gauss-Hermite order tried.
+
+    Returns
+    -------
+    tuple
+        ``(kind, record)``: record has the candidates fitted, each one's MAP chi2/DOF, the
+        kept kind, the stopping reason and ``approximation = "laplace"``.
+    """
+    from beaminfer.infer.fit import fit_map
+    from beaminfer.infer.models import BeamModel
+    from beaminfer.workflow.select import laplace_posterior, select_sequence
+
+    chi2 = {}
+
+    def posterior_of(kind):
+        model = BeamModel(kind, transits, priors=priors, noise=noise)
+        fit = fit_map(model)
+        chi2[kind] = float(fit["chi2_dof"])
+        return laplace_posterior(model, fit)
+
+    sel = select_sequence(posterior_of, cap=cap)
+    return sel.selected, {
+        "selected": sel.selected,
+        "fitted": list(sel.fitted),
+        "chi2_dof_map": chi2,
+        "stop": sel.stop,
+        "approximation": "laplace",
+    }
+
+
+def _shape_stats(model, post: dict, sc) -> dict:
+    """Posterior stats of a Gauss-Hermite model's series and wing parameters.
+
+    The truth of every series coefficient is 0 when the simulated beam is Gaussian, else
+    unknown (NaN, no z); the wing parameters' truth is unknown.
+    """
+    gaussian = sc.beam.kind == "gaussian"
+    out = {}
+    for name in model.beam_names:
+        if name.startswith("wing") or (name.startswith("a") and name[1:].isdigit()):
+            truth = 0.0 if gaussian and name.startswith("a") else math.nan
+            out[name] = _param_stats(np.asarray(post[name]), truth)
+    return out
+
+
 def summarise(model, fit: dict, draws, sc) -> dict:
     """The result fields of one sampled detector: truth, posterior, verdict, kept draws.
 
@@ -365,8 +455,9 @@ def summarise(model, fit: dict, draws, sc) -> dict:
         n: float(first.get(f"true_{n}", getattr(b, n)))
         for n in ("sigma_arcmin", "r", "eps_deg", "x_star", "y_star")
     }
-    names = PARAMS if model.kind == "elliptical" else ("sigma_arcmin", "x_star", "y_star")
+    names = PARAMS if "g1" in model.beam_names else ("sigma_arcmin", "x_star", "y_star")
     params = {n: _param_stats(np.asarray(post[n]), truth[n], n == "eps_deg") for n in names}
+    shape_params = _shape_stats(model, post, sc)
     transits = []
     for k, t in enumerate(model.transits):
         a = t.attrs
@@ -381,9 +472,10 @@ def summarise(model, fit: dict, draws, sc) -> dict:
                 "sub_latitude_deg": float(a.get("sub_latitude_deg", math.nan)),
                 "n_samples": int(t.n),
                 "r_k_mk": st,
+                **_pass_record(a),
             }
         )
-    every = list(params.values()) + [t["r_k_mk"] for t in transits]
+    every = list(params.values()) + list(shape_params.values()) + [t["r_k_mk"] for t in transits]
     diag = {
         "max_r_hat": max(p["r_hat"] for p in every),
         "min_ess_bulk": min(p["ess_bulk"] for p in every),
@@ -393,8 +485,20 @@ def summarise(model, fit: dict, draws, sc) -> dict:
     n = post["sigma_arcmin"].size
     flat = {k: np.asarray(post[k]).reshape(n, *np.shape(post[k])[2:]) for k in post}
     keep = {k: _thin(flat[k], KEPT_DRAWS) for k in ("sigma_arcmin", "r_k_mk", *names)}
-    shape = {k: keep[k] for k in ("x_star", "y_star", "r", "eps_deg") if k in keep}
-    factor = sphere_factor(keep["sigma_arcmin"], **shape)
+    order = registry.order_of(model.kind)
+    extra = {}
+    if order:  # the series' solid angle: quadrature of each kept draw's beam on the sphere
+        from beaminfer.products.budget.draws import hermite_factors
+
+        series = {
+            k: _thin(flat[k], KEPT_DRAWS)
+            for k in ("sigma_arcmin", "g1", "g2", "x_star", "y_star", *shape_params)
+        }
+        factor, plane = hermite_factors(series, order)
+        extra["plane_factor"] = np.asarray(plane).tolist()
+    else:
+        shape = {k: keep[k] for k in ("x_star", "y_star", "r", "eps_deg") if k in keep}
+        factor = sphere_factor(keep["sigma_arcmin"], **shape)
     return {
         "status": "ok",
         "model": model.kind,
@@ -402,6 +506,7 @@ def summarise(model, fit: dict, draws, sc) -> dict:
         "sidelobe_fraction": float(model.transits[0].attrs.get("sidelobe_fraction", 0.0)),
         "ephemeris": sc.mission.ephemeris,
         "params": params,
+        **({"shape_params": shape_params} if shape_params else {}),
         "transits": transits,
         **diag,
         "converged": converged(diag, R_HAT_MAX, ESS_MIN),
@@ -410,6 +515,7 @@ def summarise(model, fit: dict, draws, sc) -> dict:
         "draws": {
             "sigma_arcmin": keep["sigma_arcmin"].tolist(),
             "r_k_mk": keep["r_k_mk"].tolist(),
-            "sphere_factor": factor.tolist(),
+            "sphere_factor": np.asarray(factor).tolist(),
+            **extra,
         },
     }

@@ -106,6 +106,7 @@ def beam_draws(rec: dict):
             "ephemeris": rec.get("ephemeris"),
         },
         sphere_factor=np.asarray(d["sphere_factor"]),
+        plane_factor=np.asarray(d["plane_factor"]) if "plane_factor" in d else None,
         sub_latitude_deg=tuple(t["sub_latitude_deg"] for t in trs),
         radiometers=tuple(rec["name"] for _ in trs),
     )
