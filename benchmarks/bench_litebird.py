@@ -29,6 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 TRUTH_KEYS = ("sigma_arcmin", "r", "eps_deg", "x_star", "y_star")
+STAGES = ("simulate", "fit", "nuts")
 
 
 def _timed(fn):
@@ -59,26 +60,38 @@ def main(argv=None) -> dict:
     configure()
     sc = load(args.scenario)
 
-    def sim():
+    def sim(seed):
         geom = build_geometry(sc)
         found = planet_transits(sc, geom, "jupiter")
-        return simulate_transit(sc, geom, "jupiter", 1, found[0], sc.seed)
+        return simulate_transit(sc, geom, "jupiter", 1, found[0], seed)
 
-    tod, sim_wall, sim_cpu = _timed(sim)
-    a = tod.attrs
-    model = BeamModel("elliptical", [load_transit(tod)], priors=sc.priors)
-    fit, fit_wall, fit_cpu = _timed(lambda: fit_map(model))
-    (draws, info), nuts_wall, nuts_cpu = _timed(
-        lambda: run_nuts(
-            model,
-            chains=args.chains,
-            draws=args.draws,
-            warmup=args.warmup,
-            seed=1,
-            progress=False,
-            map_result=fit,
+    def detector(seed):
+        """One detector end to end; its products and (wall, cpu) per stage."""
+        tod, *c_sim = _timed(lambda: sim(seed))
+        model = BeamModel("elliptical", [load_transit(tod)], priors=sc.priors)
+        fit, *c_fit = _timed(lambda: fit_map(model))
+        (draws, _), *c_nuts = _timed(
+            lambda: run_nuts(
+                model,
+                chains=args.chains,
+                draws=args.draws,
+                warmup=args.warmup,
+                seed=seed,
+                progress=False,
+                map_result=fit,
+            )
         )
-    )
+        cost = {
+            k: {"wall": c[0], "cpu": c[1]}
+            for k, c in zip(STAGES, (c_sim, c_fit, c_nuts), strict=True)
+        }
+        return tod, model, fit, draws, cost
+
+    # the first detector compiles the programs; the second (other noise) reuses them, as
+    # every later detector of a campaign worker does
+    tod, model, fit, draws, cold = detector(sc.seed)
+    _, _, _, _, warm = detector(sc.seed + 1)
+    a = tod.attrs
     post = posterior_draws(model, draws)
     truth = {k: float(getattr(sc.beam, k)) for k in TRUTH_KEYS}
     params = {}
@@ -101,7 +114,8 @@ def main(argv=None) -> dict:
         "z": float((rk.mean() - a["true_r_k_mk"]) / rk.std(ddof=1)),
     }
     angles = np.asarray(a["crossing_angles_deg"], dtype=float)
-    per_det_cpu = sim_cpu + fit_cpu + nuts_cpu
+    per_det_cpu = sum(c["cpu"] for c in warm.values())
+    compile_cpu = sum(c["cpu"] for c in cold.values()) - per_det_cpu
     n, cores = args.detectors, args.cores
     rec = {
         "date": time.strftime("%Y-%m-%d %H:%M"),
@@ -120,20 +134,17 @@ def main(argv=None) -> dict:
         "chi2_dof": float(fit["chi2_dof"]),
         "chi2_band": [float(v) for v in fit["chi2_band"]],
         "nuts": {"chains": args.chains, "draws": args.draws, "warmup": args.warmup},
-        "cost_s": {
-            "simulate": {"wall": sim_wall, "cpu": sim_cpu},
-            "fit": {"wall": fit_wall, "cpu": fit_cpu},
-            "nuts": {"wall": nuts_wall, "cpu": nuts_cpu},
-        },
+        "cost_s": {"first_detector": cold, "next_detector": warm},
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "projection": {
             "detectors": n,
             "cores": cores,
             "cpu_s_per_detector": per_det_cpu,
-            "wall_h": n * per_det_cpu / cores / 3600.0,
+            "compile_cpu_s_per_worker": compile_cpu,
+            "wall_h": (math.ceil(n / cores) * per_det_cpu + compile_cpu) / 3600.0,
             "waves": math.ceil(n / cores),
-            "note": "ideal scaling of the measured per-detector CPU time (one detector per "
-            "core, no scheduler overhead); the first detector of each worker also compiles",
+            "note": "one single-threaded worker per core, ceil(N / cores) detectors each at the "
+            "next detector's CPU time, plus one compilation per worker; no scheduler overhead",
         },
     }
     print(
@@ -147,13 +158,14 @@ def main(argv=None) -> dict:
         )
     lo, hi = rec["chi2_band"]
     print(f"  chi2/DOF {rec['chi2_dof']:.4f} in [{lo:.4f}, {hi:.4f}]")
-    for k, c in rec["cost_s"].items():
-        print(f"  {k:9s} wall {c['wall']:7.2f} s  cpu {c['cpu']:7.2f} s")
+    for which, costs in rec["cost_s"].items():
+        for k, c in costs.items():
+            print(f"  {which:14s} {k:9s} wall {c['wall']:7.2f} s  cpu {c['cpu']:7.2f} s")
     print(f"  peak RSS {rec['peak_rss_mib']:.0f} MiB")
     pr = rec["projection"]
     print(
-        f"  projection: {n} detectors x {per_det_cpu:.1f} CPU-s on {cores} cores = "
-        f"{pr['wall_h']:.2f} h"
+        f"  projection: {n} detectors x {per_det_cpu:.1f} CPU-s (+ {compile_cpu:.1f} s compile "
+        f"per worker) on {cores} cores = {pr['wall_h']:.2f} h"
     )
     if args.out:
         Path(args.out).write_text(json.dumps(rec, indent=1))
