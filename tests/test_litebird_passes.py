@@ -137,3 +137,29 @@ def test_beam_fitted_in_the_detector_frame_within_3_sd(tod):
     assert lo < fit["chi2_dof"] < hi
     # psi is measured, not assumed: its error is a small fraction of a degree
     assert fit["params"]["eps_deg"]["error"] < 0.5
+
+
+def test_a_rolled_detector_sees_the_passes_turned_and_its_own_psi(lb, tod):
+    """A detector rolled by 40 deg about the line of sight: its passes cross 40 deg less
+    from its x axis, and the beam's psi fitted in its own frame (within 3 sd of the truth)."""
+    from beaminfer.formats.tod import load_transit
+    from beaminfer.infer.fit import fit_map
+    from beaminfer.infer.models import BeamModel
+
+    sc, geom, found = lb
+    g = math.radians(40.0)
+    rolled = with_overrides(
+        sc, beam={"detector_quat": (0.0, 0.0, math.sin(g / 2), math.cos(g / 2)), "eps_deg": 75.0}
+    )
+    t2 = simulate_transit(
+        rolled, geom, "jupiter", 1, planet_transits(rolled, geom, "jupiter")[0], 7
+    )
+    a1, a2 = (np.asarray(t.attrs["crossing_angles_deg"]) for t in (tod, t2))
+    # the square patch turns with the frame, so the passes grazing its corners differ;
+    # every pass's direction is one of the other frame's turned by 40 deg
+    gap = np.abs((a2[:, None] - (a1[None, :] - 40.0) + 180.0) % 360.0 - 180.0)
+    assert np.max(np.min(gap, axis=1)) < 1.0 and np.max(np.min(gap, axis=0)) < 1.0
+    assert abs(np.median(a2) - (np.median(a1) - 40.0)) < 5.0
+    fit = fit_map(BeamModel("elliptical", [load_transit(t2)], priors=rolled.priors))
+    p = fit["params"]["eps_deg"]
+    assert abs(p["value"] - 75.0) < 3.0 * p["error"], p
