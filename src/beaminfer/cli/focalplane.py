@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 
+from beaminfer.cli.args import SEED, count
+
 
 def add_parser(sub) -> None:
     """Register ``beaminfer focalplane``."""
@@ -22,7 +24,7 @@ def add_parser(sub) -> None:
     )
     p.add_argument("action", choices=("synth", "imo"))
     p.add_argument("imo", nargs="?", default="", help="imo: the IMO JSON file (.json, .json.gz)")
-    p.add_argument("--n", type=int, default=0, help="synth: number of detectors")
+    p.add_argument("--n", type=count(1, 100_000), default=None, help="synth: number of detectors")
     p.add_argument(
         "--channel", action="append", default=[], help="imo: keep this channel (repeatable)"
     )
@@ -30,10 +32,11 @@ def add_parser(sub) -> None:
         "--detector", action="append", default=[], help="imo: keep this detector (repeatable)"
     )
     p.add_argument("--release", default="", help="imo: release tag (default: the last)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--out", required=True, help="focal-plane TOML file to write")
     p.add_argument("--force", action="store_true", help="overwrite OUT")
-    p.set_defaults(func=run)
+    # --out is a file, not a folder: nothing to claim
+    p.set_defaults(out_folder=lambda args: None, func=run)
 
 
 def run(args) -> int:
@@ -57,7 +60,7 @@ def run(args) -> int:
         return 0
     from beaminfer.workflow.campaign.synthetic import write_synthetic
 
-    if args.n <= 0:
-        raise BeamInferError("focalplane synth: give --n N > 0")
+    if args.n is None:
+        raise BeamInferError("focalplane synth: give --n N")
     print(write_synthetic(args.out, args.n, seed=args.seed, force=args.force))
     return 0
