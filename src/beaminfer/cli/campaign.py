@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from beaminfer.cli.args import COUNT, COUNT0, FRACTION, POS, SEED
+from beaminfer.cli.args import COUNT, COUNT0, FRACTION, POS, SEED, count
 
 
 def add_parser(sub) -> None:
@@ -33,9 +33,8 @@ def add_parser(sub) -> None:
     p.add_argument("--workers", type=COUNT0, default=0, help="LocalCluster workers (0: per core)")
     p.add_argument("--batch", type=COUNT, default=8, help="detectors per Dask task (fit together)")
     p.add_argument("--out", required=True, help="output folder")
-    auto = "or auto: per detector by PSIS-LOO, then NUTS on the kind kept (docs/campaign.md)"
-    p.add_argument("--model", choices=registry.choices(auto=True), default="elliptical", help=auto)
-    p.add_argument("--order-cap", type=int, default=registry.MAX_ORDER, help="auto: highest order")
+    p.add_argument("--model", choices=registry.choices(auto=True), default="elliptical")
+    p.add_argument("--order-cap", type=count(3, 8), default=8, help="auto: LOO up to it")
     p.add_argument(
         "--noise",
         choices=("auto", "white", "correlated"),
