@@ -168,7 +168,7 @@ def window_step(posterior_path, out_dir, params: dict, candidates=None) -> list[
     Returns
     -------
     list of Path
-        ``window.fits``, ``window.csv``, ``window.png``, ``window_eigenmodes.csv``,
+        ``window.fits``, ``window.csv``, ``window.png``, ``window.txt``,
         ``window.json``.
     """
     from beaminfer.products.combine.envelope import EnvelopeModels
