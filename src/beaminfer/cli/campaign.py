@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from beaminfer.cli.args import COUNT, COUNT0, FRACTION, POS, SEED
+from beaminfer.cli.args import COUNT, COUNT0, FRACTION, POS, SEED, count
 
 
 def add_parser(sub) -> None:
@@ -33,7 +33,8 @@ def add_parser(sub) -> None:
     p.add_argument("--workers", type=COUNT0, default=0, help="LocalCluster workers (0: per core)")
     p.add_argument("--batch", type=COUNT, default=8, help="detectors per Dask task (fit together)")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--model", choices=registry.choices(hermite=False), default="elliptical")
+    p.add_argument("--model", choices=registry.choices(auto=True), default="elliptical")
+    p.add_argument("--order-cap", type=count(3, 8), default=8, help="auto: LOO up to it")
     p.add_argument(
         "--noise",
         choices=("auto", "white", "correlated"),
@@ -68,7 +69,7 @@ def run(args) -> int:
         write_scenarios,
     )
 
-    keys = ("detectors", "chains", "draws", "warmup", "model", "seed", "noise", "tods")
+    keys = ("detectors", "chains", "draws", "warmup", "model", "seed", "noise", "tods", "order_cap")
     cfg = make_config(args.focalplane, args.scenario, **{k: getattr(args, k) for k in keys})
     if args.write_scenarios:
         print("\n".join(str(p) for p in write_scenarios(cfg, args.out)))
