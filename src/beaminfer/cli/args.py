@@ -9,6 +9,8 @@ import argparse
 import math
 import sys
 
+from beaminfer.beams import registry
+
 #: The largest seed: numpy's ``default_rng`` and JAX's ``PRNGKey`` take 0 .. 2**32 - 1.
 SEED_MAX = 2**32 - 1
 #: The largest multipole of a window: beyond any CMB beam (a 1' beam has B_l^2 = 1e-4 at
@@ -94,6 +96,8 @@ def lmax(text: str) -> int:
 
 #: The types the commands share (argparse names the flag: "argument --chains: ...").
 COUNT, COUNT0 = count(1), count(0)  # >= 1, >= 0
+#: ``--order-cap``: a Gauss-Hermite order the registry knows.
+ORDER_CAP = count(registry.MIN_ORDER, registry.MAX_ORDER)
 POS, NONNEG = number(0.0), number(0.0, strict=False)  # > 0, >= 0
 FRACTION = number(0.0, 1.0, strict=False)
 SEED, LMAX = seed, lmax

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from beaminfer.cli.args import COUNT, COUNT0, FRACTION, POS, SEED, count
+from beaminfer.cli.args import COUNT, COUNT0, FRACTION, ORDER_CAP, POS, SEED
 
 
 def add_parser(sub) -> None:
@@ -22,8 +22,7 @@ def add_parser(sub) -> None:
         "detector's result goes to OUT/detectors/NAME.json as it finishes (a rerun skips "
         "detectors whose inputs are unchanged); then OUT/results.csv and results.nc, "
         "channels.json (T_b per planet and channel, with its budget) and focalplane.html. "
-        "Without --scheduler a dask.distributed LocalCluster with one worker per core is "
-        "started.",
+        "Without --scheduler a LocalCluster with one worker per core is started.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("focalplane", help="focal-plane TOML file (or 'lfi')")
@@ -33,8 +32,9 @@ def add_parser(sub) -> None:
     p.add_argument("--workers", type=COUNT0, default=0, help="LocalCluster workers (0: per core)")
     p.add_argument("--batch", type=COUNT, default=8, help="detectors per Dask task (fit together)")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--model", choices=registry.choices(auto=True), default="elliptical")
-    p.add_argument("--order-cap", type=count(3, 8), default=8, help="auto: LOO up to it")
+    kinds = registry.choices(auto=True)
+    p.add_argument("--model", choices=kinds, default="elliptical", help="beam model, per detector")
+    p.add_argument("--order-cap", type=ORDER_CAP, default=registry.MAX_ORDER, help="auto: LOO cap")
     p.add_argument(
         "--noise",
         choices=("auto", "white", "correlated"),

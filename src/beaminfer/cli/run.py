@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from beaminfer.cli.args import SEED, count
+from beaminfer.cli.args import ORDER_CAP, SEED
 
 
 def add_parser(sub) -> None:
@@ -46,7 +46,10 @@ def add_parser(sub) -> None:
         "are kept; see docs/beams.md)",
     )
     p.add_argument(
-        "--order-cap", type=count(3, 8), default=8, help="--model auto: top Hermite order"
+        "--order-cap",
+        type=ORDER_CAP,
+        default=registry.MAX_ORDER,
+        help="auto: top order",
     )
     p.add_argument("--pointing", action="store_true", help="fit per-ring pointing offsets")
     p.add_argument("--smearing", action="store_true", help="model rotation smearing")
