@@ -23,6 +23,7 @@ from typing import Protocol
 
 import numpy as np
 
+from beaminfer.config.scenario import embedded_scenario
 from beaminfer.errors import BeamInferError
 from beaminfer.products.window.compute import (
     BANDS,
@@ -206,8 +207,6 @@ def run_provenance(attrs) -> dict:
         ``scenario`` ("" without an embedded scenario), ``sample_seed`` (None where not
         recorded), ``label`` (the scenario name, for the RIMO extension's name).
     """
-    from beaminfer.infer.products import embedded_scenario
-
     try:
         sc = embedded_scenario(attrs, "<posterior scenario>")
     except BeamInferError:
@@ -280,8 +279,6 @@ def centroid(draws) -> tuple[float, float]:
 
 
 def _true_fsl(attrs) -> float:
-    from beaminfer.config.scenario import embedded_scenario
-
     sc = embedded_scenario(attrs, "<posterior scenario>")
     return float(sc.beam.sidelobe_fraction) if sc is not None else 0.0
 
