@@ -52,9 +52,9 @@ def test_model_is_its_parts_composed(sim_dir):
     from beaminfer.infer.models import BeamModel
 
     td = load_transit(shared_transit(sim_dir, "gaussian"))
-    m = BeamModel("hermite3", [td], pointing=True, smearing=True)
+    m = BeamModel("hermite3", [td], pointing=True)
     assert m.family == BeamFamily("hermite3") and m.beam_names == m.family.names
-    assert m.transform == PointingTransform(True, True, 5, m.priors.pointing_scale_arcmin)
+    assert m.transform == PointingTransform(True, False, 5, m.priors.pointing_scale_arcmin)
     names = [n for n, _ in m.layout()]
     assert names == [*m.family.names, "log_r_k", "offset_0"]
     assert m.likelihood.kind == m.noise == "white"
