@@ -29,6 +29,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--lmax", type=int, default=None, help="band limit (the run window's)")
     p.add_argument("--mmax", type=int, default=None, help="largest m (None: the beam's need)")
     p.add_argument("--draws", type=int, default=100, help="posterior draws whose b_lm to write")
+    p.add_argument("--mean-draws", type=int, default=1000, help="draws the mean b_lm averages")
     p.add_argument("--nside", type=int, default=None, help="HEALPix map nside (FWHM/10 pixels)")
     p.add_argument("--seed", type=int, default=0, help="seed of the choice of draws")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
@@ -49,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
         lmax=args.lmax,
         mmax=args.mmax,
         n_draws=args.draws,
+        mean_draws=args.mean_draws,
         seed=args.seed,
         nside=args.nside,
         force=args.force,

@@ -37,6 +37,9 @@ MMAX_TOL = 1e-6
 MAP_RADIUS_SIGMA = 6.0
 #: Chunk of draws transformed at once (memory: chunk x nalm complex numbers).
 CHUNK = 64
+#: Draws the posterior-mean b_lm is averaged over by default (evenly thinned; its Monte
+#: Carlo standard error is reported; 4000 draws to lmax 3000 cost 30 CPU s).
+MEAN_DRAWS = 1000
 
 
 class ExportError(BeamInferError):
@@ -150,8 +153,31 @@ def draw_blms(beams: SkyBeams, index, lmax: int, mmax: int) -> np.ndarray:
     ).reshape(i.size, -1)
 
 
-def mean_blm(beams: SkyBeams, lmax: int, mmax: int) -> np.ndarray:
-    """b_lm of the posterior-mean beam: the mean of every draw's b_lm.
+def mean_index(n: int, max_draws: int | None = None) -> np.ndarray:
+    """The draws the mean b_lm is taken over: all, or ``max_draws`` evenly thinned.
+
+    Parameters
+    ----------
+    n : int
+        Pooled draws.
+    max_draws : int, optional
+        At most this many (None: all).
+
+    Returns
+    -------
+    numpy.ndarray of int
+    """
+    if max_draws is not None and (
+        isinstance(max_draws, bool) or not isinstance(max_draws, int) or max_draws < 1
+    ):
+        raise ExportError(f"the draws of the mean must be an integer >= 1, got {max_draws!r}")
+    if max_draws is None or max_draws >= n:
+        return np.arange(n)
+    return np.unique(np.linspace(0, n - 1, int(max_draws)).round().astype(np.int64))
+
+
+def mean_blm(beams: SkyBeams, lmax: int, mmax: int, index=None) -> tuple[np.ndarray, np.ndarray]:
+    """b_lm of the posterior-mean beam: the mean of the draws' b_lm, and its MC error.
 
     Parameters
     ----------
@@ -159,17 +185,28 @@ def mean_blm(beams: SkyBeams, lmax: int, mmax: int) -> np.ndarray:
         The draws.
     lmax, mmax : int
         Band limit and largest m.
+    index : array_like of int, optional
+        The draws averaged (default all; :func:`mean_index` thins them).
 
     Returns
     -------
-    numpy.ndarray
-        complex128, shape (nalm,).
+    tuple of numpy.ndarray
+        The mean b_lm (complex128, shape (nalm,)) and the standard error of its B_l
+        (m = 0 part), sd over the draws averaged / sqrt(their number), shape (lmax + 1,).
     """
+    index = np.arange(beams.n) if index is None else np.asarray(index, dtype=np.int64)
     total = None
-    for start in range(0, beams.n, CHUNK):
-        part = draw_blms(beams, np.arange(start, min(start + CHUNK, beams.n)), lmax, mmax)
+    sq = np.zeros(lmax + 1)
+    for start in range(0, index.size, CHUNK):
+        part = draw_blms(beams, index[start : start + CHUNK], lmax, mmax)
         total = part.sum(axis=0) if total is None else total + part.sum(axis=0)
-    return total / beams.n
+        sq += np.sum(part[:, : lmax + 1].real ** 2, axis=0)
+    n = index.size
+    mean = total / n
+    ell = np.arange(lmax + 1)
+    var = np.maximum(sq / n - mean[: lmax + 1].real ** 2, 0.0) * n / max(n - 1, 1)
+    se = np.sqrt(var / n) * np.sqrt(4.0 * np.pi / (2 * ell + 1))
+    return mean, se
 
 
 def map_radius(beams: SkyBeams) -> float:

@@ -30,6 +30,7 @@ from beaminfer.formats.beam_files import write_alm_fits, write_partial_healpix
 from beaminfer.formats.files import refuse_existing, sha256_file, write_json_atomic
 from beaminfer.formats.provenance import version_record
 from beaminfer.products.export.compute import (
+    MEAN_DRAWS,
     ExportError,
     beam_model_on_plane,
     beam_model_on_sphere,
@@ -39,6 +40,7 @@ from beaminfer.products.export.compute import (
     draw_blms,
     map_radius,
     mean_blm,
+    mean_index,
     sky_beams,
 )
 
@@ -180,6 +182,7 @@ def export_products(
     lmax: int | None = None,
     mmax: int | None = None,
     n_draws: int = N_DRAWS,
+    mean_draws: int | None = MEAN_DRAWS,
     seed: int = 0,
     nside: int | None = None,
     force: bool = False,
@@ -202,6 +205,9 @@ def export_products(
     n_draws : int
         Posterior draws whose b_lm go into ``blm_draws.fits`` (chosen without
         replacement with ``seed``; all of them where fewer).
+    mean_draws : int, optional
+        The posterior-mean b_lm average this many draws, evenly thinned (None: all); the
+        record gives the Monte Carlo standard error of its B_l.
     seed : int
         Seed of that choice.
     nside : int, optional
@@ -247,7 +253,8 @@ def export_products(
     rng = np.random.default_rng(seed)
     k = min(n_draws, beams.n)
     index = np.sort(rng.choice(beams.n, size=k, replace=False))
-    blm_mean = mean_blm(beams, lmax, mmax)
+    used = mean_index(beams.n, mean_draws)
+    blm_mean, se_bl = mean_blm(beams, lmax, mmax, used)
     blm_k = draw_blms(beams, index, lmax, mmax)
     pix, values = _healpix_map(draws, beams, nside)
     grid = _grid_beam(draws, beams)
@@ -262,7 +269,11 @@ def export_products(
         [blm_mean],
         lmax,
         mmax,
-        [*cards, ("BLMBEAM", "posterior mean", "mean of the draws' b_lm")],
+        [
+            *cards,
+            ("BLMBEAM", "posterior mean", "mean of the draws' b_lm"),
+            ("NMEAN", int(used.size), "draws averaged (evenly thinned)"),
+        ],
         ["BLM_MEAN"],
         force=force,
     )
@@ -307,7 +318,11 @@ def export_products(
         "draw_index": [int(i) for i in index],
         "seed": int(seed),
         "beam_axis": {"x_star": beams.x0, "y_star": beams.y0},
-        "bl_mean": _bl_m0(blm_mean, lmax).tolist(),
+        "mean_blm": {
+            "n_draws_averaged": int(used.size),
+            "bl_mc_standard_error_max": float(np.max(se_bl)),
+            "bl": _bl_m0(blm_mean, lmax).tolist(),
+        },
         "conventions": CONVENTIONS,
         "files": {p.name: p.name for p in paths},
         **record,
