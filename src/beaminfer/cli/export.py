@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from beaminfer.cli.args import COUNT, COUNT0, LMAX, SEED
+
 
 def add_parser(subparsers) -> None:
     """Register ``beaminfer export``."""
@@ -26,14 +28,21 @@ def add_parser(subparsers) -> None:
         "--posterior", type=Path, nargs="+", default=None, help="posterior files instead"
     )
     p.add_argument("--out", type=Path, default=None, metavar="DIR", help="(RUN_DIR/export)")
-    p.add_argument("--lmax", type=int, default=None, help="band limit (the run window's)")
-    p.add_argument("--mmax", type=int, default=None, help="largest m (None: the beam's need)")
-    p.add_argument("--draws", type=int, default=100, help="posterior draws whose b_lm to write")
-    p.add_argument("--mean-draws", type=int, default=1000, help="draws the mean b_lm averages")
+    p.add_argument("--lmax", type=LMAX, default=None, help="band limit (the run window's)")
+    p.add_argument("--mmax", type=COUNT0, default=None, help="largest m (None: the beam's need)")
+    p.add_argument("--draws", type=COUNT, default=100, help="posterior draws whose b_lm to write")
+    p.add_argument("--mean-draws", type=COUNT, default=1000, help="draws the mean b_lm averages")
     p.add_argument("--nside", type=int, default=None, help="HEALPix map nside (FWHM/10 pixels)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the choice of draws")
+    p.add_argument("--seed", type=SEED, default=0, help="seed of the choice of draws")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, out_folder=_out)
+
+
+def _out(args) -> Path | None:
+    """The output folder: --out, else RUN_DIR/export."""
+    if args.out is not None:
+        return args.out
+    return None if args.run_dir is None else args.run_dir / "export"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -44,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out is None and args.run_dir is None:
         raise BeamInferError("--out is required with --posterior (no RUN_DIR)")
     paths = export_products(
-        args.out if args.out is not None else args.run_dir / "export",
+        _out(args),
         run_dir=None if args.posterior else args.run_dir,
         posteriors=args.posterior,
         lmax=args.lmax,

@@ -30,6 +30,7 @@ import numpy as np
 
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.files import write_atomic, write_text_atomic
+from beaminfer.formats.names import header_text
 
 #: The normalisation every window product states.
 NORMALISATION = "B_0 = 1 (beam normalised to unit integral over the sphere)"
@@ -147,7 +148,7 @@ def meta_cards(meta: WindowMeta) -> list[tuple[str, object, str]]:
         cards.append((key, int(v), f"seed: {k}"))
     cards.append(("NINPUT", len(meta.inputs), "posterior files"))
     for i, (path, sha) in enumerate(meta.inputs, 1):
-        cards.append((f"INP{i}", str(path)[-68:], f"posterior file {i}"))
+        cards.append((f"INP{i}", header_text(path)[-68:], f"posterior file {i}"))
         cards.append((f"SHA{i}", str(sha), f"sha256 of INP{i}"))
     cards.extend((str(k), v, str(c)) for k, v, c in meta.cards)
     return cards

@@ -28,6 +28,7 @@ import numpy as np
 from beaminfer import __version__
 from beaminfer.formats.beam_files import write_alm_fits, write_partial_healpix
 from beaminfer.formats.files import refuse_existing, sha256_file, write_json_atomic
+from beaminfer.formats.names import header_text
 from beaminfer.formats.provenance import version_record
 from beaminfer.products.export.compute import (
     MEAN_DRAWS,
@@ -145,7 +146,7 @@ def _cards(draws, lmax: int, mmax: int, beams, inputs) -> list[tuple]:
         ("NINPUT", len(inputs), "posterior files"),
     ]
     for i, rec in enumerate(inputs, 1):
-        cards.append((f"INP{i}", Path(rec["path"]).name, ""))
+        cards.append((f"INP{i}", header_text(Path(rec["path"]).name), ""))
         cards.append((f"SHA{i}", rec["sha256"], ""))
     return cards
 
@@ -303,7 +304,10 @@ def export_products(
         header=(
             "posterior-mean beam (beaminfer export): power, peak 1, uv offsets from the centroid",
             f"model = {draws.inputs[0]['model']}; n_draws = {draws.n_draws}",
-            *(f"input = {Path(r['path']).name} sha256 = {r['sha256']}" for r in inputs),
+            *(
+                f"input = {header_text(Path(r['path']).name)} sha256 = {r['sha256']}"
+                for r in inputs
+            ),
         ),
         force=force,
     )
