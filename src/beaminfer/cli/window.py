@@ -45,18 +45,8 @@ def add_parser(subparsers) -> None:
     lmax_help = "largest multipole (>= 2; written as asked, warned if B_l^2 > 1e-3 there)"
     p.add_argument("--lmax", type=LMAX, required=True, help=lmax_help)
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
-    p.add_argument(
-        "--sidelobe-fraction",
-        type=FRACTION,
-        default=None,
-        help="f_sl (None: main beam only)",
-    )
-    p.add_argument(
-        "--sidelobe-rel-error",
-        type=NONNEG,
-        default=None,
-        help="1-sigma relative error of f_sl",
-    )
+    p.add_argument("--sidelobe-fraction", type=FRACTION, help="f_sl (None: main beam only)")
+    p.add_argument("--sidelobe-rel-error", type=NONNEG, help="1-sigma relative error of f_sl")
     p.add_argument("--modes", type=COUNT0, default=5, help="covariance eigenmodes to write")
     p.add_argument("--seed", type=SEED, default=0, help="seed of the f_sl (and --stack) draws")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
@@ -84,7 +74,6 @@ def run(args: argparse.Namespace) -> int:
     )
     for path in paths:
         print(f"wrote {path}")
-    warning = lmax_warning(paths[-1])
-    if warning is not None:
+    if (warning := lmax_warning(paths[-1])) is not None:
         print(f"beaminfer window: warning: {warning}", file=sys.stderr)
     return 0
