@@ -141,7 +141,7 @@ def meta_cards(meta: WindowMeta) -> list[tuple[str, object, str]]:
         ("NDRAWS", int(meta.n_draws), "posterior draws"),
         ("LFLOOR", -1 if meta.l_floor is None else int(meta.l_floor), "first l: B_l^2<=1e-3"),
         ("BEAMINF", str(meta.version), "beaminfer version"),
-        ("SCENARIO", str(meta.scenario)[:68], "scenario name"),
+        ("SCENARIO", header_text(meta.scenario)[:68], "scenario name"),
     ]
     for k, v in meta.seeds.items():
         key = "SEED" if k == "window" else f"SEED{_label(k)[:4]}"
