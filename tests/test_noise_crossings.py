@@ -126,3 +126,17 @@ def test_fit_correlated_without_estimate_makes_one(tmp_path, capsys):
     with pytest.raises(BeamInferError, match="beaminfer noise"):
         correlated_estimates([path], None, "correlated")
     assert correlated_estimates([path], None, "white") is None
+
+
+def test_log_likelihood_draws_go_in_batches():
+    """The per-ring log-likelihood of many draws of a long series is made in batches."""
+    from beaminfer.infer.sample import _in_batches
+
+    draws = {"a": np.arange(10.0), "b": np.arange(20.0).reshape(10, 2)}
+
+    def fn(d):
+        return d["a"][:, None] + d["b"]
+
+    whole = _in_batches(fn, draws, None)
+    assert np.array_equal(_in_batches(fn, draws, 3), whole)
+    assert np.array_equal(_in_batches(fn, draws, 30), whole) and whole.shape == (10, 2)

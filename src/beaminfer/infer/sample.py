@@ -250,10 +250,28 @@ def _ring_log_likelihood(model: BeamModel, samples: dict, chains: int) -> dict:
             fn_arr = jax.jit(jax.vmap(lambda d, a, f=loglik: f(d, arr=a), in_axes=(0, None)))
             fn = partial(lambda d, f, a: f(d, a), f=fn_arr, a=arr)
         names = [*model.beam_names, "log_r_k", *([f"offset_{i}"] if model.pointing else [])]
+        # correlated: the noise terms of a batch of draws are held at once (draws x
+        # samples), so the draws go in batches of at most LOGLIK_BATCH_VALUES values
+        step = None if model.noise == "white" else max(1, LOGLIK_BATCH_VALUES // max(t.n, 1))
         out[f"obs_{i}"] = np.stack(
-            [np.asarray(fn({k: samples[k][c] for k in names})) for c in range(chains)]
+            [_in_batches(fn, {k: samples[k][c] for k in names}, step) for c in range(chains)]
         )
     return out
+
+
+#: the most values (draws x samples) of one batch of the per-ring log-likelihood
+LOGLIK_BATCH_VALUES = 20_000_000
+
+
+def _in_batches(fn, draws: dict, step: int | None) -> np.ndarray:
+    """``fn`` of the draws (leading axis) in batches of ``step`` (None: all at once)."""
+    size = len(next(iter(draws.values())))
+    if step is None or step >= size:
+        return np.asarray(fn(draws))
+    parts = [
+        np.asarray(fn({k: v[a : a + step] for k, v in draws.items()})) for a in range(0, size, step)
+    ]
+    return np.concatenate(parts)
 
 
 def to_inference_data(model: BeamModel, result: NutsDraws, info: dict, extra_attrs=None):
