@@ -52,11 +52,13 @@ nav:
       - Beam shape maps: shape.md
       - T_b error budget: budget.md
       - Window function: window.md
+      - Use the beam in your pipeline: pipelines.md
       - Validation ensembles: validation.md
       - Focal-plane campaigns: campaign.md
       - Straylight (Sect. 4): straylight.md
       - CMB-convolved TOD (Sect. 3.3): cmb_convolution.md
       - Bring your own TOD (import): ingest.md
+      - The mission's own geometry (ephemeris): ephemeris.md
   - Physics:
       - Conventions: conventions.md
       - Beams: beams.md

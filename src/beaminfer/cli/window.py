@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from beaminfer.cli.args import COUNT0, FRACTION, LMAX, NONNEG, SEED
@@ -18,7 +19,7 @@ def add_parser(subparsers) -> None:
         "l >= 1); the median and 68/95 % bands of B_l and B_l^2, sd(B_l^2)/B_l^2 and the "
         "leading eigenmodes of cov(B_l), and a simultaneous 95 % band of B_l^2 (95 % of the "
         "draws inside at every l at once). Writes window.fits, window.csv, window.png, "
-        "window_eigenmodes.csv and window.json. See docs/window.md.",
+        "window.txt and window.json. See docs/window.md.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument(
@@ -41,20 +42,11 @@ def add_parser(subparsers) -> None:
         help="the posteriors are alternative beam models of one data set: the union of "
         "their bands (what run --model auto writes for its LOO-equivalent models)",
     )
-    p.add_argument("--lmax", type=LMAX, required=True, help="largest multipole (>= 2)")
+    lmax_help = "largest multipole (>= 2; written as asked, warned if B_l^2 > 1e-3 there)"
+    p.add_argument("--lmax", type=LMAX, required=True, help=lmax_help)
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
-    p.add_argument(
-        "--sidelobe-fraction",
-        type=FRACTION,
-        default=None,
-        help="f_sl (None: main beam only)",
-    )
-    p.add_argument(
-        "--sidelobe-rel-error",
-        type=NONNEG,
-        default=None,
-        help="1-sigma relative error of f_sl",
-    )
+    p.add_argument("--sidelobe-fraction", type=FRACTION, help="f_sl (None: main beam only)")
+    p.add_argument("--sidelobe-rel-error", type=NONNEG, help="1-sigma relative error of f_sl")
     p.add_argument("--modes", type=COUNT0, default=5, help="covariance eigenmodes to write")
     p.add_argument("--seed", type=SEED, default=0, help="seed of the f_sl (and --stack) draws")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
@@ -65,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``beaminfer window``."""
     from beaminfer.products.combine.envelope import EnvelopeModels
     from beaminfer.products.combine.stacking import StackedModels
+    from beaminfer.products.window.lmax import lmax_warning
     from beaminfer.products.window.products import window_products
 
     step = StackedModels() if args.stack else EnvelopeModels() if args.envelope else None
@@ -81,4 +74,7 @@ def run(args: argparse.Namespace) -> int:
     )
     for path in paths:
         print(f"wrote {path}")
+    warning = lmax_warning(paths[-1])
+    if warning is not None:
+        print(f"beaminfer window: warning: {warning}", file=sys.stderr)
     return 0
