@@ -14,7 +14,9 @@ tests/psd_synthesis.py (32.5 Hz, one circle a minute, ``--circles`` 820: 1.60 M 
    on the exact O(N) series; the ratios correlated / white are printed, and the
    crossings' MAP and errors against the exact series' (|d mean| / sd, sd ratio);
 3. with ``--nuts``: NUTS ``--chains`` x (``--warmup`` + ``--draws``) with both
-   likelihoods, twice each with one program cache (the second run warm), side by side.
+   likelihoods, twice each with one program cache (the second run warm), side by side;
+   R-hat and ESS from the draws (the per-ring log-likelihood that ``sample`` adds for
+   LOO is left out: at the full rate it costs one O(N) series pass per draw).
 
 Run: python benchmarks/bench_noise_fullrate.py [--circles 820] [--f-knee 0.1] [--nuts]
      [--chains 4 --warmup 500 --draws 1000]
@@ -134,8 +136,10 @@ def main() -> None:
 
 
 def nuts(args, models, fits) -> dict:
+    import arviz as az
+
     from beaminfer.infer.programs import ProgramCache
-    from beaminfer.infer.sample import run_nuts, summarize, to_inference_data
+    from beaminfer.infer.sample import posterior_draws, run_nuts
 
     res = {}
     for name, model in models.items():
@@ -154,14 +158,18 @@ def nuts(args, models, fits) -> dict:
                 program_cache=cache,
             )
             walls.append(time.perf_counter() - t)
-        _, diag = summarize(to_inference_data(model, mcmc, info), quiet=True)
+            print(name, f"NUTS run {seed}: {walls[-1]:.1f} s", flush=True)
+        # diagnostics from the draws alone (the per-ring log-likelihood of LOO is not
+        # timed here: at the full rate it costs one series pass per draw)
+        draws = posterior_draws(model, mcmc)
+        idata = az.from_dict(posterior={k: draws[k] for k, _ in model.layout()})
         res[name] = {
             "nuts_first_s": walls[0],
             "nuts_warm_s": walls[1],
             "n_likelihood_samples": info["n_likelihood_samples"],
-            "max_r_hat": diag["max_r_hat"],
-            "min_ess_bulk": diag["min_ess_bulk"],
-            "divergences": diag["divergences"],
+            "max_r_hat": float(az.rhat(idata).to_array().max()),
+            "min_ess_bulk": float(az.ess(idata).to_array().min()),
+            "divergences": int(np.sum(np.asarray(mcmc.stats["diverging"]))),
         }
         print(name, "NUTS", json.dumps(res[name], indent=1), flush=True)
     res["ratio_warm_correlated_over_white"] = (
