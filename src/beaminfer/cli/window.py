@@ -74,7 +74,6 @@ def run(args: argparse.Namespace) -> int:
     )
     for path in paths:
         print(f"wrote {path}")
-    warning = lmax_warning(paths[-1])
-    if warning is not None:
+    if (warning := lmax_warning(paths[-1])) is not None:
         print(f"beaminfer window: warning: {warning}", file=sys.stderr)
     return 0
