@@ -47,11 +47,14 @@ STAT_NAMES = ("diverging", "n_steps", "energy", "lp", "acceptance_rate", "step_s
 #: the modules whose source defines the traced density and kernel use
 _SOURCES = (
     "models.py",
+    "likelihood.py",
+    "pointing.py",
     "physics.py",
     "params.py",
     "../beams/shapelets.py",
     "../beams/wings.py",
     "../beams/gaussian.py",
+    "../beams/family.py",
     "noise_cov.py",
     "noise_crossings.py",
     "quasisep.py",
