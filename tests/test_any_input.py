@@ -656,3 +656,22 @@ def test_run_refuses_its_scenario_before_simulating(tmp_path, capsys, section, k
     out = tmp_path / "out"
     _one_line_refusal(capsys, main(["run", str(path), "--out", str(out)]), [words])
     assert not out.exists()  # refused before the run directory was made
+
+
+@pytest.mark.slow
+def test_window_of_a_posterior_under_a_non_ascii_path(sim, tmp_path):
+    """``window`` records its input's path in the FITS header: escaped, never a crash."""
+    from astropy.io import fits
+
+    from beaminfer.formats.files import sha256_file
+
+    tiny = ["--chains", "2", "--draws", "60", "--warmup", "60", "--quiet"]
+    assert main(["sample", str(sim / "jupiter_1.nc"), *tiny, "--out", str(sim)]) == 0
+    posterior = sim / "posterior_elliptical.nc"
+    out = tmp_path / "fenêtre à l'été"
+    assert main(["window", str(posterior), "--lmax", "800", "--out", str(out)]) == 0
+    with fits.open(out / "window.fits") as hdul:
+        card = hdul[1].header["INP1"]
+        assert card.isascii() and "\\xe9" in card
+        assert card.encode("ascii").decode("unicode_escape") == str(posterior)
+        assert hdul[1].header["SHA1"] == sha256_file(posterior)
