@@ -260,9 +260,8 @@ def test_cli_rejects_bad_scheduler_and_mode(tmp_path):
     )
     with pytest.raises(BeamInferError, match="tcp://HOST:PORT"):
         args.func(args)
-    args = parser.parse_args(["validate", str(scen), "--out", str(tmp_path / "o"), "--ranks", "0"])
-    with pytest.raises(BeamInferError, match="n_ranks"):
-        args.func(args)
+    with pytest.raises(SystemExit):  # a count < 1: refused while parsing (issue 28)
+        parser.parse_args(["validate", str(scen), "--out", str(tmp_path / "o"), "--ranks", "0"])
     with pytest.raises(SystemExit):
         parser.parse_args(["validate", str(scen), "--out", "x", "--mode", "sbd"])
 
