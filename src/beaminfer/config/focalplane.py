@@ -110,12 +110,12 @@ _TOP = {"name", "source", "defaults", "detector"}
 def _check(det: Detector, where: str) -> None:
     w = f"{where}: detector {det.name or '?'}"
     require(bool(det.name), f"{where}: a detector without a name")
+    require(bool(det.channel), f"{w}: channel missing")
     try:  # a detector's name names its files: a name, never a path
         safe_name(det.name, "detector name")
         safe_name(det.channel, "channel name")
     except BeamInferError as exc:
         raise ScenarioError(f"{where}: {exc}") from None
-    require(bool(det.channel), f"{w}: channel missing")
     require(math.isfinite(det.frequency_ghz) and det.frequency_ghz > 0, f"{w}: frequency_ghz > 0")
     by_xy = math.isfinite(det.x_star) or math.isfinite(det.y_star)
     by_angle = math.isfinite(det.theta_deg) or math.isfinite(det.phi_deg)
