@@ -152,8 +152,8 @@ def test_window_products_carry_the_simultaneous_band(tmp_path):
     out = tmp_path / "w"
     window_products([pa], out, lmax=LMAX)
     with fits.open(out / "window.fits") as hdul:
-        cols = hdul[1].columns.names
-        lo, hi = hdul[1].data["BL2_SLO95"], hdul[1].data["BL2_SHI95"]
+        cols = hdul["BANDS"].columns.names
+        lo, hi = hdul["BANDS"].data["BL2_SLO95"], hdul["BANDS"].data["BL2_SHI95"]
     assert cols[:2] == ["L", "BL_MEDIAN"] and {"BL2_SLO95", "BL2_SHI95"} <= set(cols)
     x = _bl2(ia)
     assert np.all((x >= lo - 1e-15) & (x <= hi + 1e-15), axis=1).mean() >= 0.95
@@ -214,6 +214,6 @@ def test_run_window_step_writes_the_envelope_and_the_cli_too(tmp_path, capsys):
     assert main(argv) == 0
     js = json.loads((cli_out / "window.json").read_text())
     assert js["settings"]["envelope"]["models"] == ["wide", "wider"]
-    with pytest.raises(SystemExit) as exc:  # one or the other
-        main([*argv, "--stack", "--force"])
-    assert exc.value.code == 2 and "not allowed with" in capsys.readouterr().err
+    # one or the other: a usage error, exit 2 (the command returns it, issue 28)
+    assert main([*argv, "--stack", "--force"]) == 2
+    assert "not allowed with" in capsys.readouterr().err

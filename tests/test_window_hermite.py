@@ -227,7 +227,7 @@ def test_hermite_posterior_window_products_with_sidelobes(tmp_path):
     from astropy.io import fits
 
     with fits.open(tmp_path / "w" / "window.fits") as hdul:
-        with_sl = np.asarray(hdul[1].data["BL_MEDIAN"])
+        with_sl = np.asarray(hdul["BANDS"].data["BL_MEDIAN"])
     assert with_sl[0] == 1.0
     np.testing.assert_allclose(with_sl[1:700] / bl_med[1:700], 0.98, atol=0.004)
     # the centroid is reported and lies off the Gaussian's centre (the coma terms)
@@ -304,6 +304,7 @@ def test_grid_truth_found_through_the_sampled_tods_record(realistic_tod, tmp_pat
     np.testing.assert_allclose(res.truth, grid_window(beam, 700), rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow  # > 20 s on 2 shared cores (--durations)
 def test_physical_optics_bands_cover_the_grid_window_with_hermite8(realistic_tod):
     """The 30 GHz physical-optics beam: the hermite8 95 % band (Laplace draws about the MAP)
     covers the grid's own B_l^2 (about its centroid) at every l <= 600; the elliptical

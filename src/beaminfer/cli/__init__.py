@@ -29,7 +29,9 @@ COMMANDS = (
     "straylight",
     "cmb",
     "window",
+    "export",
     "import_tod",
+    "ephemeris",
     "noise",
     "paper",
 )

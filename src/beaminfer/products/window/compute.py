@@ -130,8 +130,8 @@ def gaussian_window(sigma_plus_rad, sigma_minus_rad, lmax: int) -> np.ndarray:
     return out[0] if scalar else out
 
 
-def sky_sigmas(sigma_arcmin, r, eps_deg, x_star: float, y_star: float):
-    """Principal dispersions on the sky of Eq. 1 beams fitted in direction cosines.
+def sky_ellipse(sigma_arcmin, r, eps_deg, x_star: float, y_star: float):
+    """Principal dispersions and major-axis angle on the sky of Eq. 1 beams.
 
     The direction-cosine offsets (dx, dy) of a beam centred at (x*, y*) are a linear
     map M of the beam-frame tangent-plane coordinates (the frame of
@@ -150,7 +150,9 @@ def sky_sigmas(sigma_arcmin, r, eps_deg, x_star: float, y_star: float):
     Returns
     -------
     tuple of numpy.ndarray
-        (sigma_+, sigma_-) on the sky in radians, each of the broadcast shape.
+        (sigma_+, sigma_-) on the sky in radians and psi, the major axis's angle in the
+        beam frame (from x_B towards y_B, radians in (-pi/2, pi/2]), each of the
+        broadcast shape.
     """
     sig = np.asarray(sigma_arcmin, dtype=np.float64) * RAD_PER_ARCMIN
     r = np.asarray(r, dtype=np.float64)
@@ -168,7 +170,29 @@ def sky_sigmas(sigma_arcmin, r, eps_deg, x_star: float, y_star: float):
     sxy = a * cc * cxx + (a * d + b * cc) * cxy + b * d * cyy
     half_tr, det = 0.5 * (sxx + syy), sxx * syy - sxy**2
     disc = np.sqrt(np.maximum(half_tr**2 - det, 0.0))
-    return np.sqrt(half_tr + disc), np.sqrt(np.maximum(half_tr - disc, 0.0))
+    psi = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+    return np.sqrt(half_tr + disc), np.sqrt(np.maximum(half_tr - disc, 0.0)), psi
+
+
+def sky_sigmas(sigma_arcmin, r, eps_deg, x_star: float, y_star: float):
+    """Principal dispersions on the sky of Eq. 1 beams fitted in direction cosines.
+
+    The first two of :func:`sky_ellipse` (see there).
+
+    Parameters
+    ----------
+    sigma_arcmin, r, eps_deg : float or array_like, shape (n,)
+        Eq. 1 parameters: sigma = sqrt(s+ s-), r = s+ / s-, major-axis angle.
+    x_star, y_star : float
+        Beam centre in telescope direction cosines (0, 0: no projection).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (sigma_+, sigma_-) on the sky in radians, each of the broadcast shape.
+    """
+    sp, sm, _ = sky_ellipse(sigma_arcmin, r, eps_deg, x_star, y_star)
+    return sp, sm
 
 
 #: The points a window can be symmetrised about (see :func:`grid_window`).
@@ -454,6 +478,11 @@ class WindowStats:
     simultaneous_c : float or tuple of float
         c of the simultaneous band (:func:`simultaneous_factor`); an envelope's, one per
         model (:mod:`.envelope`).
+    covariance : numpy.ndarray, shape (lmax + 1, lmax + 1), or None
+        cov(B_l, B_l') over the draws (what the eigenmodes are the leading part of).
+    floor_reached : bool
+        Whether the median B_l^2 reaches :data:`BL2_FLOOR` by lmax (else ``l_floor`` is
+        lmax: the bands are checked and reported up to lmax).
     """
 
     ell: np.ndarray
@@ -466,6 +495,8 @@ class WindowStats:
     n_draws: int
     l_floor: int
     simultaneous_c: float | tuple = math.nan
+    covariance: np.ndarray | None = None
+    floor_reached: bool = True
 
     @property
     def modes(self) -> np.ndarray:
@@ -482,7 +513,26 @@ def _quantiles(x: np.ndarray) -> dict:
     return out
 
 
-def eigenmodes(bl_draws: np.ndarray, n_modes: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def window_covariance(bl_draws: np.ndarray) -> np.ndarray:
+    """cov(B_l, B_l') over draws (ddof 1).
+
+    Parameters
+    ----------
+    bl_draws : numpy.ndarray, shape (n_draws, lmax + 1)
+        Window draws.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (lmax + 1, lmax + 1).
+    """
+    x = bl_draws - bl_draws.mean(axis=0)
+    return (x.T @ x) / max(x.shape[0] - 1, 1)
+
+
+def eigenmodes(
+    bl_draws: np.ndarray, n_modes: int, cov: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The leading eigenpairs of the covariance of B_l over draws.
 
     Parameters
@@ -491,6 +541,8 @@ def eigenmodes(bl_draws: np.ndarray, n_modes: int) -> tuple[np.ndarray, np.ndarr
         Window draws.
     n_modes : int
         How many eigenpairs to keep.
+    cov : numpy.ndarray, optional
+        Their covariance, where already computed (:func:`window_covariance`).
 
     Returns
     -------
@@ -500,8 +552,8 @@ def eigenmodes(bl_draws: np.ndarray, n_modes: int) -> tuple[np.ndarray, np.ndarr
     """
     from scipy.linalg import eigh
 
-    x = bl_draws - bl_draws.mean(axis=0)
-    cov = (x.T @ x) / max(x.shape[0] - 1, 1)
+    if cov is None:
+        cov = window_covariance(bl_draws)
     k = min(int(n_modes), cov.shape[0])
     w, v = eigh(cov, subset_by_index=[cov.shape[0] - k, cov.shape[0] - 1])
     w, v = w[::-1], v[:, ::-1]
@@ -529,8 +581,8 @@ def window_stats(bl_draws: np.ndarray, n_modes: int = 5) -> WindowStats:
     Raises
     ------
     WindowError
-        Fewer than 2 draws, or the median B_l^2 still above :data:`BL2_FLOOR` at lmax
-        (lmax too small for the beam).
+        Fewer than 2 draws. (An lmax where the median B_l^2 is still above
+        :data:`BL2_FLOOR` is the user's: ``floor_reached`` is then False.)
     """
     bl_draws = np.asarray(bl_draws, dtype=np.float64)
     if bl_draws.ndim != 2 or bl_draws.shape[0] < 2:
@@ -542,14 +594,10 @@ def window_stats(bl_draws: np.ndarray, n_modes: int = 5) -> WindowStats:
     bl2["slo95"], bl2["shi95"] = bl2["median"] - c * sd2, bl2["median"] + c * sd2
     lmax = bl_draws.shape[1] - 1
     l_floor = first_below(bl2["median"])
-    if l_floor is None:
-        raise WindowError(
-            f"lmax = {lmax} is too small for this beam: B_l^2 = {bl2['median'][-1]:.3g} at "
-            f"lmax is still above {BL2_FLOOR:g}"
-        )
     with np.errstate(invalid="ignore", divide="ignore"):
         frac = sd2 / bl2["median"]
-    w, share, v = eigenmodes(bl_draws, n_modes)
+    cov = window_covariance(bl_draws)
+    w, share, v = eigenmodes(bl_draws, n_modes, cov)
     return WindowStats(
         ell=np.arange(lmax + 1),
         bl=bl,
@@ -559,8 +607,10 @@ def window_stats(bl_draws: np.ndarray, n_modes: int = 5) -> WindowStats:
         variance_fraction=share,
         eigenvectors=v,
         n_draws=bl_draws.shape[0],
-        l_floor=l_floor,
+        l_floor=lmax if l_floor is None else l_floor,
         simultaneous_c=c,
+        covariance=cov,
+        floor_reached=l_floor is not None,
     )
 
 
