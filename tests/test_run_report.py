@@ -326,19 +326,23 @@ def test_sigint_leaves_no_partial_file_then_resumes_bit_for_bit(run_dir, tmp_pat
     import arviz as az
 
     out = tmp_path / "interrupted"
+    env = _env()
+    env["BEAMINFER_STAGE_MARKERS"] = "1"  # the signal is sent in the sampler, at any speed
     proc = subprocess.Popen(
         [sys.executable, "-c", RUNNER, "run", str(SCENARIO), "--out", str(out), *TINY],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        env=_env(),
+        env=env,
     )
-    t0 = time.monotonic()
-    while not (out / "manifest.json").exists() and time.monotonic() - t0 < 120:
-        time.sleep(0.05)
-    time.sleep(1.0)  # now in the fit / sampler
+    said = []
+    for line in proc.stderr:
+        said.append(line)
+        if line.strip() == "beaminfer-stage: nuts-trace":
+            break
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
+    err = "".join(said) + err
     assert proc.returncode == 130, err[-2000:]
     assert "interrupted" in err
     assert not list(out.glob("*.part")) and not list(out.glob(".*.part"))
