@@ -664,6 +664,7 @@ def test_window_of_a_posterior_under_a_non_ascii_path(sim, tmp_path):
     from astropy.io import fits
 
     from beaminfer.formats.files import sha256_file
+    from beaminfer.formats.names import header_text
 
     tiny = ["--chains", "2", "--draws", "60", "--warmup", "60", "--quiet"]
     assert main(["sample", str(sim / "jupiter_1.nc"), *tiny, "--out", str(sim)]) == 0
@@ -673,5 +674,5 @@ def test_window_of_a_posterior_under_a_non_ascii_path(sim, tmp_path):
     with fits.open(out / "window.fits") as hdul:
         card = hdul[1].header["INP1"]
         assert card.isascii() and "\\xe9" in card
-        assert card.encode("ascii").decode("unicode_escape") == str(posterior)
+        assert header_text(str(posterior)).endswith(card)  # the path's tail, escaped
         assert hdul[1].header["SHA1"] == sha256_file(posterior)
