@@ -62,14 +62,18 @@ def message(name: str | None = None) -> str:
 
 
 def _clean_up() -> None:
-    """Remove this process's live temporaries and lock files (nothing else is open)."""
-    from beaminfer.formats.files import remove_own_temporaries
+    """Remove this process's live temporaries and lock files (nothing else is open).
 
-    remove_own_temporaries()
-    with contextlib.suppress(Exception):
-        from beaminfer.workflow.rundir import DirLock
-
-        DirLock.release_all()
+    Nothing is imported here (a signal handler that imports can deadlock on the import
+    lock an interrupted import holds): a module not yet imported made no temporary and
+    holds no lock."""
+    files = sys.modules.get("beaminfer.formats.files")
+    if files is not None:
+        files.remove_own_temporaries()
+    rundir = sys.modules.get("beaminfer.workflow.rundir")
+    if rundir is not None:
+        with contextlib.suppress(Exception):
+            rundir.DirLock.release_all()
 
 
 def hard_exit(code: int | None = None) -> None:
@@ -97,8 +101,12 @@ def on_signal(signum, frame) -> None:
 
 
 def _watch(sock: socket.socket) -> None:
-    """The watcher thread: ends the process when the main thread cannot."""
-    from beaminfer.formats.files import critical_depth
+    """The watcher thread: ends the process when the main thread cannot (it imports
+    nothing: see :func:`_clean_up`)."""
+
+    def critical_depth() -> int:
+        files = sys.modules.get("beaminfer.formats.files")
+        return files.critical_depth() if files is not None else 0
 
     while True:
         try:
