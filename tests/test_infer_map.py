@@ -146,10 +146,16 @@ def test_bad_tod_files_give_clear_errors(tmp_path, tods):
     ds = xr.load_dataset(tods[("elliptical", "saturn", 1)])
     nan = ds.copy(deep=True)
     nan["total_mk"].values[5] = np.nan
+    nan.to_netcdf(tmp_path / "edited.nc", engine="h5netcdf")
+    with pytest.raises(TODError, match="do not match their checksum"):
+        load_transits([tmp_path / "edited.nc"])
+    nan.attrs.pop("data_sha256")  # a file with no checksum (another tool's): the NaN is named
     nan.to_netcdf(tmp_path / "nan.nc", engine="h5netcdf")
     with pytest.raises(TODError, match="NaN"):
         load_transits([tmp_path / "nan.nc"])
-    ds.drop_vars("x_t").to_netcdf(tmp_path / "nox.nc", engine="h5netcdf")
+    nox = ds.drop_vars("x_t")
+    nox.attrs.pop("data_sha256")
+    nox.to_netcdf(tmp_path / "nox.nc", engine="h5netcdf")
     with pytest.raises(TODError, match="missing variable 'x_t'"):
         load_transits([tmp_path / "nox.nc"])
     out = tmp_path / "out"

@@ -82,7 +82,9 @@ def test_simulate_command_writes_the_truth_with_provenance(tmp_path):
     )
     ell, bl, _ = hp.read_cl(str(out / "beam_window_true.fits"))
     np.testing.assert_allclose(csv[:, 1], bl, rtol=1e-11)
-    assert not list(out.glob(".*"))  # no temporaries left
+    from beaminfer.workflow.rundir import HOUSEKEEPING
+
+    assert not [p for p in out.glob(".*") if p.name not in HOUSEKEEPING]  # no temporaries left
 
 
 def test_unreadable_grid_writes_nothing(tmp_path):
