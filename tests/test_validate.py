@@ -311,7 +311,7 @@ def test_ensemble_local_cluster_listens_on_loopback_only(tmp_path, monkeypatch):
             self.close()
             raise KeyboardInterrupt("probe done")
 
-    monkeypatch.setattr(distributed, "LocalCluster", Probe)
+    monkeypatch.setattr("beaminfer.workflow.dask_session.LocalCluster", Probe)
     with pytest.raises(KeyboardInterrupt, match="probe done"):
         run_ensemble(tiny_config(), tmp_path / "out", n_workers=1, progress=False)
     assert not (tmp_path / "out" / "ensemble.json").exists()
