@@ -103,3 +103,19 @@ def healpy_window(response, centre, lmax, nside):
     alm = hp.map2alm(m, lmax=lmax, mmax=0, iter=3)
     ell = np.arange(lmax + 1)
     return (alm.real / alm.real[0]) / np.sqrt(2 * ell + 1)
+
+
+def jupiter_seen_from_l2(jd_tdb):
+    """Jupiter's apparent direction from beaminfer's L2 model (light time, aberration)."""
+    from beaminfer.geometry.ephemeris import (
+        L2_ORIGIN_BODY,
+        Orbit,
+        apparent_direction,
+        tabulate_body,
+    )
+
+    jd0 = float(jd_tdb[0])
+    sun = tabulate_body("sun", jd0, jd_tdb[-1])
+    orbit = Orbit(sun, tabulate_body(L2_ORIGIN_BODY, jd0, jd_tdb[-1]), jd_ref=jd0)
+    body = tabulate_body("jupiter", jd0, jd_tdb[-1])
+    return apparent_direction(body, orbit, jd_tdb, light_time=True, aberration=True)

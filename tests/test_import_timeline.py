@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import jupiter_seen_from_l2
 
 from beaminfer.cli import main
 from beaminfer.formats.files import sha256_file
@@ -21,21 +22,6 @@ EPOCH_UTC = "2026-03-01T00:00:00"
 FWHM_ARCMIN = 12.0
 N_FAR = 100
 SIGMA_MK = 0.2
-
-
-def _jupiter_seen(jd_tdb):
-    from beaminfer.geometry.ephemeris import (
-        L2_ORIGIN_BODY,
-        Orbit,
-        apparent_direction,
-        tabulate_body,
-    )
-
-    jd0 = float(jd_tdb[0])
-    sun = tabulate_body("sun", jd0, jd_tdb[-1])
-    orbit = Orbit(sun, tabulate_body(L2_ORIGIN_BODY, jd0, jd_tdb[-1]), jd_ref=jd0)
-    body = tabulate_body("jupiter", jd0, jd_tdb[-1])
-    return apparent_direction(body, orbit, jd_tdb, light_time=True, aberration=True)
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +36,7 @@ def raster():
     y = np.concatenate([np.tile(xs, 40), np.zeros(N_FAR)])
     t = np.arange(x.size, dtype=float)
     jd = (Time(EPOCH_UTC, scale="utc") + TimeDelta(t, format="sec")).tdb.jd
-    g, _ = _jupiter_seen(jd)
+    g, _ = jupiter_seen_from_l2(jd)
     sigma = math.radians(FWHM_ARCMIN / 60.0) / 2.3548
     rng = np.random.default_rng(3)
     signal = 50.0 * np.exp(-0.5 * (x**2 + y**2) / sigma**2) + rng.normal(0, SIGMA_MK, x.size)

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers import MODELS
+from helpers import MODELS, jupiter_seen_from_l2
 
 from beaminfer.errors import BeamInferError
 
@@ -138,22 +138,6 @@ R_K_MK = 40.0
 SIGMA_MK = 0.2
 
 
-def _jupiter_seen(jd_tdb):
-    """Jupiter's apparent direction from beaminfer's L2 model (light time, aberration)."""
-    from beaminfer.geometry.ephemeris import (
-        L2_ORIGIN_BODY,
-        Orbit,
-        apparent_direction,
-        tabulate_body,
-    )
-
-    jd0 = float(jd_tdb[0])
-    sun = tabulate_body("sun", jd0, jd_tdb[-1])
-    orbit = Orbit(sun, tabulate_body(L2_ORIGIN_BODY, jd0, jd_tdb[-1]), jd_ref=jd0)
-    body = tabulate_body("jupiter", jd0, jd_tdb[-1])
-    return apparent_direction(body, orbit, jd_tdb, light_time=True, aberration=True)
-
-
 def _beam(x, y):
     sp = BEAM["sigma"] * math.sqrt(BEAM["r"])
     sm = BEAM["sigma"] / math.sqrt(BEAM["r"])
@@ -179,7 +163,7 @@ def raster():
     y = np.concatenate([y, np.zeros(200)])
     t = np.arange(x.size, dtype=float)
     jd = (Time(EPOCH_UTC, scale="utc") + TimeDelta(t, format="sec")).tdb.jd  # independent
-    g, d = _jupiter_seen(jd)
+    g, d = jupiter_seen_from_l2(jd)
     q = frames_seeing(g, x, y)
     corr = (np.mean(d[:-200]) / d) ** 2
     rng = np.random.default_rng(7)
