@@ -9,7 +9,7 @@ import tomllib
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from beaminfer.config.scenario import load, loads
@@ -116,6 +116,7 @@ def _toml_value(v) -> str:
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(key=st.sampled_from(_KEYS), value=_VALUES)
+@example(key=("beam", "x_star"), value=1.3407807929942597e154)  # x**2 overflowed
 def test_random_values_are_accepted_or_refused_cleanly(key, value):
     section, name = key
     text = _strip_key(BASE, section, name).replace(

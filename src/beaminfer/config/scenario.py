@@ -258,7 +258,7 @@ def _check_precessing(sc: Scenario) -> None:
         len(q) == 4 and all(_is_number(v) for v in q),
         f"beam.detector_quat must be 4 numbers (x, y, z, w), got {list(q)!r}",
     )
-    norm = math.sqrt(sum(float(v) ** 2 for v in q))
+    norm = math.hypot(*(float(v) for v in q))  # no overflow for huge components
     _check(abs(norm - 1.0) < 1e-6, f"beam.detector_quat must be a unit quaternion (|q| = {norm})")
 
 
@@ -313,7 +313,8 @@ def validate(sc: Scenario) -> None:
     _check(b.sigma_arcmin > 0, f"beam.sigma_arcmin must be > 0, got {b.sigma_arcmin}")
     _check(b.r >= 1.0, f"beam.r must be >= 1 (r = sigma_+/sigma_-), got {b.r}")
     _check(
-        b.x_star**2 + b.y_star**2 < 0.25, "beam.x_star, beam.y_star: beam centre too far off axis"
+        math.hypot(b.x_star, b.y_star) < 0.5,
+        "beam.x_star, beam.y_star: beam centre too far off axis",
     )
     _check(0 <= b.sidelobe_fraction < 1, "beam.sidelobe_fraction must lie in [0, 1)")
     if b.kind == "gaussian":
