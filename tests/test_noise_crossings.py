@@ -40,7 +40,8 @@ def test_one_crossing_given_everything_is_the_exact_conditional():
     kept = np.arange(180, 196)
     rest = np.setdiff1d(np.arange(t.size), kept)
     blocks = noise_crossings.crossing_whiteners(spec, t, kept, r, near=400, far=0, context_s=1e3)
-    assert blocks["w_inv"].shape[0] == 1
+    assert np.count_nonzero(blocks["w_count"]) == 1  # one crossing, in padded rows
+    assert blocks["w_inv"].shape[1:] == (16, 16)
     ours = float(noise_cov.block_loglike(blocks, r[kept])[0])
     joint = multivariate_normal(np.zeros(t.size), cov).logpdf(r)
     marginal = multivariate_normal(np.zeros(rest.size), cov[np.ix_(rest, rest)]).logpdf(r[rest])
@@ -51,9 +52,10 @@ def test_one_crossing_given_everything_is_the_exact_conditional():
     # two crossings 104 off-beam samples apart: two blocks when that screens them
     # (near 50), one block when it does not (near 192); too long a block is refused
     two = np.r_[kept, np.arange(300, 310)]
-    assert noise_crossings.crossing_whiteners(spec, t, two, r, near=50)["w_inv"].shape[0] == 2
+    split = noise_crossings.crossing_whiteners(spec, t, two, r, near=50)
+    assert np.count_nonzero(split["w_count"]) == 2
     merged = noise_crossings.crossing_whiteners(spec, t, two, r)
-    assert merged["w_inv"].shape[0] == 1 and merged["w_count"][0] == two.size
+    assert np.count_nonzero(merged["w_count"]) == 1 and merged["w_count"][0] == two.size
     with pytest.raises(noise_crossings.CrossingsTooLong):
         noise_crossings.crossing_whiteners(spec, t, two, r, max_block=20)
     # no sample kept is an error

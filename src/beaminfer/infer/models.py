@@ -289,12 +289,26 @@ class BeamModel:
             host = {"x_t": t.x_t, "y_t": t.y_t, "dist_corr": t.dist_corr}
             j = transit_model(bound, host, self.x_star_nominal, self.y_star_nominal, 0.0, xp=np)
             keep = np.flatnonzero(j / t.dist_corr > prune_below)
-            # pad to a multiple of PAD_TO samples so that transits of similar size share one
-            # compiled sampler; padding repeats a kept sample with dist_corr = 0 and obs = 0,
-            # whose model is 0 for any parameter: a constant term
-            n_pad = -keep.size % PAD_TO
-            idx = np.concatenate([keep, np.full(n_pad, keep[0] if keep.size else 0)])
-            pad = np.arange(idx.size) >= keep.size
+            factors = {}
+            if self.noise == "correlated":  # the pruned samples are conditioned on
+                try:
+                    factors = self._noise_factors(t, spec, keep=keep)
+                except noise_crossings.CrossingsTooLong:  # in-patch arcs: the whole series
+                    likelihood_arrays.append(arr)
+                    continue
+            if "w_prec" in factors:
+                # the full-rate crossings: the samples laid out crossing by crossing, as
+                # the padded blocks (no gather in the traced likelihood); a pad repeats a
+                # kept sample with dist_corr = 0 and obs = 0, whose model is 0
+                index = factors.pop("w_index").ravel()
+                pad = factors["w_mask"].ravel() == 0
+                idx = np.where(pad, keep[0], keep[index])
+            else:
+                # pad to a multiple of PAD_TO samples so that transits of similar size
+                # share one compiled sampler (the pads as above: a constant term)
+                n_pad = -keep.size % PAD_TO
+                idx = np.concatenate([keep, np.full(n_pad, keep[0] if keep.size else 0)])
+                pad = np.arange(idx.size) >= keep.size
             sub = {
                 "x_t": t.x_t[idx],
                 "y_t": t.y_t[idx],
@@ -303,13 +317,8 @@ class BeamModel:
                 "jac": t.jac[:, idx],
                 "smear": t.smear[:, idx],
                 "obs": np.where(pad, 0.0, t.obs_mk[idx]),
+                **factors,
             }
-            if self.noise == "correlated":  # the pruned samples are conditioned on
-                try:
-                    sub.update(self._noise_factors(t, spec, keep=keep))
-                except noise_crossings.CrossingsTooLong:  # in-patch arcs: the whole series
-                    likelihood_arrays.append(arr)
-                    continue
             sub = {k: jnp.asarray(v) for k, v in sub.items()}
             sub["sigma"] = arr["sigma"]
             likelihood_arrays.append(sub)

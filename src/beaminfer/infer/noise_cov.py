@@ -44,6 +44,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.scipy.linalg import solve_triangular
@@ -471,6 +472,20 @@ def ring_whiteners(
     return out
 
 
+def _blocked(blocks: dict, resid):
+    """Each ring's residuals minus its conditional mean, (R, m), zero at the pads.
+
+    With ``w_index`` the residuals are gathered; without it the likelihood's samples are
+    laid out block by block already (:meth:`~beaminfer.infer.models.BeamModel.whiten`
+    for the full-rate crossings: pads hold a zero residual), and reshaped.
+    """
+    if "w_index" in blocks:
+        resid = resid[blocks["w_index"]]
+    else:
+        resid = resid.reshape(blocks["w_mask"].shape)
+    return resid * blocks["w_mask"] - blocks["w_shift"]
+
+
 def block_whiten(blocks: dict, resid):
     """Whitened residuals of every ring, L_r^-1 (r_r - mu_r): one matrix product per ring.
 
@@ -486,12 +501,38 @@ def block_whiten(blocks: dict, resid):
     jax.Array, shape (R, m)
         Zero at the pads.
     """
-    rb = resid[blocks["w_index"]] * blocks["w_mask"] - blocks["w_shift"]
-    return jnp.einsum("rij,rj->ri", blocks["w_inv"], rb)
+    return jnp.einsum("rij,rj->ri", blocks["w_inv"], _blocked(blocks, resid))
+
+
+@jax.custom_jvp
+def _quadratic(prec, d):
+    """d_r^T P_r d_r per row (P_r symmetric); its derivative reuses P_r d_r."""
+    return jnp.sum(d * jnp.einsum("rij,rj->ri", prec, d), axis=-1)
+
+
+def _quadratic_jvp(primals, tangents):
+    prec, d = primals
+    d_prec, d_d = tangents
+    pd = jnp.einsum("rij,rj->ri", prec, d)
+    out = jnp.sum(d * pd, axis=-1)
+    zero = jax.custom_derivatives.SymbolicZero
+    tangent = jnp.zeros_like(out)
+    if not isinstance(d_d, zero):
+        tangent = tangent + 2.0 * jnp.sum(pd * d_d, axis=-1)
+    if not isinstance(d_prec, zero):  # (never in the sampler: P is data)
+        tangent = tangent + jnp.sum(d * jnp.einsum("rij,rj->ri", d_prec, d), axis=-1)
+    return out, tangent
+
+
+_quadratic.defjvp(_quadratic_jvp, symbolic_zeros=True)
 
 
 def block_loglike(blocks: dict, resid):
     """Per-ring Gaussian log-likelihood -1/2 |w_r|^2 - sum ln L_ii - n_r/2 ln 2 pi.
+
+    With the precision ``w_prec`` (the full-rate crossings) |w_r|^2 is d_r^T P_r d_r,
+    whose gradient 2 P_r d_r reuses the product of the value: one (m x m) product per
+    ring per gradient instead of two (L^-1 d, then L^-T w).
 
     Parameters
     ----------
@@ -505,12 +546,12 @@ def block_loglike(blocks: dict, resid):
     jax.Array, shape (R,)
         One log-likelihood per ring (their sum is the block-diagonal likelihood).
     """
-    w = block_whiten(blocks, resid)
-    return (
-        -0.5 * jnp.sum(w * w, axis=1)
-        - blocks["w_half_logdet"]
-        - 0.5 * blocks["w_count"] * math.log(2.0 * math.pi)
-    )
+    if "w_prec" in blocks:
+        quad = _quadratic(blocks["w_prec"], _blocked(blocks, resid))
+    else:
+        w = block_whiten(blocks, resid)
+        quad = jnp.sum(w * w, axis=1)
+    return -0.5 * quad - blocks["w_half_logdet"] - 0.5 * blocks["w_count"] * math.log(2.0 * math.pi)
 
 
 def series_kernel(spec: NoiseSpec, t_sorted, per_decade: int = LIKELIHOOD_PER_DECADE):

@@ -189,7 +189,10 @@ def crossing_whiteners(
     -------
     dict of numpy arrays
         ``w_index``, ``w_mask``, ``w_inv``, ``w_shift``, ``w_half_logdet``, ``w_count``:
-        one row per crossing.
+        one row per crossing, and ``w_prec`` (the conditional precision C_X^-1 =
+        L_X^-T L_X^-1, for the sampler's one-product log-likelihood,
+        :func:`~beaminfer.infer.noise_cov.block_loglike`); rows and columns padded to
+        :func:`shape_bucket` (a pad row has ``w_count`` 0 and zero factors).
 
     Raises
     ------
@@ -223,27 +226,86 @@ def crossing_whiteners(
             f"samples between its crossings (at most {max_block}, and {len(groups)} blocks "
             f"x {big}^2 at most {MAX_ENTRIES:.3g} entries): the exact series is used"
         )
-    m = max(g.size for g in groups)
-    n_x = len(groups)
+    m = shape_bucket(max(g.size for g in groups))
+    n_x = shape_bucket(len(groups))
     out = {
         "w_index": np.zeros((n_x, m), np.int32),
         "w_mask": np.zeros((n_x, m)),
         "w_inv": np.zeros((n_x, m, m)),
+        "w_prec": np.zeros((n_x, m, m)),
         "w_shift": np.zeros((n_x, m)),
         "w_half_logdet": np.zeros(n_x),
         "w_count": np.zeros(n_x),
     }
-    for x, g in enumerate(groups):
-        s = context_of(t_sorted, kept_sorted, t_sorted[g[0]], t_sorted[g[-1]], **context)
-        chol, shift = _conditional(spec, t_sorted, g, s, r[order])
+    contexts = [
+        context_of(t_sorted, kept_sorted, t_sorted[g[0]], t_sorted[g[-1]], **context)
+        for g in groups
+    ]
+    kernel = _GridKernel(spec, t_sorted, groups, contexts)
+    r_sorted = r[order]
+    for x, (g, s) in enumerate(zip(groups, contexts, strict=True)):
+        chol, shift = _conditional(kernel, g, s, r_sorted)
         j = g.size
+        inv = solve_triangular_np(chol, np.eye(j), lower=True)
         out["w_index"][x, :j] = pos_sorted[g]
         out["w_mask"][x, :j] = 1.0
-        out["w_inv"][x, :j, :j] = solve_triangular_np(chol, np.eye(j), lower=True)
+        out["w_inv"][x, :j, :j] = inv
+        out["w_prec"][x, :j, :j] = inv.T @ inv
         out["w_shift"][x, :j] = shift
         out["w_half_logdet"][x] = float(np.sum(np.log(np.diag(chol))))
         out["w_count"][x] = j
     return out
+
+
+def shape_bucket(n: int) -> int:
+    """``n`` rounded up to the next of 4, 8, ..., 32, 40, ..., 64, 80, ... (steps of
+    4 to 32, then an eighth of the power of two below): the crossings' factors of
+    transits of similar size get the same shapes, so they share one compiled sampler
+    (an SBC ensemble compiles a few programs, not one per simulation), at most 25 %
+    (4 for small n) padded rows or columns, zero in every factor."""
+    n = max(int(n), 1)
+    if n <= 32:
+        return -(-n // 4) * 4
+    step = 2 ** (n.bit_length() - 1) // 8
+    return -(-n // step) * step
+
+
+class _GridKernel:
+    """The raw covariance of samples of one TOD, its kernel evaluated once per lag.
+
+    On a regular time grid (every lag a whole number of samples to 1e-6) the kernel
+    is evaluated once on lags 0..max over all crossings and their contexts and
+    gathered per crossing; otherwise :func:`raw_covariance` per crossing.
+    """
+
+    def __init__(self, spec, t_sorted, groups, contexts):
+        from beaminfer.instrument.noise_psd import noise_covariance
+
+        self.spec, self.t = spec, t_sorted
+        self.table = None
+        rate = spec.sample_rate_hz
+        if not math.isfinite(rate) or t_sorted.size == 0:
+            return
+        q = (t_sorted - t_sorted[0]) * rate
+        k = np.rint(q)
+        if not np.all(np.abs(q - k) < 1e-6):
+            return
+        self.k = k.astype(np.int64)
+        span = max(
+            int(self.k[np.r_[g, s]].max() - self.k[np.r_[g, s]].min())
+            for g, s in zip(groups, contexts, strict=True)
+        )
+        grid = np.arange(span + 1) / rate
+        self.table = noise_covariance(
+            grid, spec.rates, spec.variances, spec.sigma_mk**2, 1, spec.period_s
+        )
+
+    def covariance(self, pos) -> np.ndarray:
+        """C (mK^2) of the samples at time-sorted positions ``pos``."""
+        if self.table is None:
+            return raw_covariance(self.spec, self.t[pos])
+        k = self.k[pos]
+        return self.table[np.abs(k[:, None] - k[None, :])]
 
 
 def raw_covariance(spec, t_s) -> np.ndarray:
@@ -280,10 +342,9 @@ def raw_covariance(spec, t_s) -> np.ndarray:
     return kern[lag]
 
 
-def _conditional(spec, t_sorted, g, s, r_sorted):
+def _conditional(kernel, g, s, r_sorted):
     """(L_X, mu_X) of one crossing ``g`` given its context ``s`` (time-sorted positions)."""
-    both = np.r_[g, s]
-    cov = raw_covariance(spec, t_sorted[both])
+    cov = kernel.covariance(np.r_[g, s])
     j = g.size
     c_xx = cov[:j, :j]
     shift = np.zeros(j)
