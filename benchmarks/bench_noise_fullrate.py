@@ -18,8 +18,10 @@ tests/psd_synthesis.py (32.5 Hz, one circle a minute, ``--circles`` 820: 1.60 M 
    R-hat and ESS from the draws (the per-ring log-likelihood that ``sample`` adds for
    LOO is left out: at the full rate it costs one O(N) series pass per draw).
 
-Run: python benchmarks/bench_noise_fullrate.py [--circles 820] [--f-knee 0.1] [--nuts]
-     [--chains 4 --warmup 500 --draws 1000]
+Run: OPENBLAS_NUM_THREADS=1 python benchmarks/bench_noise_fullrate.py [--circles 820]
+     [--f-knee 0.1] [--nuts] [--chains 4 --warmup 500 --draws 1000]
+(one BLAS thread: the crossings' small dense solves are 50x slower with two OpenBLAS
+threads on a loaded 2-core machine).
 (figures go to docs/benchmarks.md, section "Full-rate 1/f noise").
 """
 
@@ -101,12 +103,15 @@ def main() -> None:
         ("correlated_exact", corr, {"likelihood": "exact"}),
     ):
         first, t1 = timed(fit_map, model, strict=False, **kw)
+        c = time.process_time()
         fit, t2 = timed(fit_map, model, strict=False, **kw)
+        cpu_warm = time.process_time() - c
         fits[name] = fit
         sd = np.sqrt(np.diag(fit["_cov"]))
         out[name] = {
             "map_first_s": t1,
             "map_warm_s": t2,
+            "map_warm_cpu_s": cpu_warm,
             "evaluations": fit["n_evaluations"],
             "chi2_dof": fit["chi2_dof"],
             "chi2_outside_band": fit["chi2_outside_band"],
@@ -123,6 +128,9 @@ def main() -> None:
             np.max(np.abs(np.sqrt(np.diag(fits["correlated"]["_cov"])) / sd - 1))
         ),
     }
+    out["ratio_map_warm_cpu_correlated_over_white"] = (
+        out["correlated"]["map_warm_cpu_s"] / out["white"]["map_warm_cpu_s"]
+    )
     for k in ("first", "warm"):
         out[f"ratio_map_{k}_correlated_over_white"] = (
             out["correlated"][f"map_{k}_s"] / out["white"][f"map_{k}_s"]
@@ -144,9 +152,9 @@ def nuts(args, models, fits) -> dict:
     res = {}
     for name, model in models.items():
         cache = ProgramCache()
-        walls = []
+        walls, cpus = [], []
         for seed in (0, 1):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             mcmc, info = run_nuts(
                 model,
                 chains=args.chains,
@@ -158,7 +166,11 @@ def nuts(args, models, fits) -> dict:
                 program_cache=cache,
             )
             walls.append(time.perf_counter() - t)
-            print(name, f"NUTS run {seed}: {walls[-1]:.1f} s", flush=True)
+            cpus.append(time.process_time() - c)
+            print(name, f"NUTS run {seed}: {walls[-1]:.1f} s ({cpus[-1]:.1f} s CPU)", flush=True)
+        # the sampler's likelihood arrays (run_nuts builds them first: for the correlated
+        # model the crossings' factorisation), timed apart
+        _, t_whiten = timed(model.whiten, fits[name]["_vec"], fits[name]["_cov"])
         # diagnostics from the draws alone (the per-ring log-likelihood of LOO is not
         # timed here: at the full rate it costs one series pass per draw)
         draws = posterior_draws(model, mcmc)
@@ -166,15 +178,20 @@ def nuts(args, models, fits) -> dict:
         res[name] = {
             "nuts_first_s": walls[0],
             "nuts_warm_s": walls[1],
+            "nuts_first_cpu_s": cpus[0],
+            "nuts_warm_cpu_s": cpus[1],
+            "whiten_s": t_whiten,
+            "warm_timing": info["timing"],
+            "steps_per_draw": float(np.mean(np.asarray(mcmc.stats["n_steps"]))),
+            "mean_step_size": float(np.mean(np.asarray(mcmc.stats["step_size"]))),
             "n_likelihood_samples": info["n_likelihood_samples"],
             "max_r_hat": float(az.rhat(idata).to_array().max()),
             "min_ess_bulk": float(az.ess(idata).to_array().min()),
             "divergences": int(np.sum(np.asarray(mcmc.stats["diverging"]))),
         }
         print(name, "NUTS", json.dumps(res[name], indent=1), flush=True)
-    res["ratio_warm_correlated_over_white"] = (
-        res["correlated"]["nuts_warm_s"] / res["white"]["nuts_warm_s"]
-    )
+    for k in ("nuts_warm_s", "nuts_warm_cpu_s", "steps_per_draw"):
+        res[f"ratio_{k}_correlated_over_white"] = res["correlated"][k] / res["white"][k]
     return res
 
 

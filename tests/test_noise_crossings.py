@@ -10,6 +10,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from psd_synthesis import continuous_transit
@@ -49,6 +51,20 @@ def test_one_crossing_given_everything_is_the_exact_conditional():
     assert ours == pytest.approx(
         noise_crossings.conditional_loglike_dense(cov, r, kept, rest), abs=1e-6
     )
+    # the sampler's form: the precision's quadratic (one product, its own derivative)
+    # and the samples laid out block by block equal the whitened form and its gradient
+    no_prec = {k: v for k, v in blocks.items() if k != "w_prec"}
+    laid = {k: v for k, v in blocks.items() if k != "w_index"}
+    rk = jnp.asarray(r[kept])
+    layout = np.where(blocks["w_mask"] > 0, r[kept][blocks["w_index"]], 0.0).ravel()
+    for form, x in ((no_prec, rk), (laid, jnp.asarray(layout))):
+        assert float(jnp.sum(noise_cov.block_loglike(form, x))) == pytest.approx(ours, abs=1e-9)
+    grads = [
+        jax.grad(lambda x, f=f: jnp.sum(noise_cov.block_loglike(f, x)))(rk)
+        for f in (blocks, no_prec)
+    ]
+    assert np.allclose(grads[0], grads[1], rtol=1e-10, atol=1e-12)
+    assert np.abs(grads[0]).max() > 0
     # two crossings 104 off-beam samples apart: two blocks when that screens them
     # (near 50), one block when it does not (near 192); too long a block is refused
     two = np.r_[kept, np.arange(300, 310)]
@@ -128,6 +144,35 @@ def test_fit_correlated_without_estimate_makes_one(tmp_path, capsys):
     with pytest.raises(BeamInferError, match="beaminfer noise"):
         correlated_estimates([path], None, "correlated")
     assert correlated_estimates([path], None, "white") is None
+
+
+def test_shape_buckets_bound_the_padding():
+    """Rows and columns round up to a few shapes: fewer than 4 or 12.5 % padded."""
+    sizes = np.arange(1, 2000)
+    b = np.array([noise_crossings.shape_bucket(n) for n in sizes])
+    assert np.all(b >= sizes) and np.all(np.diff(b) >= 0)
+    assert np.all((b - sizes < 4) | (b <= 1.125 * sizes))
+    assert len(set(b[(sizes >= 20) & (sizes <= 80)])) == 14
+
+
+def test_noise_auto_without_estimate_says_white_and_how(tmp_path, capsys):
+    """``--noise auto`` on an imported TOD (no estimate, no f_knee_hz): white, one line why."""
+    from beaminfer.formats.tod import write_tod
+    from beaminfer.workflow.sample import correlated_estimates
+
+    ds = continuous_transit(3, n_circles=3, record_knee=False)
+    tod = write_tod(ds, tmp_path / "imported.nc")
+    for noise in ("auto", None):
+        assert correlated_estimates([tod], None, noise) is None  # nothing estimated
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1
+        assert "fitting white noise" in lines[0] and f"`beaminfer noise {tod}`" in lines[0]
+    # a TOD that records its noise (here 1/f), or one with an estimate: no line
+    known = write_tod(continuous_transit(3, n_circles=3), tmp_path / "known.nc")
+    correlated_estimates([known], None, "auto")
+    correlated_estimates([tod], [("noise_imported.json", {})], "auto")
+    correlated_estimates([tod], None, "white")
+    assert capsys.readouterr().err == ""
 
 
 def test_log_likelihood_draws_go_in_batches():

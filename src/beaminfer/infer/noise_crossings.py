@@ -258,11 +258,14 @@ def crossing_whiteners(
 
 
 def shape_bucket(n: int) -> int:
-    """``n`` rounded up to the next of 4, 8, ..., 32, 40, ..., 64, 80, ... (steps of
-    4 to 32, then an eighth of the power of two below): the crossings' factors of
-    transits of similar size get the same shapes, so they share one compiled sampler
-    (an SBC ensemble compiles a few programs, not one per simulation), at most 25 %
-    (4 for small n) padded rows or columns, zero in every factor."""
+    """``n`` rounded up to the next of 4, 8, ..., 32, 36, ..., 64, 72, ... (steps of 4
+    to 32, then an eighth of the power of two below ``n``).
+
+    The crossings' factors of transits of similar size get the same shapes, so they
+    share one compiled sampler (an SBC ensemble compiles a few programs, not one per
+    simulation), with fewer than 4 (up to 32) or 12.5 % padded rows or columns, zero
+    in every factor.
+    """
     n = max(int(n), 1)
     if n <= 32:
         return -(-n // 4) * 4

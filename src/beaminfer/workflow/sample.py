@@ -73,7 +73,10 @@ def correlated_estimates(tods, estimates, noise, scenario=None) -> list | None:
     A TOD with no ``beaminfer noise`` estimate whose attributes record no 1/f noise
     (no ``f_knee_hz``, or 0: imported data, a white simulation) gets its estimate made
     here (:func:`beaminfer.products.noise.estimate_dataset`, in memory), and a line on
-    stderr says so; where none can be made the error says how to make one.
+    stderr says so; where none can be made the error says how to make one. With
+    ``--noise auto`` (or none) nothing is estimated: a TOD with no estimate that records
+    no ``f_knee_hz`` at all (imported data) is fitted white, and one line on stderr says
+    so and how to make an estimate.
 
     Parameters
     ----------
@@ -106,6 +109,8 @@ def correlated_estimates(tods, estimates, noise, scenario=None) -> list | None:
     from beaminfer.infer.products import priors_for
     from beaminfer.products.noise import estimate_dataset
 
+    if noise in (None, "auto"):
+        _say_auto_white(tods, estimates)
     if noise != "correlated":
         return estimates
     out = list(estimates) if estimates else [None] * len(tods)
@@ -136,6 +141,31 @@ def correlated_estimates(tods, estimates, noise, scenario=None) -> list | None:
         doc = {"estimate": dataclasses.asdict(est), "selection": data.selection()}
         out[k] = (f"estimated now ({est.method})", doc)
     return out
+
+
+def _say_auto_white(tods, estimates) -> None:
+    """``--noise auto``: one stderr line per TOD fitted white for want of a noise estimate."""
+    import math
+    import sys
+
+    import xarray as xr
+
+    for k, tod in enumerate(tods):
+        if estimates and estimates[k] is not None:
+            continue
+        try:  # the attributes only (the fit reads and checks the whole TOD)
+            with xr.open_dataset(tod, engine="h5netcdf") as ds:
+                f_knee = ds.attrs.get("f_knee_hz")
+        except (OSError, ValueError):
+            continue  # the fit's own read names the problem
+        if f_knee is not None and math.isfinite(float(f_knee)):
+            continue  # the TOD says what its noise is (0: white)
+        print(
+            f"beaminfer: --noise auto: {tod} has no noise estimate and records no f_knee_hz: "
+            f"fitting white noise; `beaminfer noise {tod}` makes an estimate (--noise auto "
+            "then uses it: correlated where its f_knee > 0), or --noise correlated makes one now",
+            file=sys.stderr,
+        )
 
 
 def fit_products(
