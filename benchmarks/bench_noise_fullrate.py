@@ -15,13 +15,15 @@ tests/psd_synthesis.py (32.5 Hz, one circle a minute, ``--circles`` 820: 1.60 M 
    crossings' MAP and errors against the exact series' (|d mean| / sd, sd ratio);
 3. with ``--nuts``: NUTS ``--chains`` x (``--warmup`` + ``--draws``) with both
    likelihoods, twice each with one program cache (the second run warm), side by side;
-   R-hat and ESS from the draws (the per-ring log-likelihood that ``sample`` adds for
-   LOO is left out: at the full rate it costs one O(N) series pass per draw).
+   R-hat and ESS from the draws, steps per draw, the time of the sampler's likelihood
+   arrays (``whiten``: the crossings' conditioning) and the CPU cost of one gradient
+   (the per-ring log-likelihood that ``sample`` adds for LOO is left out: at the full
+   rate it costs one O(N) series pass per draw).
 
 Run: OPENBLAS_NUM_THREADS=1 python benchmarks/bench_noise_fullrate.py [--circles 820]
      [--f-knee 0.1] [--nuts] [--chains 4 --warmup 500 --draws 1000]
-(one BLAS thread: the crossings' small dense solves are 50x slower with two OpenBLAS
-threads on a loaded 2-core machine).
+(one BLAS thread: on a loaded 2-core machine OpenBLAS's two threads slow the crossings'
+small dense solves many-fold; the setting is recorded in the output).
 (figures go to docs/benchmarks.md, section "Full-rate 1/f noise").
 """
 
@@ -72,6 +74,7 @@ def main() -> None:
         "cpus": os.cpu_count(),
         "load_average_1m": os.getloadavg()[0],
         "python": platform.python_version(),
+        "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
         "date_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
     }
     ds, out["synthesis_s"] = timed(
@@ -170,7 +173,9 @@ def nuts(args, models, fits) -> dict:
             print(name, f"NUTS run {seed}: {walls[-1]:.1f} s ({cpus[-1]:.1f} s CPU)", flush=True)
         # the sampler's likelihood arrays (run_nuts builds them first: for the correlated
         # model the crossings' factorisation), timed apart
-        _, t_whiten = timed(model.whiten, fits[name]["_vec"], fits[name]["_cov"])
+        c = time.process_time()
+        whitened, t_whiten = timed(model.whiten, fits[name]["_vec"], fits[name]["_cov"])
+        cpu_whiten = time.process_time() - c
         # diagnostics from the draws alone (the per-ring log-likelihood of LOO is not
         # timed here: at the full rate it costs one series pass per draw)
         draws = posterior_draws(model, mcmc)
@@ -181,6 +186,8 @@ def nuts(args, models, fits) -> dict:
             "nuts_first_cpu_s": cpus[0],
             "nuts_warm_cpu_s": cpus[1],
             "whiten_s": t_whiten,
+            "whiten_cpu_s": cpu_whiten,
+            "gradient_cpu_us": gradient_cost(whitened, args.chains),
             "warm_timing": info["timing"],
             "steps_per_draw": float(np.mean(np.asarray(mcmc.stats["n_steps"]))),
             "mean_step_size": float(np.mean(np.asarray(mcmc.stats["step_size"]))),
@@ -190,9 +197,34 @@ def nuts(args, models, fits) -> dict:
             "divergences": int(np.sum(np.asarray(mcmc.stats["diverging"]))),
         }
         print(name, "NUTS", json.dumps(res[name], indent=1), flush=True)
-    for k in ("nuts_warm_s", "nuts_warm_cpu_s", "steps_per_draw"):
+    for k in ("nuts_warm_s", "nuts_warm_cpu_s", "steps_per_draw", "gradient_cpu_us"):
         res[f"ratio_{k}_correlated_over_white"] = res["correlated"][k] / res["white"][k]
     return res
+
+
+def gradient_cost(whitened, chains: int, n: int = 2000, repeats: int = 3) -> float:
+    """CPU microseconds of one value-and-gradient of the sampler's potential, all chains
+    vectorized, inside a compiled loop (no dispatch): the sampler's cost per step."""
+    import jax
+    import jax.numpy as jnp
+    from numpyro.infer.util import potential_energy
+
+    def energy(z, arrays, whitening):
+        return potential_energy(whitened, (arrays, whitening), {}, {"z": z})
+
+    vg = jax.vmap(jax.value_and_grad(energy), in_axes=(0, None, None))
+
+    @jax.jit
+    def loop(z, arrays, whitening):
+        return jax.lax.fori_loop(0, n, lambda i, z: z + 1e-9 * vg(z, arrays, whitening)[1], z)
+
+    z = jnp.full((chains, whitened.whitening[0].size), 0.01)
+    args = (z, whitened.likelihood_arrays, whitened.whitening)
+    loop(*args).block_until_ready()
+    c = time.process_time()
+    for _ in range(repeats):
+        loop(*args).block_until_ready()
+    return (time.process_time() - c) / (n * repeats) * 1e6
 
 
 if __name__ == "__main__":

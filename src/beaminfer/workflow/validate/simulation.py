@@ -479,6 +479,8 @@ class SimulationRunner:
             sim_seed=sim_seed,
             n_samples=int(td.n),
             chi2_dof_map=float(fit["chi2_dof"]),
+            likelihood=model.noise_likelihood_name(),
+            map_likelihood=fit.get("map_likelihood", model.noise_likelihood_name()),
             params=params,
         )
 
