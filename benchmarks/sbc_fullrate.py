@@ -65,6 +65,7 @@ def parse(argv=None):
     p.add_argument("--ranks", type=int, default=99, help="L: thinned draws per simulation")
     p.add_argument("--out", type=Path, default=Path("sbc_fullrate.json"))
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--table", type=Path, help="print the table of a (partial) run's JSON, only")
     return p.parse_args(argv)
 
 
@@ -196,6 +197,21 @@ def table(summ: dict) -> str:
     return "\n".join(lines)
 
 
+def totals(doc: dict) -> str:
+    """One line: simulations, likelihood, time, divergences, chi2/DOF and f_knee ranges."""
+    sims = doc["sims"]
+    chi2 = [s["chi2_dof"] for s in sims]
+    knee = [s["f_knee_estimate_hz"] for s in sims]
+    return (
+        f"{len(sims)} simulations, {doc['settings']['likelihood']} likelihood "
+        f"({sims[0]['likelihood']}): {doc['wall_s']:.0f} s wall, {doc['cpu_s']:.0f} s CPU, "
+        f"load {doc['load_average_1m_start']:.1f} -> {doc['load_average_1m_end']:.1f}; "
+        f"divergences {sum(s['divergences'] for s in sims)}; MAP chi2/DOF "
+        f"{min(chi2):.4f}..{max(chi2):.4f}; f_knee estimates {min(knee):.3f}..{max(knee):.3f} Hz"
+        f" (median {np.median(knee):.3f})"
+    )
+
+
 def cpu_s() -> float:
     r = resource.getrusage(resource.RUSAGE_SELF)
     return r.ru_utime + r.ru_stime
@@ -214,6 +230,11 @@ def main(argv=None) -> dict:
     from beaminfer.runtime import configure
 
     args = parse(argv)
+    if args.table:
+        doc = json.loads(args.table.read_text())
+        print(table(doc["summary"]))
+        print(totals(doc))
+        return doc
     configure(compile_cache=False)
     names = parameter_names(simulate(0, args, "elliptical")[2])
     doc = {
@@ -239,10 +260,7 @@ def main(argv=None) -> dict:
             load=f"{doc['load_average_1m_end']:.1f}",
         )
     print(table(doc["summary"]))
-    print(
-        f"{args.n_sims} simulations, {args.likelihood} likelihood: {doc['wall_s']:.0f} s wall, "
-        f"{doc['cpu_s']:.0f} s CPU; divergences {sum(s['divergences'] for s in doc['sims'])}"
-    )
+    print(totals(doc))
     return doc
 
 
