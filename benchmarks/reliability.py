@@ -12,7 +12,7 @@ in a subprocess, and classifies the outcome:
 - ``left output``: refused but something was written.
 
 It prints the table and the totals that docs/reliability.md quotes. The kill and
-concurrency trials are tests (tests/test_kills.py, tests/test_workflow_*.py).
+concurrency trials are tests (tests/test_kills.py, tests/workflow/test_workflow_*.py).
 """
 
 from __future__ import annotations

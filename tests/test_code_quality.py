@@ -101,3 +101,23 @@ def test_no_global_state_changed_on_import():
     )
     assert res.returncode == 0, res.stderr[-3000:]
     assert int(res.stdout.split()[-1]) > 50
+
+
+#: Folders of tests/ that are not a source folder: data files and the recorded golden values.
+NOT_SOURCE_FOLDERS = {"data", "golden", "__pycache__"}
+
+
+def test_tests_mirror_the_source_folders():
+    """Every folder of tests/ is a source folder of beaminfer, and test file names are unique.
+
+    pytest imports test modules by their base name (no ``__init__.py`` in tests/), so two
+    ``test_x.py`` in two folders would collide; a folder named after no source folder would
+    hold tests whose room is unclear.
+    """
+    source = {p.name for p in (ROOT / "src" / "beaminfer").iterdir() if p.is_dir()}
+    folders = {p.name for p in (ROOT / "tests").iterdir() if p.is_dir()} - NOT_SOURCE_FOLDERS
+    assert folders <= source, f"test folders without a source folder: {sorted(folders - source)}"
+    names = [p.name for p in (ROOT / "tests").rglob("test_*.py")]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    assert not repeated, f"test file names used twice: {repeated}"
+    assert not list((ROOT / "tests").rglob("__init__.py")), "tests/ holds no __init__.py"

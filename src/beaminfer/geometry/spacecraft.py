@@ -15,7 +15,7 @@ cubic Hermite spline of the positions and velocities, or, without velocities, a
 not-a-knot cubic spline of the positions. The interpolation error of either is about
 h^4 |d^4 r/dt^4| / 384: for an L2 orbit tabulated hourly it is below 1 m (the Earth-Moon
 barycentre's monthly wobble and the Lissajous motion both have d^4r/dt^4 < 1e-14 km/s^4);
-tested against the orbit itself between the rows to 1 km (tests/test_ephemeris_files.py).
+tested against the orbit itself between the rows to 1 km (tests/geometry/test_ephemeris_files.py).
 
 An observer table (Horizons OBSERVER: astrometric RA/Dec and range of a planet seen from
 the spacecraft) gives the planet's light-time-corrected direction directly; its unit

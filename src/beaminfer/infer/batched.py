@@ -66,7 +66,7 @@ class JittedPrograms(dict):
     it is, every call traces the exported function again (about 4 to 8 ms of Python,
     17 calls per fit: 5 to 10 % of a validation simulation); ``jax.jit`` keeps that
     trace. The computation is the same (the draws are the same to the bit:
-    tests/test_batched_nuts.py). Entries that are not NUTS programs are kept as they are.
+    tests/infer/test_batched_nuts.py). Entries that are not NUTS programs are kept as they are.
     """
 
     def __init__(self, entries=()):

@@ -11,7 +11,7 @@ one at a time, keeps only the samples that pass the :class:`~beaminfer.ingest.co
 the next file is read, so the memory is one file plus the kept samples. The planet's table
 and the spacecraft's orbit are built once, over the whole timeline, so a transit split
 across files gives the same TOD, bit for bit, as the same samples in one file
-(tests/test_import_timeline.py).
+(tests/ingest/test_import_timeline.py).
 
 Every output TOD records the files and their checksums, one a line in time order
 (``import_source``, ``import_source_sha256``, ``import_n_files``), and the cut

@@ -382,7 +382,7 @@ def radii_needed(k_rho_max: float) -> int:
     The integrand b(rho) J0(k rho) rho has about k rho_max / pi half-periods on
     [0, rho_max]; Gauss-Legendre with half as many nodes as the phase (plus 32 for the
     beam's own profile) integrates it to rounding (checked against 300 nodes to lmax
-    3000 in tests/test_window_hermite.py).
+    3000 in tests/products/test_window_hermite.py).
 
     Parameters
     ----------

@@ -12,7 +12,7 @@ e_phi (east):
 
 The beam seen at that sample is the beam-frame pattern moved by the rotation
 R = R_z(phi) R_y(theta) R_z(psi), the convention of ``ducc0.totalconvolve``
-(checked in tests/test_cmb_convolve.py against a direct real-space sum). The
+(checked in tests/studies/test_cmb_convolve.py against a direct real-space sum). The
 TOD value is the integral of sky times that beam over the sphere, with the
 beam normalised to unit integral (see :mod:`beaminfer.beams.harmonics`).
 """

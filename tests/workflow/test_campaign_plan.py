@@ -5,7 +5,8 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
-from test_campaign import LFI, tiny_config
+from ensembles import LFI_PLANE as LFI
+from ensembles import tiny_campaign_config as tiny_config
 
 from beaminfer.config.focalplane import load
 

@@ -19,7 +19,7 @@ SCENARIO = MODELS / "paper_realistic_alpha80.toml"
 
 @pytest.fixture(scope="module")
 def realistic_tod(sim_dir):
-    # shared with tests/test_shape.py through the session's sim_dir
+    # shared with tests/products/test_shape.py through the session's sim_dir
     path = sim_dir / "realistic_alpha80" / "jupiter_1.nc"
     if not path.exists():
         simulate_one(SCENARIO, path.parent)

@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from test_validate import tiny_config
+from ensembles import tiny_validate_config as tiny_config
 
 from beaminfer.infer.first_use import FirstUse
 from beaminfer.workflow.dask_tasks import collect

@@ -151,7 +151,7 @@ def test_bad_input_is_refused_and_nothing_is_written(tmp_path, case, match):
 
 def test_stacked_window_in_a_run_directory_and_the_report_says_so(tmp_path):
     """The stacked window's products and the report's window section naming the weights
-    (``run --model auto`` writes the envelope instead: tests/test_window_envelope.py)."""
+    (``run --model auto`` writes the envelope instead: tests/products/test_window_envelope.py)."""
     from beaminfer.products.combine.stacking import stacked_window_products
     from beaminfer.report.results import window_section
 

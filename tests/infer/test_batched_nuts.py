@@ -8,7 +8,7 @@ import json
 
 import numpy as np
 import pytest
-from test_validate import tiny_config
+from ensembles import tiny_validate_config as tiny_config
 
 from beaminfer.errors import BeamInferError
 from beaminfer.infer.batched import bucket_length, pad_likelihood, run_nuts_batched

@@ -165,7 +165,7 @@ def test_switching_off_each_term_removes_its_share(coverage_sims):
     full = tb_budget([draws], distance_error_km=2e5, radius_error_scale=30.0)["targets"][0]
     rows = {r["source"]: r for r in full["rows"]}
     v_full = rows["total"]["variance_ln"]
-    jupiter_sources = [s for s in SOURCES if s != "rings"]  # rings: tests/test_planet_disc.py
+    jupiter_sources = [s for s in SOURCES if s != "rings"]  # rings: test_planet_disc
     assert "rings" not in rows
     shares = [rows[s]["share"] for s in jupiter_sources]
     assert sum(shares) == pytest.approx(1.0, abs=0.01)

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from beaminfer.config.scenario import load, loads
 from beaminfer.errors import BeamInferError, ScenarioError
 
-MODELS = Path(__file__).resolve().parents[1] / "models"
+MODELS = Path(__file__).resolve().parents[2] / "models"
 BASE = (MODELS / "paper_jupiter1_elliptical.toml").read_text()
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from ensembles import tiny_campaign_config as tiny_config
 from helpers import MODELS
 
 from beaminfer.config.focalplane import load, loads
@@ -173,25 +174,6 @@ def test_lfi_channel_scenarios_simulate_and_fit(freq):
 
 
 # -- a campaign on a LocalCluster --------------------------------------------------------------
-def tiny_config(plane_text: str | None = None):
-    from beaminfer.workflow.campaign.compute import CampaignConfig
-    from beaminfer.workflow.campaign.engine import NutsSettings
-
-    scen = (MODELS / "lfi_campaign.toml").read_text()
-    scen = scen.replace('planets = ["jupiter", "saturn"]', 'planets = ["jupiter"]')
-    scen = scen.replace("transits = [1, 2]", "transits = [1]")
-    assert 'planets = ["jupiter"]' in scen and "transits = [1]" in scen
-    return CampaignConfig(
-        plane_text or LFI.read_text(),
-        scen,
-        detectors=("LFI18M", "LFI18S", "LFI23M"),
-        nuts=NutsSettings(2, 150, 150),
-        seed=3,
-        patch_sigmas=5.0,
-        noise="white",  # the 1/f campaign: tests/test_campaign_tods.py
-    )
-
-
 @pytest.mark.slow
 def test_campaign_loses_a_worker_keeps_every_detector_once_and_resumes(tmp_path):
     from distributed import Client, LocalCluster

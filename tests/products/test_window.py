@@ -325,7 +325,7 @@ def test_circular_posterior_is_r_one(jupiter1_posterior, tmp_path):
 
 def test_gauss_hermite_posterior_is_windowed_with_its_series(tmp_path):
     """A hermite posterior is not windowed as its Gaussian part (the closed form): its series
-    changes B_l (tests/test_window_hermite.py checks the transform itself)."""
+    changes B_l (tests/products/test_window_hermite.py checks the transform itself)."""
     import arviz as az
 
     from beaminfer.formats.posterior import write_posterior

@@ -10,7 +10,7 @@ import shutil
 
 import numpy as np
 import pytest
-from test_campaign import tiny_config
+from ensembles import tiny_campaign_config as tiny_config
 
 from beaminfer.errors import TODError
 

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "models" / "paper_jupiter1_elliptical.toml"
 TINY = ["--chains", "2", "--draws", "100", "--warmup", "100", "--seed", "3", "--quiet"]
 RUNNER = "import sys\nfrom beaminfer.cli import main\nsys.exit(main(sys.argv[1:]))\n"

@@ -29,7 +29,7 @@ LAMBDA_M = 299792458.0 / 30e9
 K = 2 * math.pi / LAMBDA_M
 TAPER_DB = -30.0
 ALPHA = -TAPER_DB / 20 * math.log(10)  # amplitude exp(-ALPHA rho^2) is 10**(TAPER_DB/20) at rho=1
-DEFAULT_TOML = Path(__file__).resolve().parents[1] / "models" / "beams" / "realistic_30ghz.toml"
+DEFAULT_TOML = Path(__file__).resolve().parents[2] / "models" / "beams" / "realistic_30ghz.toml"
 
 
 def e0(u, a):

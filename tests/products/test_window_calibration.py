@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "window_calibration.py"
+BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "window_calibration.py"
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ from astropy.io import fits
 from beaminfer.config.scenario import load, loads
 from beaminfer.products.window.truth import TRUE_WINDOW_NAMES, default_lmax, write_true_window
 
-MODELS = Path(__file__).resolve().parents[1] / "models"
+MODELS = Path(__file__).resolve().parents[2] / "models"
 
 
 def _on_axis(text: str, sigma_arcmin: float) -> str:

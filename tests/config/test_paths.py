@@ -20,7 +20,7 @@ from beaminfer.instrument.realistic import resolve_grid_file
 from beaminfer.products.calibration.config import EnsembleConfig
 from beaminfer.studies.cmb.config import parse_cmb
 
-MODELS = Path(__file__).resolve().parents[1] / "models"
+MODELS = Path(__file__).resolve().parents[2] / "models"
 
 GRID_SCENARIO = """\
 name = "grid_rel"

@@ -11,7 +11,7 @@ from beaminfer.cli import main
 from beaminfer.workflow.paper.compute import _row
 from beaminfer.workflow.paper.tables import load_tables
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SHARED = ROOT.parent / "shared" / "paper"
 
 

@@ -11,38 +11,15 @@ import time
 
 import numpy as np
 import pytest
-from helpers import MODELS
+from ensembles import tiny_scenario
+from ensembles import tiny_validate_config as tiny_config
 from scipy import stats
 
 from beaminfer.products.calibration import ranks as rk
 from beaminfer.products.calibration.analysis import analyse
-from beaminfer.products.calibration.config import EnsembleConfig
 from beaminfer.report.validation import write_report
 from beaminfer.workflow.validate.ensemble import run_ensemble
 from beaminfer.workflow.validate.simulation import rank_statistics
-
-TINY_PRIORS = """
-[priors]
-sigma_median_arcmin = 14.0
-sigma_log_sd = 0.05
-centroid_sd_arcmin = 1.0
-ln_r_sd = 0.15
-r_k_log_sd = 0.1
-"""
-
-
-def tiny_scenario() -> str:
-    text = (MODELS / "paper_jupiter1_elliptical.toml").read_text()
-    text = text.replace("patch_half_width_deg = 4.15", "patch_half_width_deg = 1.2")
-    text = text.replace("\nr = 1.3", "\nr = 1.0")  # circular truth for the circular model
-    assert "\nr = 1.0" in text
-    return text + TINY_PRIORS
-
-
-def tiny_config(**kw) -> EnsembleConfig:
-    base = dict(mode="sbc", model="circular", n_sims=4, chains=2, draws=50, warmup=50, n_ranks=19)
-    base.update(kw)
-    return EnsembleConfig(tiny_scenario(), **base)
 
 
 # -- rank statistics against a conjugate Gaussian model (exact posterior) ----------------------
