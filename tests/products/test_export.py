@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import arviz as az
+import healpy as hp
 import numpy as np
 import pytest
 
@@ -191,11 +192,148 @@ def test_cli_export_run_dir_and_errors(tmp_path, capsys):
     assert not (tmp_path / "x").exists()
 
 
-def test_gauss_hermite_posteriors_are_refused_with_the_way_out():
-    """b_lm of Gauss-Hermite beams are not exported (yet): the error says so."""
-    from types import SimpleNamespace
+def _hermite_posterior(tmp_path, *, draws=100, seed=0):
+    """A narrow hermite4 posterior at the pole: one coefficient set drawn from the prior."""
+    from beaminfer.beams import shapelets
+    from beaminfer.formats.posterior import write_posterior
 
-    from beaminfer.products.export.compute import ExportError, sky_beams
+    rng = np.random.default_rng(seed)
+    shape = (2, draws)
+    post = {
+        "sigma_arcmin": 20.0 + 1e-4 * rng.standard_normal(shape),
+        "r": 1.15 + 1e-6 * rng.standard_normal(shape),
+        "eps_deg": 30.0 + 1e-4 * rng.standard_normal(shape),
+    }
+    coeffs = {k: rng.normal(0.0, shapelets.prior_sd(k)) for k in shapelets.coefficient_names(4)}
+    for k, a in coeffs.items():
+        post[k] = a + 1e-7 * rng.standard_normal(shape)
+    idata = az.from_dict(posterior=post)
+    idata.posterior.attrs.update(model="hermite4", x_star_nominal=0.0, y_star_nominal=0.0)
+    return write_posterior(idata, tmp_path / "posterior_hermite4.nc"), coeffs
 
-    with pytest.raises(ExportError, match="Gauss-Hermite order-4.*beaminfer window"):
-        sky_beams(SimpleNamespace(order=4))
+
+def _hermite_model(u1, u2, sigma_arcmin, r, eps_deg, coeffs):
+    """The hermite4 response written out: exp(-|w|^2/2) (1 + sum a_ij h_i(w1) h_j(w2)),
+    w = sigma^-1 expm(-G/2) u, G = ln r [[cos 2e, sin 2e], [sin 2e, -cos 2e]]."""
+    from math import factorial
+
+    from numpy.polynomial.hermite import hermval
+    from scipy.linalg import expm
+
+    e = np.deg2rad(eps_deg)
+    g = np.log(r) * np.array([[np.cos(2 * e), np.sin(2 * e)], [np.sin(2 * e), -np.cos(2 * e)]])
+    a = expm(-g / 2) / (sigma_arcmin * RAD_PER_ARCMIN)
+    w1, w2 = a[0, 0] * u1 + a[0, 1] * u2, a[1, 0] * u1 + a[1, 1] * u2
+
+    def h(k, x):
+        return hermval(x, [0] * k + [1]) / np.sqrt(2.0**k * factorial(k))
+
+    series = 1.0 + sum(c * h(int(k[1]), w1) * h(int(k[2]), w2) for k, c in coeffs.items())
+    return np.exp(-0.5 * (w1**2 + w2**2)) * series
+
+
+def test_gauss_hermite_harmonics_are_the_closed_form_at_zero_and_the_exact_transform():
+    """The flat-sky J_m transform of a Gauss-Hermite beam: with every a_ij = 0 it is the
+    elliptical Gaussian closed form (phases included); with prior-sized a_ij, centred on its
+    centroid at the pole, it is ducc0's exact transform of the beam within 1e-4 of the
+    largest |b_lm| at every m (odd m included); its m = 0 part is hermite_windows."""
+    from beaminfer.beams import shapelets
+    from beaminfer.beams.harmonics import blm_from_offsets, elliptical_gaussian_blm
+    from beaminfer.products.window.compute import shape_coordinates, sky_ellipse
+    from beaminfer.products.window.hermite import (
+        centroid_offsets,
+        harmonic_profiles,
+        harmonic_transform,
+        hermite_windows,
+        polar_grid,
+    )
+
+    lmax, mmax, sig, r, eps, x0, y0 = 1000, 12, 15.0, 1.3, 20.0, -0.055, 0.073
+    g1, g2 = shape_coordinates(r, eps)
+    names = shapelets.coefficient_names(4)
+    grid = polar_grid([sig], g1, g2, {k: [0.0] for k in names}, 4, lmax, x_star=x0, y_star=y0)
+    ours = harmonic_transform(harmonic_profiles(grid, slice(0, 1), mmax), grid.rho, lmax)[0]
+    sp, sm, psi = sky_ellipse(sig, r, eps, x0, y0)
+    closed = elliptical_gaussian_blm(sp, sm, psi, lmax, mmax)
+    np.testing.assert_allclose(ours, closed, rtol=0, atol=1e-12)
+
+    rng = np.random.default_rng(1)
+    coeffs = {k: np.array([rng.normal(0, shapelets.prior_sd(k))]) for k in names}
+    grid = polar_grid([sig], g1, g2, coeffs, 4, lmax)
+    ours = harmonic_transform(harmonic_profiles(grid, slice(0, 1), mmax), grid.rho, lmax)[0]
+    d = centroid_offsets([sig], g1, g2, coeffs, 4)[0]
+    flat = {k: float(v[0]) for k, v in coeffs.items()}
+    exact = blm_from_offsets(
+        lambda u, v: _hermite_model(u + d[0], v + d[1], sig, r, eps, flat),
+        lmax,
+        mmax,
+        theta_max_rad=12 * sig * np.sqrt(r) * RAD_PER_ARCMIN,
+    )
+    top = np.max(np.abs(exact))
+    for m in range(mmax + 1):
+        i = hp.Alm.getidx(lmax, np.arange(m, lmax + 1), m)
+        assert np.max(np.abs(ours[i] - exact[i])) < 1e-4 * top, m
+    odd = hp.Alm.getidx(lmax, np.arange(1, lmax + 1), 1)
+    assert np.max(np.abs(exact[odd])) > 1e-2 * top  # the odd modes are really there
+    ell = np.arange(lmax + 1)
+    m0 = ours[: lmax + 1].real * np.sqrt(4 * np.pi / (2 * ell + 1))
+    np.testing.assert_allclose(m0, hermite_windows([sig], g1, g2, coeffs, 4, lmax)[0], atol=1e-12)
+
+
+def test_gauss_hermite_export_m0_is_the_window_and_the_map_is_the_model(tmp_path):
+    """beaminfer export of a hermite4 posterior: healpy reads the b_lm; their m = 0 part
+    equals window.fits to 1e-6; a map synthesised from them at the pole matches the model
+    on the plane (written out here, its centroid at the pole) within 1e-3 of the peak
+    inside -20 dB; the record's centroid is the beam's, the GRASP grid says what it clipped."""
+    from beaminfer.products.export.products import export_products
+    from beaminfer.products.window.products import window_products
+
+    lmax, nside = 1200, 1024
+    path, coeffs = _hermite_posterior(tmp_path, draws=20)
+    window_products([path], tmp_path / "run", lmax=lmax)
+    paths = export_products(
+        tmp_path / "run" / "export", run_dir=tmp_path / "run", n_draws=3, nside=nside
+    )
+    blm, mmax = hp.read_alm(str(paths[0]), return_mmax=True)
+    assert mmax >= 4 and blm.size == hp.Alm.getsize(lmax, mmax)
+    ell = np.arange(lmax + 1)
+    bl = blm[hp.Alm.getidx(lmax, ell, 0)].real * np.sqrt(4 * np.pi / (2 * ell + 1))
+    window = hp.read_cl(str(tmp_path / "run" / "window.fits"))
+    assert np.max(np.abs(bl - window)) < 1e-6
+    from astropy.io import fits
+
+    from beaminfer.products.window.compute import shape_coordinates
+    from beaminfer.products.window.hermite import hermite_windows
+    from beaminfer.products.window.read import read_window_draws
+
+    with fits.open(paths[1]) as hdul:
+        idx = [h.header["DRAWIDX"] for h in hdul[1:]]
+        assert hdul[1].header["BEAMMOD"] == "hermite4"
+    draws = hp.read_alm(str(paths[1]), hdu=(1, 2, 3))
+    got = draws[:, hp.Alm.getidx(lmax, ell, 0)].real * np.sqrt(4 * np.pi / (2 * ell + 1))
+    wd = read_window_draws([str(path)])
+    g1, g2 = shape_coordinates(wd.r[idx], wd.eps_deg[idx])
+    each = {k: v[idx] for k, v in wd.coeffs.items()}
+    want = hermite_windows(wd.sigma_arcmin[idx], g1, g2, each, 4, lmax)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+
+    # the model on the plane, centred on its centroid (found here numerically)
+    u = np.linspace(-1.0, 1.0, 801) * 0.05
+    uu, vv = np.meshgrid(u, u, indexing="ij")
+    jj = _hermite_model(uu, vv, 20.0, 1.15, 30.0, coeffs)
+    mass = jj.sum()
+    cx, cy = (jj * uu).sum() / mass, (jj * vv).sum() / mass
+    area = mass * (u[1] - u[0]) ** 2
+    pix = hp.query_disc(nside, (0.0, 0.0, 1.0), 0.05)
+    theta, phi = hp.pix2ang(nside, pix)
+    x, y = np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi)
+    model = _hermite_model(x + cx, y + cy, 20.0, 1.15, 30.0, coeffs) / area
+    peak = model.max()
+    inside = model > 0.01 * peak
+    assert inside.sum() > 500
+    synth = hp.alm2map(blm, nside, lmax=lmax, mmax=mmax)[pix]
+    assert np.max(np.abs(synth[inside] - model[inside])) < 1e-3 * peak
+    js = json.loads(paths[4].read_text())
+    assert js["parameters"]["x_star"]["mean"] == pytest.approx(cx, abs=1e-9)
+    assert js["parameters"]["y_star"]["mean"] == pytest.approx(cy, abs=1e-9)
+    assert js["grasp_clipped_min_of_peak"] <= 0.0

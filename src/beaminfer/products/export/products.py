@@ -161,18 +161,32 @@ def _healpix_map(draws, beams, nside: int):
 
 
 def _grid_beam(draws, beams):
+    """The GRASP grid beam and the most negative response it clipped (over the peak).
+
+    A Gauss-Hermite series can dip below zero in the beam's outskirts; a GRASP field
+    (F1 = sqrt(power)) cannot, so the grid holds max(beam, 0) and the record says how
+    negative the model went.
+    """
     from beaminfer.instrument.grid_beam import GridBeam
 
     half = map_radius(beams)
     step = 0.1 * float(np.min(beams.sigma_minus))
-    return GridBeam.from_function(
-        lambda u, v: beam_model_on_plane(draws, beams, u, v),
+    lowest = [0.0]
+
+    def power(u, v):
+        values = beam_model_on_plane(draws, beams, u, v)
+        lowest[0] = min(lowest[0], float(np.min(values)) / float(np.max(values)))
+        return np.maximum(values, 0.0)
+
+    grid = GridBeam.from_function(
+        power,
         x_star=beams.x0,
         y_star=beams.y0,
         half_width_rad=half,
         step_rad=step,
         meta={"source": "beaminfer export: posterior-mean beam"},
     )
+    return grid, lowest[0]
 
 
 def export_products(
@@ -224,7 +238,7 @@ def export_products(
     Raises
     ------
     BeamInferError
-        Bad options, an unusable run or posterior, a Gauss-Hermite posterior, existing
+        Bad options, an unusable run or posterior, existing
         outputs without ``force``. Nothing is written then.
     """
     from beaminfer.products.window.compute import check_lmax
@@ -258,7 +272,7 @@ def export_products(
     blm_mean, se_bl = mean_blm(beams, lmax, mmax, used)
     blm_k = draw_blms(beams, index, lmax, mmax)
     pix, values = _healpix_map(draws, beams, nside)
-    grid = _grid_beam(draws, beams)
+    grid, clipped = _grid_beam(draws, beams)
     record = beam_record(draws, beams)
 
     inputs = [{"path": r["path"], "sha256": r["sha256"], "model": r["model"]} for r in draws.inputs]
@@ -327,6 +341,7 @@ def export_products(
             "bl_mc_standard_error_max": float(np.max(se_bl)),
             "bl": _bl_m0(blm_mean, lmax).tolist(),
         },
+        "grasp_clipped_min_of_peak": clipped,
         "conventions": CONVENTIONS,
         "files": {p.name: p.name for p in paths},
         **record,

@@ -43,6 +43,7 @@ integral sum c_k I_k to the centroid's normalisation (the profile is radial abou
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -397,6 +398,140 @@ def radii_needed(k_rho_max: float) -> int:
     return 16 * math.ceil((0.5 * float(k_rho_max) + 32) / 16)
 
 
+@dataclass(frozen=True)
+class PolarGrid:
+    """The Gauss-Hermite beams of a batch of draws on polar grids about their centres.
+
+    Built by :func:`polar_grid`; :meth:`beams` evaluates a chunk of draws on it. Each
+    draw's grid is centred on its own centre ``c_s`` (sky tangent-plane coordinates s,
+    components along x_B, y_B of the beam frame at the draws' mean (x*, y*)); the azimuth
+    ``phi`` is measured from x_B towards y_B.
+
+    Attributes
+    ----------
+    rho, w_rho : numpy.ndarray, shape (n_rho,)
+        Gauss-Legendre radii (rad) and weights times rho (the area element).
+    phi : numpy.ndarray, shape (n_phi,)
+        Uniform azimuths.
+    c_s : numpy.ndarray, shape (n, 2)
+        The grid centres in s (the centroids, or zeros about the Gaussian centres).
+    """
+
+    rho: np.ndarray
+    w_rho: np.ndarray
+    phi: np.ndarray
+    c_s: np.ndarray
+    order: int
+    amat: np.ndarray
+    wing: np.ndarray | None
+    cheb: np.ndarray
+    interp: np.ndarray
+    v: np.ndarray
+    wc: np.ndarray
+    alpha: np.ndarray
+    beta: np.ndarray
+    gamma: np.ndarray
+
+    @property
+    def n(self) -> int:
+        """Number of draws."""
+        return int(self.c_s.shape[0])
+
+    def beams(self, sl: slice) -> np.ndarray:
+        """The draws ``sl``'s beams on the grid, shape (k, n_phi, n_rho), Gaussian peak 1."""
+        cheb, v, wc, rho = self.cheb, self.v, self.wc, self.rho
+        w1 = wc[sl, 0, None, None] + v[sl, 0, :, None] * cheb[None, None, :]
+        w2 = wc[sl, 1, None, None] + v[sl, 1, :, None] * cheb[None, None, :]
+        series = whitened_series(w1, w2, self.amat[sl], self.order) @ self.interp
+        expo = self.alpha[sl, None, None] + rho * (
+            self.beta[sl, :, None] + rho * self.gamma[sl, :, None]
+        )
+        beam = np.exp(-expo) * series
+        b = self.wing
+        if b is not None:  # |w|^2 = 2 expo; zero outside W_IN < |w| < W_OUT: the radii between
+            vn, cn = np.hypot(v[sl, 0], v[sl, 1]), float(np.max(np.hypot(*wc[sl].T)))
+            ring = (rho >= (wings.W_IN - cn) / vn.max()) & (rho <= (wings.W_OUT + cn) / vn.min())
+            amp = {k: b[sl, i, None, None] for i, k in enumerate(wings.NAMES)}
+            beam[:, :, ring] += wings.radial(2.0 * expo[:, :, ring], amp, np)
+        return beam
+
+
+def polar_grid(
+    sigma_arcmin,
+    g1,
+    g2,
+    coeffs: dict,
+    order: int,
+    lmax: int,
+    *,
+    x_star: float = 0.0,
+    y_star: float = 0.0,
+    centre: str = "centroid",
+    n_rho: int | None = None,
+    n_phi: int | None = None,
+    rho_cut_rad: float | None = None,
+) -> PolarGrid:
+    """The polar grids of :func:`hermite_windows` (its parameters), ready to evaluate.
+
+    Returns
+    -------
+    PolarGrid
+    """
+    sig, g1, g2, a = draw_arrays(sigma_arcmin, g1, g2, coeffs, order)
+    n = sig.size
+    m = projection_matrix(x_star, y_star)
+    t = whitening_matrices(sig, g1, g2) @ m  # w = T s
+    t_inv = np.linalg.inv(t)
+    if centre not in CENTRES:
+        raise WindowError(f"centre must be one of {CENTRES}, got {centre!r}")
+    b = wing_amplitudes(coeffs, n)  # hermite<n>w: the radial wing profile's amplitudes
+    mass = None if b is None else wings.plane_mass(dict(zip(wings.NAMES, b.T, strict=True)))
+    c_s = np.einsum("nij,nj->ni", t_inv, whitened_centroid(a, order, mass))
+    if centre == "gaussian":
+        c_s = np.zeros_like(c_s)
+    # sky dispersions: 1 / the singular values of T (largest: 1 / the smallest)
+    sv = np.linalg.svd(t, compute_uv=False)
+    s_plus = 1.0 / sv[:, -1]
+    if n_phi is None:
+        n_phi = azimuths_needed(float(np.max(sv[:, 0] / sv[:, -1])), order)
+    # the wings end at |w| = W_OUT, i.e. within W_OUT sky sigma_+ of the Gaussian's centre
+    rho_max = max(RHO_MAX_SIGMAS, wings.W_OUT) * float(np.max(s_plus))
+    rho_max = rho_max + float(np.max(np.hypot(*c_s.T)))
+    if rho_cut_rad is not None:  # the truncated (main) beam
+        if not (math.isfinite(rho_cut_rad) and rho_cut_rad > 0):
+            raise WindowError(f"rho_cut_rad must be > 0, got {rho_cut_rad!r}")
+        rho_max = min(rho_max, float(rho_cut_rad))
+    if n_rho is None:
+        n_rho = radii_needed(math.sqrt(lmax * (lmax + 1.0)) * rho_max)
+    x, wx = np.polynomial.legendre.leggauss(int(n_rho))
+    rho = 0.5 * rho_max * (x + 1.0)
+    w_rho = 0.5 * rho_max * wx * rho
+    phi = 2.0 * np.pi * np.arange(int(n_phi)) / int(n_phi)
+    # on the ray c + rho e_phi the series is a polynomial of degree <= order in rho:
+    # evaluated at order + 1 Chebyshev nodes and interpolated (exactly) to the rho grid
+    cheb = 0.5 * rho_max * (1.0 + np.cos(np.pi * (np.arange(order + 1) + 0.5) / (order + 1)))
+    interp = lagrange_matrix(cheb, rho).T  # (order + 1, n_rho)
+    v = np.einsum("nij,jp->nip", t, np.stack([np.cos(phi), np.sin(phi)]))  # T e_phi
+    wc = np.einsum("nij,nj->ni", t, c_s)  # the centre in w
+    # |w|^2 / 2 = alpha + beta rho + gamma rho^2 along each ray
+    return PolarGrid(
+        rho=rho,
+        w_rho=w_rho,
+        phi=phi,
+        c_s=c_s,
+        order=int(order),
+        amat=coefficient_square(a, order),
+        wing=b,
+        cheb=cheb,
+        interp=interp,
+        v=v,
+        wc=wc,
+        alpha=0.5 * np.sum(wc**2, axis=1),
+        beta=np.einsum("ni,nip->np", wc, v),
+        gamma=0.5 * np.sum(v**2, axis=1),
+    )
+
+
 def hermite_windows(
     sigma_arcmin,
     g1,
@@ -449,62 +584,150 @@ def hermite_windows(
     """
     from scipy.special import j0
 
-    sig, g1, g2, a = draw_arrays(sigma_arcmin, g1, g2, coeffs, order)
-    n = sig.size
-    m = projection_matrix(x_star, y_star)
-    t = whitening_matrices(sig, g1, g2) @ m  # w = T s
-    t_inv = np.linalg.inv(t)
-    if centre not in CENTRES:
-        raise WindowError(f"centre must be one of {CENTRES}, got {centre!r}")
-    b = wing_amplitudes(coeffs, n)  # hermite<n>w: the radial wing profile's amplitudes
-    mass = None if b is None else wings.plane_mass(dict(zip(wings.NAMES, b.T, strict=True)))
-    c_s = np.einsum("nij,nj->ni", t_inv, whitened_centroid(a, order, mass))
-    if centre == "gaussian":
-        c_s = np.zeros_like(c_s)
-    # sky dispersions: 1 / the singular values of T (largest: 1 / the smallest)
-    sv = np.linalg.svd(t, compute_uv=False)
-    s_plus = 1.0 / sv[:, -1]
-    if n_phi is None:
-        n_phi = azimuths_needed(float(np.max(sv[:, 0] / sv[:, -1])), order)
-    # the wings end at |w| = W_OUT, i.e. within W_OUT sky sigma_+ of the Gaussian's centre
-    rho_max = max(RHO_MAX_SIGMAS, wings.W_OUT) * float(np.max(s_plus))
-    rho_max = rho_max + float(np.max(np.hypot(*c_s.T)))
-    if rho_cut_rad is not None:  # the truncated (main) beam
-        if not (math.isfinite(rho_cut_rad) and rho_cut_rad > 0):
-            raise WindowError(f"rho_cut_rad must be > 0, got {rho_cut_rad!r}")
-        rho_max = min(rho_max, float(rho_cut_rad))
-    if n_rho is None:
-        n_rho = radii_needed(math.sqrt(lmax * (lmax + 1.0)) * rho_max)
-    x, wx = np.polynomial.legendre.leggauss(int(n_rho))
-    rho = 0.5 * rho_max * (x + 1.0)
-    w_rho = 0.5 * rho_max * wx * rho
-    phi = 2.0 * np.pi * np.arange(int(n_phi)) / int(n_phi)
-    # on the ray c + rho e_phi the series is a polynomial of degree <= order in rho:
-    # evaluated at order + 1 Chebyshev nodes and interpolated (exactly) to the rho grid
-    cheb = 0.5 * rho_max * (1.0 + np.cos(np.pi * (np.arange(order + 1) + 0.5) / (order + 1)))
-    interp = lagrange_matrix(cheb, rho).T  # (order + 1, n_rho)
+    grid = polar_grid(
+        sigma_arcmin,
+        g1,
+        g2,
+        coeffs,
+        order,
+        lmax,
+        x_star=x_star,
+        y_star=y_star,
+        centre=centre,
+        n_rho=n_rho,
+        n_phi=n_phi,
+        rho_cut_rad=rho_cut_rad,
+    )
     ell = np.arange(int(lmax) + 1, dtype=np.float64)
-    kern = j0(np.sqrt(ell * (ell + 1.0))[None, :] * rho[:, None])  # (n_rho, lmax + 1)
-    amat = coefficient_square(a, order)
-    v = np.einsum("nij,jp->nip", t, np.stack([np.cos(phi), np.sin(phi)]))  # T e_phi
-    wc = np.einsum("nij,nj->ni", t, c_s)  # the centre in w
-    # |w|^2 / 2 = alpha + beta rho + gamma rho^2 along each ray
-    alpha = 0.5 * np.sum(wc**2, axis=1)
-    beta = np.einsum("ni,nip->np", wc, v)
-    gamma = 0.5 * np.sum(v**2, axis=1)
-    out = np.empty((n, ell.size))
-    for lo in range(0, n, int(chunk)):
-        sl = slice(lo, min(lo + int(chunk), n))
-        w1 = wc[sl, 0, None, None] + v[sl, 0, :, None] * cheb[None, None, :]
-        w2 = wc[sl, 1, None, None] + v[sl, 1, :, None] * cheb[None, None, :]
-        series = whitened_series(w1, w2, amat[sl], order) @ interp  # (k, n_phi, n_rho)
-        expo = alpha[sl, None, None] + rho * (beta[sl, :, None] + rho * gamma[sl, :, None])
-        beam = np.exp(-expo) * series
-        if b is not None:  # |w|^2 = 2 expo; zero outside W_IN < |w| < W_OUT: the radii between
-            vn, cn = np.hypot(v[sl, 0], v[sl, 1]), float(np.max(np.hypot(*wc[sl].T)))
-            ring = (rho >= (wings.W_IN - cn) / vn.max()) & (rho <= (wings.W_OUT + cn) / vn.min())
-            amp = {k: b[sl, i, None, None] for i, k in enumerate(wings.NAMES)}
-            beam[:, :, ring] += wings.radial(2.0 * expo[:, :, ring], amp, np)
-        prof = np.mean(beam, axis=1) * w_rho  # (k, n_rho)
+    kern = j0(np.sqrt(ell * (ell + 1.0))[None, :] * grid.rho[:, None])  # (n_rho, lmax + 1)
+    out = np.empty((grid.n, ell.size))
+    for lo in range(0, grid.n, int(chunk)):
+        sl = slice(lo, min(lo + int(chunk), grid.n))
+        prof = np.mean(grid.beams(sl), axis=1) * grid.w_rho  # (k, n_rho)
         out[sl] = (prof @ kern) / prof.sum(axis=1)[:, None]
+    return out
+
+
+#: Largest azimuthal orders of a Gauss-Hermite b_lm kept below n_phi / 2 (aliasing margin).
+ALIAS_MARGIN = 16
+
+
+def harmonic_profiles(grid: PolarGrid, sl: slice, mmax: int) -> np.ndarray:
+    """Azimuthal harmonics c_m(rho) w_rho of the draws ``sl``, over their integrals.
+
+    Parameters
+    ----------
+    grid : PolarGrid
+        The draws' grids (:func:`polar_grid`).
+    sl : slice
+        Which draws.
+    mmax : int
+        Largest m.
+
+    Returns
+    -------
+    numpy.ndarray
+        complex, shape (k, mmax + 1, n_rho): ``(1/n_phi) sum_phi B e^{-i m phi} w_rho``,
+        each draw divided by its m = 0 sum (the plane integral over 2 pi), so that the
+        mean over draws is the harmonics of the mean unit-integral beam.
+    """
+    if mmax > grid.phi.size // 2 - ALIAS_MARGIN and mmax > 0:
+        raise WindowError(
+            f"mmax = {mmax} needs more than {grid.phi.size} azimuths (n_phi >= 2 mmax + "
+            f"{2 * ALIAS_MARGIN})"
+        )
+    f = np.fft.fft(grid.beams(sl), axis=1)[:, : mmax + 1, :] / grid.phi.size
+    f = f * grid.w_rho
+    return f / f[:, :1, :].real.sum(axis=2)[:, :, None]
+
+
+def bessel_orders(mmax: int, x) -> np.ndarray:
+    """J_0 ... J_mmax at x >= 0 (scipy's jv is ~2 us a value; this is ~20x faster).
+
+    Upward recurrence J_{m+1} = (2m / x) J_m - J_{m-1} from scipy's j0, j1 where x > mmax
+    (stable for m < x); Miller's downward recurrence, normalised by
+    J_0 + 2 sum J_2k = 1 and rescaled against overflow, where x <= mmax.
+
+    Parameters
+    ----------
+    mmax : int
+        Highest order.
+    x : array_like
+        Non-negative arguments.
+
+    Returns
+    -------
+    numpy.ndarray, shape (mmax + 1,) + x.shape
+    """
+    from scipy.special import j0, j1
+
+    x = np.asarray(x, dtype=np.float64)
+    flat = x.ravel()
+    out = np.zeros((mmax + 1, flat.size))
+    up = flat > mmax
+    xu = flat[up]
+    out[0, up] = j0(xu)
+    if mmax >= 1:
+        out[1, up] = j1(xu)
+    for m in range(1, mmax):
+        out[m + 1, up] = (2.0 * m / xu) * out[m, up] - out[m - 1, up]
+    low = ~up & (flat > 0.0)
+    xl = flat[low]
+    if xl.size:
+        start = 2 * ((mmax + int(math.sqrt(160.0 * max(mmax, 1))) + 16) // 2)
+        j_next, j_now = np.zeros_like(xl), np.full_like(xl, 1e-300)
+        total = np.zeros_like(xl)
+        stored = np.zeros((mmax + 1, xl.size))
+        for m in range(start, 0, -1):
+            j_prev = (2.0 * m / xl) * j_now - j_next  # J_{m-1}
+            j_next, j_now = j_now, j_prev
+            big = np.abs(j_now) > 1e250
+            if np.any(big):
+                scale = np.where(big, 1e-250, 1.0)
+                j_now, j_next, total = j_now * scale, j_next * scale, total * scale
+                stored *= scale
+            if (m - 1) % 2 == 0 and m - 1 > 0:
+                total += 2.0 * j_now
+            if m - 1 <= mmax:
+                stored[m - 1] = j_now
+        total += j_now  # J_0
+        out[:, low] = stored / total
+    out[0, flat == 0.0] = 1.0
+    return out.reshape((mmax + 1,) + x.shape)
+
+
+def harmonic_transform(prof: np.ndarray, rho: np.ndarray, lmax: int) -> np.ndarray:
+    """b_lm of azimuthal-harmonic profiles (:func:`harmonic_profiles`), flat sky.
+
+    ``b_lm = (-1)^m sqrt((2l + 1) / (4 pi)) int c_m(rho) J_m(L rho) rho d rho`` over the
+    m = 0 integral, L = sqrt(l (l + 1)): the small-angle form Y_lm ~ (-1)^m
+    sqrt((2l + 1) / (4 pi)) J_m(L theta) e^{i m phi}. For an elliptical Gaussian it is
+    :func:`beaminfer.beams.harmonics.elliptical_gaussian_blm` (the closed form is this
+    transform done analytically); its m = 0 part is :func:`hermite_windows`.
+
+    Parameters
+    ----------
+    prof : numpy.ndarray, shape (k, mmax + 1, n_rho)
+        Normalised profiles.
+    rho : numpy.ndarray, shape (n_rho,)
+        Their radii.
+    lmax : int
+        Band limit.
+
+    Returns
+    -------
+    numpy.ndarray
+        complex128, shape (k, nalm): healpy ordering for (lmax, mmax), b_00 = 1 / sqrt(4 pi).
+    """
+    mmax = prof.shape[1] - 1
+    ell = np.arange(int(lmax) + 1, dtype=np.float64)
+    big_l = np.sqrt(ell * (ell + 1.0))
+    norm = np.sqrt((2.0 * ell + 1.0) / (4.0 * np.pi))
+    out = np.zeros((prof.shape[0], (mmax + 1) * (2 * lmax + 2 - mmax) // 2), dtype=np.complex128)
+    kernels = bessel_orders(mmax, rho[:, None] * big_l[None, :])  # (mmax + 1, n_rho, lmax + 1)
+    for m in range(mmax + 1):
+        kern = kernels[m][:, m:]  # (n_rho, lmax + 1 - m)
+        start = m * (2 * lmax + 1 - m) // 2 + m
+        out[:, start : start + lmax + 1 - m] = (-1) ** m * norm[m:] * (prof[:, m, :] @ kern)
+    out[:, : lmax + 1] = out[:, : lmax + 1].real  # m = 0 of a real beam
     return out
