@@ -333,6 +333,8 @@ def test_gauss_hermite_export_m0_is_the_window_and_the_map_is_the_model(tmp_path
     assert inside.sum() > 500
     synth = hp.alm2map(blm, nside, lmax=lmax, mmax=mmax)[pix]
     assert np.max(np.abs(synth[inside] - model[inside])) < 1e-3 * peak
+    beam_map = hp.read_map(str(paths[2]), partial=True)[pix]  # the exact sphere model
+    assert np.max(np.abs(beam_map[inside] - model[inside])) < 1e-4 * peak
     js = json.loads(paths[4].read_text())
     assert js["parameters"]["x_star"]["mean"] == pytest.approx(cx, abs=1e-9)
     assert js["parameters"]["y_star"]["mean"] == pytest.approx(cy, abs=1e-9)
