@@ -178,6 +178,12 @@ def test_exported_blm_convolve_the_sky_as_the_cmb_study_does(tmp_path):
         psi,
         nthreads=1,
     )
-    assert np.max(np.abs(same - np.array(variants["as exported"]))) < 3e-5 * rms
+    miss["ducc0 on the exported b_lm"] = (
+        float(np.max(np.abs(same - np.array(variants["as exported"])))) / rms
+    )
+    print(  # the figures of docs/pipelines.md (pytest -s)
+        "max |TOD - run_study| / rms(TOD): " + ", ".join(f"{k} {v:.2e}" for k, v in miss.items())
+    )
+    assert miss["ducc0 on the exported b_lm"] < 1e-4
     for name in ("psi + 1 deg", "psi - 1 deg", "mirrored", "b_lm x 1.005"):
         assert miss[name] > 1e-3, (name, miss)

@@ -66,12 +66,18 @@ CONVENTIONS = {
     "projected there, y_B = z_B x x_B; theta, phi from z_B and from x_B towards y_B; "
     "psi = 0 is x_B (no rotation applied): litebird_sim's psi_ell_rad is the record's "
     "psi_rad",
-    "beam": "the mean of the draws' unit-integral Eq. 1 beams, each centred on the beam "
-    "axis (the centroid's spread is the pointing's, in the record); main beam only, no "
-    "sidelobe fraction",
+    "beam": "the mean of the draws' unit-integral beams (Eq. 1, or Gauss-Hermite with each "
+    "draw's centroid on the beam axis), each centred on the beam axis (the centroid's "
+    "spread is the pointing's, in the record); main beam only, no sidelobe fraction",
     "harmonics": "small-angle closed form (Planck LevelS gaussbeampol, litebird_sim "
     "gauss_beam_to_alm): the m = 0 part of each draw is its window.fits B_l exactly; "
-    "it differs from the exact transform of the direction-cosine beam by < 3e-5 in B_l",
+    "it differs from the exact transform of the direction-cosine beam by < 3e-5 in B_l; "
+    "off axis the exact beam also has odd m (the projection's, 3e-4 of the largest "
+    "|b_lm| for the paper's Table 2 beam), left out here",
+    "harmonics_gauss_hermite": "the same flat-sky transform done numerically: azimuthal "
+    "harmonics of the beam on a polar grid about each draw's centroid, Hankel-transformed "
+    "with J_m at L = sqrt(l(l+1)) (odd m included); its m = 0 part is the draw's "
+    "window.fits B_l; with every a_ij = 0 it is the closed form",
     "mean_vs_median": "B_l of blm_mean is the mean of the draws' B_l; window.fits "
     "TEMPERATURE is their median",
 }
