@@ -9,7 +9,11 @@ thinned; ``--mean-draws 0``: all), (c) the b_lm of 100 draws, (d) writing
 HEALPix and GRASP maps and the record). Wall and process CPU seconds; mmax is the beam's
 need (every |b_lm| beyond below 1e-6 of the largest |b_l0|).
 
-Run: python benchmarks/bench_export_blm.py [--lmax 3000] [--draws 100]
+``--model hermite4``: the same Gaussian part with a Gauss-Hermite series (coefficients
+drawn once from their prior, a 1 % posterior spread about them): the flat-sky J_m
+transform about each draw's centroid.
+
+Run: python benchmarks/bench_export_blm.py [--lmax 3000] [--draws 100] [--model hermite4]
 (figures go to docs/benchmarks.md; pin to 2 cores with ``taskset -c 0,1`` where the
 machine has more)
 """
@@ -27,10 +31,13 @@ from pathlib import Path
 import numpy as np
 
 
-def synthetic_posterior(path: Path, n_chains: int = 4, n_draws: int = 1000) -> Path:
-    """A posterior file of Jupiter-I-like elliptical beam draws (no embedded scenario)."""
+def synthetic_posterior(
+    path: Path, n_chains: int = 4, n_draws: int = 1000, model: str = "elliptical"
+) -> Path:
+    """A posterior file of Jupiter-I-like beam draws (no embedded scenario)."""
     import arviz as az
 
+    from beaminfer.beams import registry, shapelets
     from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR, RAD_PER_ARCMIN
     from beaminfer.formats.posterior import write_posterior
 
@@ -43,8 +50,12 @@ def synthetic_posterior(path: Path, n_chains: int = 4, n_draws: int = 1000) -> P
         "x_star": DESIGN_X_STAR + 0.05 * RAD_PER_ARCMIN * rng.standard_normal(shape),
         "y_star": DESIGN_Y_STAR + 0.05 * RAD_PER_ARCMIN * rng.standard_normal(shape),
     }
+    if model != "elliptical":
+        for k in shapelets.coefficient_names(registry.order_of(model)):
+            a = rng.normal(0.0, shapelets.prior_sd(k))
+            post[k] = a + 0.01 * abs(a) * rng.standard_normal(shape)
     idata = az.from_dict(posterior=post)
-    idata.posterior.attrs.update(model="elliptical")
+    idata.posterior.attrs.update(model=model)
     return write_posterior(idata, path)
 
 
@@ -65,6 +76,7 @@ def main() -> None:
     ap.add_argument("--lmax", type=int, default=3000)
     ap.add_argument("--draws", type=int, default=100)
     ap.add_argument("--mean-draws", type=int, default=MEAN_DRAWS_DEFAULT)
+    ap.add_argument("--model", default="elliptical", help="elliptical or hermite<n>")
     args = ap.parse_args()
     if args.mean_draws <= 0:
         args.mean_draws = None  # all
@@ -83,11 +95,11 @@ def main() -> None:
     rows: list = []
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        path = synthetic_posterior(tmp / "posterior_elliptical.nc")
+        path = synthetic_posterior(tmp / f"posterior_{args.model}.nc", model=args.model)
         t0 = time.perf_counter()
         draws = _timed("read 4000 draws, project to the sky", lambda: sky_beams(
             read_window_draws([str(path)])), rows)  # fmt: skip
-        mmax = choose_mmax(draws, args.lmax)
+        mmax = _timed("choose mmax", lambda: choose_mmax(draws, args.lmax), rows)
         used = mean_index(draws.n, args.mean_draws)
         blm, _ = _timed(f"mean b_lm, {used.size} of {draws.n} draws, lmax {args.lmax}, mmax {mmax}",
                         lambda: mean_blm(draws, args.lmax, mmax, used), rows)  # fmt: skip
@@ -113,7 +125,8 @@ def main() -> None:
         )
         total = sum(p.stat().st_size for p in paths) / 1e6
     now = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
-    print(f"{now}, {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+    print(f"model {args.model}; {now}, {platform.processor() or platform.machine()}, "
+          f"{os.cpu_count()} CPUs, "
           f"load average {os.getloadavg()[0]:.1f}")  # fmt: skip
     print("\n| step | wall s | CPU s |\n| --- | --- | --- |")
     for label, wall, cpu in rows:
