@@ -321,3 +321,17 @@ def test_physical_optics_bands_cover_the_grid_window_with_hermite8(realistic_tod
         out[kind] = np.nonzero(miss[: 600 + 1])[0]
     assert out["hermite8"].size == 0, out["hermite8"]
     assert out["elliptical"].size > 300
+
+
+def test_bessel_orders_are_scipys_jv():
+    """J_0 ... J_24 by recurrence (upward for x > 24, Miller's below) equal scipy's jv."""
+    from scipy.special import jv
+
+    from beaminfer.products.window.hermite import bessel_orders
+
+    rng = np.random.default_rng(0)
+    x = np.concatenate([rng.uniform(0, 30, 3000), rng.uniform(0, 300, 3000), [0, 1e-9, 24, 25]])
+    got = bessel_orders(24, x)
+    want = np.array([jv(m, x) for m in range(25)])
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-13)
+    assert bessel_orders(0, np.array([0.0, 2.0])).shape == (1, 2)

@@ -642,7 +642,7 @@ def harmonic_profiles(grid: PolarGrid, sl: slice, mmax: int) -> np.ndarray:
 
 
 def bessel_orders(mmax: int, x) -> np.ndarray:
-    """J_0 ... J_mmax at x >= 0 (scipy's jv is ~2 us a value; this is ~20x faster).
+    """J_0 ... J_mmax at x >= 0, all orders in one pass (instead of scipy's jv per order).
 
     Upward recurrence J_{m+1} = (2m / x) J_m - J_{m-1} from scipy's j0, j1 where x > mmax
     (stable for m < x); Miller's downward recurrence, normalised by
