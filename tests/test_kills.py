@@ -123,7 +123,11 @@ def test_a_signal_at_any_stage_of_sample_exits_cleanly(tod, tmp_path, stage, sig
     what = "interrupted" if signum == signal.SIGINT else "terminated"
     assert said[-1].endswith(f"{what}; no half-written file was left (rerun to resume)"), said
     assert "Traceback" not in err, err[-1500:]
-    left = sorted(p.name for p in out.iterdir()) if out.exists() else []
+    from beaminfer.workflow.rundir import HOUSEKEEPING
+
+    left = (
+        sorted(p.name for p in out.iterdir() if p.name not in HOUSEKEEPING) if out.exists() else []
+    )
     assert left in ([], PRODUCTS), (stage, left)
     assert _parts(out) == [] if out.exists() else True
 

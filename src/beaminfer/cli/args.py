@@ -13,9 +13,6 @@ from beaminfer.beams import registry
 
 #: The largest seed: numpy's ``default_rng`` and JAX's ``PRNGKey`` take 0 .. 2**32 - 1.
 SEED_MAX = 2**32 - 1
-#: The largest multipole of a window: beyond any CMB beam (a 1' beam has B_l^2 = 1e-4 at
-#: l ~ 20 000); the message states the memory (8 bytes per draw and multipole, 1000 draws).
-LMAX_MAX = 40_000
 
 
 class Parser(argparse.ArgumentParser):
@@ -84,13 +81,17 @@ def number(minimum: float | None = None, maximum: float | None = None, *, strict
 
 
 def lmax(text: str) -> int:
-    """A band limit in 2 .. :data:`LMAX_MAX` (beyond: the memory the window would take)."""
+    """A band limit >= 2 whose window fits the memory available now (its (lmax + 1)^2
+    covariance alone: :mod:`beaminfer.products.window.memory`; the draws are counted once
+    the posteriors are read)."""
+    from beaminfer.products.window.memory import memory_problem
+
     value = _integer(text)
     if value < 2:
         _fail(f"must be >= 2, got {value}")
-    if value > LMAX_MAX:
-        gib = 1000 * (value + 1) * 8 / 2**30
-        _fail(f"must be <= {LMAX_MAX}, got {value}: {gib:.3g} GiB per 1000 posterior draws")
+    problem = memory_problem(value)
+    if problem is not None:
+        _fail(problem)
     return value
 
 

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from beaminfer import __version__
+from beaminfer.constants import SECONDS_PER_DAY
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.files import atomic_group, refuse_existing
 from beaminfer.formats.tod import FORMAT_NAME, FORMAT_VERSION, write_tod
@@ -41,10 +42,60 @@ CHUNK_S = 3600.0
 _ROMAN = {1: "I", 2: "II", 3: "III", 4: "IV", 5: "V", 6: "VI"}
 
 
-def _segments(jd: np.ndarray, gap_days: float) -> list[np.ndarray]:
+#: The most transits one import may find: a planet crosses a detector's patch a few times a
+#: year; more means ``gap_days`` cuts single transits into pieces (each a file).
+MAX_TRANSITS = 100
+
+
+def check_gap_days(gap_days, sample_rate_hz: float | None) -> None:
+    """Refuse a ``gap_days`` that is not a positive number, or that is shorter than two
+    sample steps (every sample would be a transit of its own, each a file).
+
+    Raises
+    ------
+    BeamInferError
+        Naming ``--gap-days``, the step and the default.
+    """
+    ok = isinstance(gap_days, int | float) and not isinstance(gap_days, bool)
+    if not (ok and math.isfinite(gap_days) and gap_days > 0):
+        raise BeamInferError(f"--gap-days must be a number > 0, got {gap_days!r}")
+    if not (sample_rate_hz and math.isfinite(sample_rate_hz) and sample_rate_hz > 0):
+        return
+    gap_s, step_s = gap_days * SECONDS_PER_DAY, 1.0 / sample_rate_hz
+    if gap_s < 2 * step_s:
+        raise BeamInferError(
+            f"--gap-days {gap_days:g} ({gap_s:.3g} s) is shorter than two sample steps "
+            f"({2 * step_s:.3g} s): every sample would be a transit of its own; a transit lasts "
+            f"days (default --gap-days {TRANSIT_GAP_DAYS:g})"
+        )
+
+
+def _segments(
+    jd: np.ndarray, gap_days: float, sample_rate_hz: float | None = None
+) -> list[np.ndarray]:
+    """The kept samples (times ``jd``, days) split into transits at gaps > ``gap_days``.
+
+    Raises
+    ------
+    BeamInferError
+        :func:`check_gap_days`, or ``gap_days`` splits the samples into more than
+        :data:`MAX_TRANSITS` transits (pieces of transits); before anything is made.
+    """
+    if not sample_rate_hz and jd.size > 1:  # the kept samples' own step
+        sample_rate_hz = 1.0 / (float(np.median(np.diff(jd))) * SECONDS_PER_DAY or np.inf)
+    check_gap_days(gap_days, sample_rate_hz)
+    gap_s = gap_days * SECONDS_PER_DAY
     if jd.size == 0:
         return []
     breaks = np.flatnonzero(np.diff(jd) > gap_days) + 1
+    if breaks.size + 1 > MAX_TRANSITS:
+        sizes = np.diff(np.concatenate([[0], breaks, [jd.size]]))
+        raise BeamInferError(
+            f"--gap-days {gap_days:g} ({gap_s:.3g} s) splits the kept samples into "
+            f"{breaks.size + 1} transits (more than {MAX_TRANSITS}; the smallest has "
+            f"{int(sizes.min())} samples): it is shorter than the gaps between the scans "
+            f"of one transit; a transit lasts days (default --gap-days {TRANSIT_GAP_DAYS:g})"
+        )
     return np.split(np.arange(jd.size), breaks)
 
 
@@ -245,7 +296,8 @@ def kept_datasets(
     h = math.radians(cut.half_width_deg)
     attrs = {**cut.attrs(), "import_samples_read": int(kept.n_read), **(extra_attrs or {})}
     out = []
-    for number, seg in enumerate(_segments(ext.jd_tdb, gap_days), start=1):
+    segments = _segments(ext.jd_tdb, gap_days, getattr(ext, "sample_rate_hz", None))
+    for number, seg in enumerate(segments, start=1):
         parts = (kept.g[seg], kept.distance_km[seg], kept.x[seg], kept.y[seg])
         ds = _dataset(ext, planet, number, seg, parts, h, chunk_s)
         ds.attrs.update(attrs)
@@ -294,6 +346,7 @@ def transit_datasets(
         No sample of the time span sees the planet in the patch.
     """
     cut = cut if cut is not None else Cut.make(half_width_deg, radius_deg=0.0)
+    check_gap_days(gap_days, ext.sample_rate_hz)
     if not chunk_s > 0:
         raise BeamInferError("--patch-half-width-deg and --chunk-s must be > 0")
     kept = cut_samples(ext, planet, cut, ephemeris=ephemeris)

@@ -39,6 +39,7 @@ from beaminfer.ingest.convert import (
     TRANSIT_GAP_DAYS,
     Cut,
     Kept,
+    check_gap_days,
     cut_samples,
     kept_datasets,
     no_transit_error,
@@ -399,6 +400,7 @@ def import_timeline(
 
     if not chunk_s > 0:
         raise BeamInferError("--chunk-s must be > 0")
+    check_gap_days(gap_days, None)
     if cut is None and radius_deg is not None:
         cut = Cut.make(half_width_deg, radius_deg=radius_deg)
     if cut is None:  # the options checked before any file is read; the FWHM comes later
@@ -416,6 +418,7 @@ def import_timeline(
         ext = read_external(fmt, f.path, detector)
         if first is None:
             first = ext
+            check_gap_days(gap_days, ext.sample_rate_hz)  # before the files are cut
             jd0, jd1 = ext.jd_epoch_tdb, files[-1].jd_last_tdb
             body = tabulate_body(planet, jd0, jd1, ephemeris)
             if cut is None:

@@ -19,7 +19,12 @@ import os
 from pathlib import Path
 
 from beaminfer.errors import BeamInferError, OutputExistsError
-from beaminfer.formats.files import remove_stale_temporaries, sha256_file, write_json_atomic
+from beaminfer.formats.files import (
+    process_alive,
+    remove_stale_temporaries,
+    sha256_file,
+    write_json_atomic,
+)
 from beaminfer.formats.products import MANIFEST, ProductError, read_json
 
 #: The lock file of a run directory (it holds the PID of the run that holds the lock).
@@ -93,6 +98,8 @@ class DirLock:
                 break
             fh.close()
         fh.seek(0)
+        _say_if_stale(path, fh.read().strip())
+        fh.seek(0)
         fh.truncate()
         fh.write(f"{os.getpid()}\n")
         fh.flush()
@@ -127,12 +134,31 @@ class DirLock:
             _remove_if_made_and_empty(key, entry[2])
 
 
+def _say_if_stale(path: Path, holder: str) -> None:
+    """Say so when the lock file names a process that is gone: a killed command's lock
+    (``fcntl.flock`` died with it, the file stayed), which this process now takes over."""
+    import sys
+
+    if holder.isdigit() and int(holder) != os.getpid() and not process_alive(int(holder)):
+        print(
+            f"beaminfer: {path}: taking over the lock left by PID {holder}, a process that "
+            "is gone (killed)",
+            file=sys.stderr,
+        )
+
+
 def _remove_if_made_and_empty(folder: Path, made: bool) -> None:
     """Remove ``folder`` if this process made it and nothing was written into it (a
     refused or interrupted command leaves no empty folder behind)."""
-    if made:
-        with contextlib.suppress(OSError):
-            folder.rmdir()  # only an empty folder goes
+    if not made:
+        return
+    with contextlib.suppress(OSError):
+        entries = list(folder.iterdir())
+        if all(q.name in HOUSEKEEPING for q in entries):  # the folder's own records only
+            for q in entries:
+                with contextlib.suppress(OSError):
+                    q.unlink()
+        folder.rmdir()  # only an empty folder goes
 
 
 def now() -> str:
@@ -387,6 +413,59 @@ def _owner_records(path: Path) -> dict:
     except ProductError:
         return {}  # a damaged record is no claim; it is rewritten
     return rec if isinstance(rec, dict) else {}
+
+
+def product_record(folder, command: str, key: str) -> dict | None:
+    """What ``command`` recorded of its products ``key`` in ``folder`` (None: nothing).
+
+    The record lives in the folder's :data:`OWNER_NAME`, under ``command`` then ``key``
+    (``"sample"``, ``"elliptical"``): see :func:`write_product_record`.
+    """
+    entry = _owner_records(Path(folder)).get(command)
+    rec = entry.get(key) if isinstance(entry, dict) else None
+    return rec if isinstance(rec, dict) else None
+
+
+def write_product_record(folder, command: str, key: str, record: dict) -> None:
+    """Record ``record`` as ``command``'s products ``key`` in ``folder``'s :data:`OWNER_NAME`.
+
+    A command that writes a group of products records ``{"identity": ..., "writer": PID,
+    "outputs": None}`` before it renames them into place and ``{"identity": ...,
+    "outputs": {name: SHA-256}}`` after: a rerun with the same identity finds them up to
+    date (:func:`products_state`), and the leftovers of a killed writer are redone.
+    """
+    records = _owner_records(Path(folder))
+    entry = records.get(command)
+    entry = dict(entry) if isinstance(entry, dict) else {}
+    entry[key] = record
+    write_json_atomic(Path(folder) / OWNER_NAME, {**records, command: entry}, force=True)
+
+
+def products_state(folder, command: str, key: str, identity: dict, paths) -> str:
+    """What a rerun of ``command`` finds of its products ``paths`` in ``folder``.
+
+    Returns
+    -------
+    str
+        ``"up to date"``: every file is there with the checksum recorded for this
+        ``identity``; ``"killed"``: a writer recorded them as being written and is gone (its
+        leftovers are to be redone); ``"absent"``: none exists; ``"other"``: files of another
+        run or of an older version (refused unless ``--force``).
+    """
+    paths = [Path(p) for p in paths]
+    rec = product_record(folder, command, key)
+    outputs = rec.get("outputs") if rec else None
+    if rec and rec.get("identity") == identity and isinstance(outputs, dict):
+        if set(outputs) == {p.name for p in paths} and all(
+            p.is_file() and sha256_file(p) == outputs[p.name] for p in paths
+        ):
+            return "up to date"
+    writer = rec.get("writer") if rec else None
+    if rec and outputs is None and isinstance(writer, int):
+        # gone, or this process (a library caller whose earlier write was interrupted)
+        if writer == os.getpid() or not process_alive(writer):
+            return "killed"
+    return "other" if any(p.exists() for p in paths) else "absent"
 
 
 class FolderClaim:

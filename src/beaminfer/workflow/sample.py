@@ -6,10 +6,11 @@ command line maps them to its flags.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from beaminfer.constants import ESS_MIN, NUTS_CHAINS, NUTS_DRAWS, NUTS_WARMUP, R_HAT_MAX
-from beaminfer.formats.files import refuse_existing
+from beaminfer.formats.files import atomic_group, refuse_existing, sha256_file
 from beaminfer.formats.posterior import write_posterior
 from beaminfer.formats.products import (
     fit_path,
@@ -21,6 +22,7 @@ from beaminfer.formats.products import (
     write_summary,
 )
 from beaminfer.formats.provenance import inputs_record
+from beaminfer.workflow.rundir import products_state, write_product_record
 from beaminfer.workflow.settings import require_at_least
 
 
@@ -263,8 +265,30 @@ def sample_products(
     from beaminfer.infer.sample import run_nuts, summarize, to_inference_data
 
     require_at_least(chains=(chains, 1), draws=(draws, 10), warmup=(warmup, 10), seed=(seed, 0))
-    paths = sample_paths(out_dir, stem or product_stem(kind, pointing, smearing))
-    refuse_existing(paths.values(), force)
+    stem = stem or product_stem(kind, pointing, smearing)
+    paths = sample_paths(out_dir, stem)
+    identity = _sample_identity(
+        tods,
+        kind=kind,
+        pointing=pointing,
+        smearing=smearing,
+        scenario=scenario,
+        chains=chains,
+        draws=draws,
+        warmup=warmup,
+        seed=seed,
+        noise=noise,
+        noise_estimate=noise_estimate,
+        noise_offset_sd_mk=noise_offset_sd_mk,
+    )
+    state = products_state(out_dir, "sample", stem, identity, paths.values())
+    if state == "up to date" and not force:
+        names = ", ".join(p.name for p in paths.values())
+        print(f"resuming: sample {stem} is up to date ({names}), skipped")
+        return paths
+    if state == "killed":
+        print(f"sample {stem}: redoing the products of a sample run that was killed")
+    refuse_existing(paths.values(), force or state == "killed")
     program_cache = enable_compile_cache()
     model = build_model(
         tods,
@@ -309,10 +333,33 @@ def sample_products(
         "noise": model.noise_record(),
         "inputs": inputs,
     }
-    write_posterior(idata, paths["posterior"], force=True)
-    write_summary(df, diag, info, header, paths["summary"], paths["summary_json"], force=True)
-    write_fit(paths["fit"], fit, inputs, table, force=True)
-    write_fisher(paths["fisher"], fisher, header, force=True)
     signals = model.model_signal(fit["_vec"])
-    write_map_model(paths["map_model"], model.transits, signals, truth, force=True)
+    # all or nothing: the products are written to temporaries, then renamed together
+    # (signals held back), between a record that they are being written and one of
+    # their checksums, so that a rerun resumes, or redoes what a killed run left
+    write_product_record(
+        out_dir, "sample", stem, {"identity": identity, "writer": os.getpid(), "outputs": None}
+    )
+    with atomic_group(list(paths.values())) as tmps:
+        tmp = dict(zip(paths, tmps, strict=True))
+        write_posterior(idata, tmp["posterior"], force=True)
+        write_summary(df, diag, info, header, tmp["summary"], tmp["summary_json"], force=True)
+        write_fit(tmp["fit"], fit, inputs, table, force=True)
+        write_fisher(tmp["fisher"], fisher, header, force=True)
+        write_map_model(tmp["map_model"], model.transits, signals, truth, force=True)
+    outputs = {p.name: sha256_file(p) for p in paths.values()}
+    write_product_record(out_dir, "sample", stem, {"identity": identity, "outputs": outputs})
     return paths
+
+
+def _sample_identity(tods, **settings) -> dict:
+    """What makes a sample run this one: its settings, its input files by SHA-256."""
+
+    def value(v):
+        if isinstance(v, list | tuple):
+            return [value(x) for x in v]
+        if isinstance(v, str | Path) and Path(v).is_file():
+            return {"sha256": sha256_file(v)}
+        return v
+
+    return {"tods": value(list(tods)), **{k: value(v) for k, v in settings.items()}}

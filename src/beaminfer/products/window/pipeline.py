@@ -42,6 +42,7 @@ from beaminfer.products.window.compute import (
     with_sidelobes,
 )
 from beaminfer.products.window.hermite import centroid_offsets
+from beaminfer.products.window.memory import check_window_memory
 from beaminfer.products.window.read import WindowDraws, input_beam, read_window_draws
 from beaminfer.products.window.sidelobes import gaussian_truncation_bound, sidelobe_treatment
 
@@ -594,6 +595,8 @@ def window_pipeline(
         lmax, sidelobe_fraction, sidelobe_rel_error, n_modes, seed, sidelobe_beam
     )
     draws = step.read(paths)
+    # the window's arrays, from lmax, the draws and the models: refused before they are made
+    check_window_memory(lmax, sum(d.n_draws for d in draws), len(draws))
     weighting = step.weigh(paths, draws)
     live = (
         list(draws)
