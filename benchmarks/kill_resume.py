@@ -8,7 +8,8 @@ For each command (on the smallest options that still go through every one of its
 ``sample`` fits and samples one TOD; ``campaign`` simulates and samples a 2-detector focal
 plane, one Dask task per detector; ``validate`` runs a 2-member ensemble, one task each):
 
-1. it runs the command once, uninterrupted, into a reference folder, and times it (T);
+1. it runs the command once to fill the caches (JAX's compiled programs), then once more,
+   uninterrupted, into a reference folder, and times it (T);
 2. for each of ``--n`` moments drawn uniformly in [0, T) (seeded), it starts the command
    into a fresh folder, sends SIGINT (to the process group, as Ctrl-C in a terminal does)
    or SIGKILL (to the command's process only, as the OOM killer does) at that moment,
@@ -374,12 +375,18 @@ def trial(command: str, work: Path, ref: dict, k: int, at_s: float, signum: int,
     return row
 
 
-def study(commands, n: int, seed: int, rtol: float, work: Path, log=print) -> dict:
+def study(
+    commands, n: int, seed: int, rtol: float, work: Path, log=print, warm_up: bool = True
+) -> dict:
     """The whole study in ``work``; returns the record (also the test's entry point)."""
     prepare(work, commands)
     rng = random.Random(seed)
-    record = {"seed": seed, "n_per_command": n, "rtol": rtol, "commands": {}}
+    record = {"seed": seed, "n_per_command": n, "rtol": rtol, "warm_up": warm_up, "commands": {}}
     for command in commands:
+        if warm_up:  # caches filled (compiled programs, files): T is a warm run's
+            r = _cli(argv_of(command, work, work / f"{command}_warm_up"))
+            if r.returncode != 0:
+                raise RuntimeError(f"{command} (warm-up) failed: {r.stderr[-2000:]}")
         ref_out = work / f"{command}_reference"
         t0 = time.monotonic()
         r = _cli(argv_of(command, work, ref_out))

@@ -184,7 +184,32 @@ def build_inputs(tmp: Path) -> dict[str, Path]:
     paths["truncated"] = trunc
     edited = tmp / "edited_run"
     shutil.copytree(good, edited)
+    paths.update(litebird_variants(tmp))
     return paths
+
+
+#: The litebird_sim file the import cases start from (tests/data), and its detector.
+LBS_FILE = ROOT / "tests" / "data" / "litebird_jupiter.h5"
+LBS_DETECTOR = "L1-040_demo"
+
+
+def litebird_variants(tmp: Path) -> dict[str, Path]:
+    """Copies of the litebird_sim sample with NaN spacecraft positions or pointings."""
+    import h5py
+
+    out = {}
+    for name, dataset in (
+        ("lbs_nan_position", "spacecraft_position_km"),
+        ("lbs_nan_pointing", "pointing_provider_rot_quaternion"),
+    ):
+        path = tmp / f"{name}.h5"
+        shutil.copy(LBS_FILE, path)
+        with h5py.File(path, "a") as f:
+            values = f[dataset][()]
+            values[4000:4010] = np.nan
+            f[dataset][...] = values
+        out[name] = path
+    return out
 
 
 def cases(tmp: Path, p: dict[str, Path]):
@@ -404,6 +429,28 @@ def cases(tmp: Path, p: dict[str, Path]):
         ],
     )
 
+    def lbs(key, *opt):
+        return lambda out: [
+            "import",
+            "litebird",
+            p[key],
+            "--detector",
+            LBS_DETECTOR,
+            *opt,
+            "--out",
+            out,
+        ]
+
+    p["lbs"] = LBS_FILE
+    yield "import: --gap-days 1e-9 (below two sample steps)", lbs("lbs", "--gap-days", "1e-9")
+    yield "import: --gap-days 1e-5 (below two sample steps)", lbs("lbs", "--gap-days", "1e-5")
+    yield "import litebird: NaN spacecraft positions", lbs("lbs_nan_position")
+    yield "import litebird: NaN pointing quaternions", lbs("lbs_nan_pointing")
+    yield (
+        "window: --lmax 3e6 (beyond the memory)",
+        lambda out: ["window", p["posterior"], "--lmax", "3000000", "--out", out],
+    )
+
 
 #: Inputs that are not wrong, only in other units: the fit must equal the good TOD's.
 SAME_ANSWER = {
@@ -489,6 +536,9 @@ def main(argv=None) -> int:
     """Run the matrix; print the table and the totals; optionally write them as JSON."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=None, help="write the results as JSON here")
+    ap.add_argument(
+        "--only", nargs="+", default=None, help="run only the cases whose name holds one of these"
+    )
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     rows = []
@@ -496,13 +546,16 @@ def main(argv=None) -> int:
         tmp = Path(d)
         paths = build_inputs(tmp)
         for i, (name, argv_of) in enumerate(cases(tmp, paths)):
+            if args.only and not any(text in name for text in args.only):
+                continue
             out = tmp / f"out{i}"
             r = _cli(argv_of(out), tmp)
             outcome = classify(r, out)
             last = (r.stderr.strip().splitlines() or [""])[-1][:150]
             rows.append({"case": name, "outcome": outcome, "exit": r.returncode, "message": last})
             print(f"{outcome:12s} {r.returncode:3d}  {name:40s} {last}", flush=True)
-        for row in [*same_answer_rows(tmp, paths), *locked_rows(tmp)]:
+        extra = [] if args.only else [*same_answer_rows(tmp, paths), *locked_rows(tmp)]
+        for row in extra:
             rows.append(row)
             print(f"{row['outcome']:12s} {row['exit']:3d}  {row['case']:40s} {row['message']}")
     totals = {k: sum(r["outcome"] == k for r in rows) for k in ("refused", "accepted")}
@@ -514,6 +567,7 @@ def main(argv=None) -> int:
     from beaminfer import __version__
 
     record = {
+        "only": args.only,
         "beaminfer_version": __version__,
         "date": time.strftime("%Y-%m-%d"),
         "wall_s": round(time.perf_counter() - t0, 1),

@@ -115,16 +115,44 @@ def test_litebird_nan_positions_and_pointings_are_refused(tmp_path, change, word
     assert words in text and "\n" not in text, text
 
 
+def _generic_with_nan_position(path, n=400):
+    """A small generic external TOD (docs/ingest.md) whose sample 5 has a NaN position."""
+    import xarray as xr
+
+    from beaminfer.ingest.generic import FORMAT_NAME, FORMAT_VERSION
+
+    pos = np.tile([1.5e8, 0.0, 0.0], (n, 1))
+    pos[5] = np.nan
+    one = ("sample",)
+    xr.Dataset(
+        {
+            "time": (one, np.arange(n) * 0.01),
+            "theta": (one, np.full(n, 1.5)),
+            "phi": (one, np.linspace(0, 0.1, n)),
+            "psi": (one, np.zeros(n)),
+            "signal": (one, np.zeros(n)),
+            "spacecraft_position_km": (("sample", "xyz"), pos),
+        },
+        attrs={
+            "format": FORMAT_NAME,
+            "format_version": FORMAT_VERSION,
+            "detector": "det_a",
+            "time_scale": "UTC",
+            "time_epoch": "2026-03-01T00:00:00",
+            "pointing_frame": "ecliptic",
+            "signal_unit": "mK_RJ",
+            "noise_sigma": 0.2,
+        },
+    ).to_netcdf(path, engine="h5netcdf")
+    return path
+
+
 def test_generic_and_litebird_refuse_nan_positions_alike(tmp_path):
     """The same class of input, the same refusal: both name the column and its count."""
-    from test_any_input import _generic_file
-
     from beaminfer.ingest.generic import read_generic
     from beaminfer.ingest.litebird import read_litebird
 
-    pos = np.tile([1.5e8, 0.0, 0.0], (400, 1))
-    pos[5] = np.nan
-    generic = _generic_file(tmp_path / "g.nc", spacecraft_position_km=(pos, {}))
+    generic = _generic_with_nan_position(tmp_path / "g.nc")
     lbs = _edited(tmp_path, "l.h5", _nan_rows("spacecraft_position_km", slice(5, 6)))
     messages = []
     for read, path in ((read_generic, generic), (read_litebird, lbs)):
