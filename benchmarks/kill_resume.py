@@ -376,9 +376,19 @@ def trial(command: str, work: Path, ref: dict, k: int, at_s: float, signum: int,
 
 
 def study(
-    commands, n: int, seed: int, rtol: float, work: Path, log=print, warm_up: bool = True
+    commands,
+    n: int,
+    seed: int,
+    rtol: float,
+    work: Path,
+    log=print,
+    warm_up: bool = True,
+    checkpoint=None,
 ) -> dict:
-    """The whole study in ``work``; returns the record (also the test's entry point)."""
+    """The whole study in ``work``; returns the record (also the test's entry point).
+
+    ``checkpoint(record)``, when given, is called after every trial with the record so far.
+    """
     prepare(work, commands)
     rng = random.Random(seed)
     record = {"seed": seed, "n_per_command": n, "rtol": rtol, "warm_up": warm_up, "commands": {}}
@@ -404,6 +414,9 @@ def study(
         for k, (at, signum) in enumerate(zip(moments, signals, strict=True)):
             row = trial(command, work, ref, k, at, signum, rtol)
             rows.append(row)
+            record["commands"][command] = _summary(command, wall, rows)
+            if checkpoint is not None:
+                checkpoint(record)
             log(
                 f"  {command:8s} {k:2d} {signum.name:7s} at {at:6.1f} s  exit {row['exit']!s:4s} "
                 f"{row['folder']:9s} rerun {row['rerun_exit']} "
@@ -411,17 +424,45 @@ def study(
                 f"{row.get('max_rel_diff', float('nan')):.1e}  "
                 f"{'ok' if row['ok'] else '; '.join(row['problems'])}"
             )
-        record["commands"][command] = {
-            "argv": argv_of(command, Path("WORK"), Path("OUT")),
-            "uninterrupted_wall_s": round(wall, 1),
-            "trials": rows,
-            "counts": {
-                c: sum(r["folder"] == c for r in rows)
-                for c in ("absent", "complete", "resumable", "partial")
-            },
-            "n_ok": sum(r["ok"] for r in rows),
-        }
+        record["commands"][command] = _summary(command, wall, rows)
     return record
+
+
+def _summary(command: str, wall: float, rows: list) -> dict:
+    return {
+        "argv": argv_of(command, Path("WORK"), Path("OUT")),
+        "uninterrupted_wall_s": round(wall, 1),
+        "trials": rows,
+        "counts": {
+            c: sum(r["folder"] == c for r in rows)
+            for c in ("absent", "complete", "resumable", "partial")
+        },
+        "n_ok": sum(r["ok"] for r in rows),
+    }
+
+
+def markdown(records) -> str:
+    """The docs' table of one or more study records: a row per command."""
+    head = (
+        "| command | T (s) | trials (SIGINT / SIGKILL) | absent / complete / resumable / "
+        "partial | reruns exit 0 | values compared per trial | max rel. diff | trials ok |\n"
+        "| --- | --- | --- | --- | --- | --- | --- | --- |"
+    )
+    rows = [head]
+    for rec in records:
+        for command, v in rec["commands"].items():
+            t = v["trials"]
+            n_int = sum(r["signal"] == "SIGINT" for r in t)
+            c = v["counts"]
+            diffs = [r.get("max_rel_diff", math.inf) for r in t]
+            values = sorted({r.get("n_values", 0) for r in t})
+            rows.append(
+                f"| {command} | {v['uninterrupted_wall_s']:.1f} | {len(t)} ({n_int} / "
+                f"{len(t) - n_int}) | {c['absent']} / {c['complete']} / {c['resumable']} / "
+                f"{c['partial']} | {sum(r['rerun_exit'] == 0 for r in t)} | "
+                f"{', '.join(map(str, values))} | {max(diffs):.1g} | {v['n_ok']} |"
+            )
+    return "\n".join(rows)
 
 
 def _version() -> str:
@@ -442,37 +483,46 @@ def main(argv=None) -> int:
     ap.add_argument("--rtol", type=float, default=1e-10, help="relative tolerance")
     ap.add_argument("--commands", nargs="+", default=["run", "sample", "campaign", "validate"])
     ap.add_argument("--out", default=None, help="write the record as JSON here")
+    ap.add_argument("--table", nargs="+", default=None, help="print the table of these records")
     ap.add_argument(
         "--keep", default=None, help="work in this folder (kept) instead of a temporary"
     )
     args = ap.parse_args(argv)
+    if args.table:
+        print(markdown([json.loads(Path(f).read_text()) for f in args.table]))
+        return 0
     t0 = time.monotonic()
+
+    def finish(record: dict) -> dict:
+        record.update(_about(args, argv, t0))
+        if args.out:
+            Path(args.out).write_text(json.dumps(record, indent=1) + "\n")
+        return record
+
     if args.keep:
         work = Path(args.keep)
         work.mkdir(parents=True, exist_ok=True)
-        record = study(args.commands, args.n, args.seed, args.rtol, work)
+        record = study(args.commands, args.n, args.seed, args.rtol, work, checkpoint=finish)
     else:
         with tempfile.TemporaryDirectory() as d:
-            record = study(args.commands, args.n, args.seed, args.rtol, Path(d))
-    record.update(
-        {
-            "beaminfer_version": _version(),
-            "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-            "machine": f"{platform.machine()} {platform.processor() or ''} "
-            f"{os.cpu_count()} cores, {platform.platform()}".strip(),
-            "wall_s": round(time.monotonic() - t0, 1),
-            "command": " ".join(["python benchmarks/kill_resume.py", *(argv or sys.argv[1:])]),
-        }
-    )
+            record = study(args.commands, args.n, args.seed, args.rtol, Path(d), checkpoint=finish)
+    finish(record)
     totals = {c: f"{v['n_ok']}/{len(v['trials'])} ok" for c, v in record["commands"].items()}
-    print(
-        json.dumps(
-            {"totals": totals, "counts": {c: v["counts"] for c, v in record["commands"].items()}}
-        )
-    )
-    if args.out:
-        Path(args.out).write_text(json.dumps(record, indent=1) + "\n")
+    counts = {c: v["counts"] for c, v in record["commands"].items()}
+    print(json.dumps({"totals": totals, "counts": counts}))
     return 0 if all(v["n_ok"] == len(v["trials"]) for v in record["commands"].values()) else 1
+
+
+def _about(args, argv, t0: float) -> dict:
+    """Version, date, machine, wall time and command line of a record."""
+    return {
+        "beaminfer_version": _version(),
+        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        "machine": f"{platform.machine()} {platform.processor() or ''} "
+        f"{os.cpu_count()} cores, {platform.platform()}".strip(),
+        "wall_s": round(time.monotonic() - t0, 1),
+        "command": " ".join(["python benchmarks/kill_resume.py", *(argv or sys.argv[1:])]),
+    }
 
 
 if __name__ == "__main__":
