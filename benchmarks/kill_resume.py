@@ -257,7 +257,12 @@ def classify(command: str, folder: Path) -> str:
             return "complete"
         return "resumable"
     if command == "sample":
-        return "complete" if have >= set(SAMPLE_PRODUCTS) else "partial"
+        if have >= set(SAMPLE_PRODUCTS):
+            return "complete"
+        # some products, recorded as being written by a writer that is gone: redone
+        owner = _json(folder / ".beaminfer-owner.json") or {}
+        rec = (owner.get("sample") or {}).get("elliptical") or {}
+        return "resumable" if rec and rec.get("outputs") is None else "partial"
     if command == "campaign":
         dets = {f"detectors/{d}.json" for d in CAMPAIGN_DETECTORS}
         if "campaign.json" in have and dets <= have:
