@@ -10,9 +10,10 @@ plane, one Dask task per detector; ``validate`` runs a 2-member ensemble, one ta
 
 1. it runs the command once to fill the caches (JAX's compiled programs), then once more,
    uninterrupted, into a reference folder, and times it (T);
-2. for each of ``--n`` moments drawn uniformly in [0, T) (seeded), it starts the command
-   into a fresh folder, sends SIGINT (to the process group, as Ctrl-C in a terminal does)
-   or SIGKILL (to the command's process only, as the OOM killer does) at that moment,
+2. for each of ``--n`` moments u T (u uniform in [0, 1), seeded; T the latest
+   uninterrupted wall time: the reference's, then each rerun from scratch's), it starts
+   the command into a fresh folder, sends SIGINT (to the process group, as Ctrl-C in a
+   terminal does) or SIGKILL (to the command's process only, as the OOM killer does) at that moment,
    and waits for the process to end;
 3. it classifies the folder by reading it: ``absent`` (no folder, or only the lock and
    owner records), ``complete`` (every product the command makes), ``resumable`` (what the
@@ -342,7 +343,9 @@ def trial(command: str, work: Path, ref: dict, k: int, at_s: float, signum: int,
     row.update(interrupted(command, work, out, at_s, signum))
     row["parts_left"] = len(list(out.rglob("*.part"))) if out.is_dir() else 0
     row["folder"] = classify(command, out)
+    t0 = time.monotonic()
     r = _cli(argv_of(command, work, out))
+    row["rerun_s"] = round(time.monotonic() - t0, 2)
     row["rerun_exit"] = r.returncode
     row["rerun_said"] = [
         ln[:160]
@@ -409,21 +412,31 @@ def study(
         if r.returncode != 0:
             raise RuntimeError(f"{command} (uninterrupted) failed: {r.stderr[-2000:]}")
         ref = products(command, ref_out)
-        # the moments cover the whole run; signals alternate, in a seeded order
-        moments = [rng.uniform(0.0, wall) for _ in range(n)]
+        # the moments cover the whole run: a seeded fraction u of the run time T, T the
+        # latest uninterrupted wall time (the reference's, then that of each rerun from
+        # scratch and of each run that ended before its signal: a machine whose load
+        # changes keeps the moments inside the run); signals alternate in a seeded order
+        fractions = [rng.random() for _ in range(n)]
         signals = [signal.SIGINT, signal.SIGKILL] * (n // 2 + 1)
         signals = signals[:n]
         rng.shuffle(signals)
         rows = []
         log(f"{command}: uninterrupted {wall:.1f} s wall; {n} trials")
-        for k, (at, signum) in enumerate(zip(moments, signals, strict=True)):
-            row = trial(command, work, ref, k, at, signum, rtol)
+        run_s = wall
+        for k, (u, signum) in enumerate(zip(fractions, signals, strict=True)):
+            row = trial(command, work, ref, k, u * run_s, signum, rtol)
+            row.update({"fraction": round(u, 4), "run_s": round(run_s, 2)})
+            if row["folder"] == "absent" and row["rerun_exit"] == 0:
+                run_s = row["rerun_s"]
+            elif not row["sent"] and row["exit"] == 0:
+                run_s = row["ended_after_s"]
             rows.append(row)
             record["commands"][command] = _summary(command, wall, rows)
             if checkpoint is not None:
                 checkpoint(record)
             log(
-                f"  {command:8s} {k:2d} {signum.name:7s} at {at:6.1f} s  exit {row['exit']!s:4s} "
+                f"  {command:8s} {k:2d} {signum.name:7s} at {row['at_s']:6.1f} s "
+                f"(T {run_s:5.1f} s)  exit {row['exit']!s:4s} "
                 f"{row['folder']:9s} rerun {row['rerun_exit']} "
                 f"{row.get('n_values', 0):5d} values, max rel diff "
                 f"{row.get('max_rel_diff', float('nan')):.1e}  "
@@ -488,6 +501,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rtol", type=float, default=1e-10, help="relative tolerance")
     ap.add_argument("--commands", nargs="+", default=["run", "sample", "campaign", "validate"])
     ap.add_argument("--out", default=None, help="write the record as JSON here")
+    ap.add_argument("--no-warm-up", action="store_true", help="the caches are warm: no warm-up run")
     ap.add_argument("--table", nargs="+", default=None, help="print the table of these records")
     ap.add_argument(
         "--keep", default=None, help="work in this folder (kept) instead of a temporary"
@@ -497,6 +511,7 @@ def main(argv=None) -> int:
         print(markdown([json.loads(Path(f).read_text()) for f in args.table]))
         return 0
     t0 = time.monotonic()
+    warm = not args.no_warm_up
 
     def finish(record: dict) -> dict:
         record.update(_about(args, argv, t0))
@@ -507,10 +522,20 @@ def main(argv=None) -> int:
     if args.keep:
         work = Path(args.keep)
         work.mkdir(parents=True, exist_ok=True)
-        record = study(args.commands, args.n, args.seed, args.rtol, work, checkpoint=finish)
+        record = study(
+            args.commands, args.n, args.seed, args.rtol, work, checkpoint=finish, warm_up=warm
+        )
     else:
         with tempfile.TemporaryDirectory() as d:
-            record = study(args.commands, args.n, args.seed, args.rtol, Path(d), checkpoint=finish)
+            record = study(
+                args.commands,
+                args.n,
+                args.seed,
+                args.rtol,
+                Path(d),
+                checkpoint=finish,
+                warm_up=warm,
+            )
     finish(record)
     totals = {c: f"{v['n_ok']}/{len(v['trials'])} ok" for c, v in record["commands"].items()}
     counts = {c: v["counts"] for c, v in record["commands"].items()}
