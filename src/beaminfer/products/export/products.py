@@ -66,12 +66,18 @@ CONVENTIONS = {
     "projected there, y_B = z_B x x_B; theta, phi from z_B and from x_B towards y_B; "
     "psi = 0 is x_B (no rotation applied): litebird_sim's psi_ell_rad is the record's "
     "psi_rad",
-    "beam": "the mean of the draws' unit-integral Eq. 1 beams, each centred on the beam "
-    "axis (the centroid's spread is the pointing's, in the record); main beam only, no "
-    "sidelobe fraction",
+    "beam": "the mean of the draws' unit-integral beams (Eq. 1, or Gauss-Hermite with each "
+    "draw's centroid on the beam axis), each centred on the beam axis (the centroid's "
+    "spread is the pointing's, in the record); main beam only, no sidelobe fraction",
     "harmonics": "small-angle closed form (Planck LevelS gaussbeampol, litebird_sim "
     "gauss_beam_to_alm): the m = 0 part of each draw is its window.fits B_l exactly; "
-    "it differs from the exact transform of the direction-cosine beam by < 3e-5 in B_l",
+    "it differs from the exact transform of the direction-cosine beam by < 3e-5 in B_l; "
+    "off axis the exact beam also has odd m (the projection's, 3e-4 of the largest "
+    "|b_lm| for the paper's Table 2 beam), left out here",
+    "harmonics_gauss_hermite": "the same flat-sky transform done numerically: azimuthal "
+    "harmonics of the beam on a polar grid about each draw's centroid, Hankel-transformed "
+    "with J_m at L = sqrt(l(l+1)) (odd m included); its m = 0 part is the draw's "
+    "window.fits B_l; with every a_ij = 0 it is the closed form",
     "mean_vs_median": "B_l of blm_mean is the mean of the draws' B_l; window.fits "
     "TEMPERATURE is their median",
 }
@@ -161,18 +167,32 @@ def _healpix_map(draws, beams, nside: int):
 
 
 def _grid_beam(draws, beams):
+    """The GRASP grid beam and the most negative response it clipped (over the peak).
+
+    A Gauss-Hermite series can dip below zero in the beam's outskirts; a GRASP field
+    (F1 = sqrt(power)) cannot, so the grid holds max(beam, 0) and the record says how
+    negative the model went.
+    """
     from beaminfer.instrument.grid_beam import GridBeam
 
     half = map_radius(beams)
     step = 0.1 * float(np.min(beams.sigma_minus))
-    return GridBeam.from_function(
-        lambda u, v: beam_model_on_plane(draws, beams, u, v),
+    lowest = [0.0]
+
+    def power(u, v):
+        values = beam_model_on_plane(draws, beams, u, v)
+        lowest[0] = min(lowest[0], float(np.min(values)) / float(np.max(values)))
+        return np.maximum(values, 0.0)
+
+    grid = GridBeam.from_function(
+        power,
         x_star=beams.x0,
         y_star=beams.y0,
         half_width_rad=half,
         step_rad=step,
         meta={"source": "beaminfer export: posterior-mean beam"},
     )
+    return grid, lowest[0]
 
 
 def export_products(
@@ -224,7 +244,7 @@ def export_products(
     Raises
     ------
     BeamInferError
-        Bad options, an unusable run or posterior, a Gauss-Hermite posterior, existing
+        Bad options, an unusable run or posterior, existing
         outputs without ``force``. Nothing is written then.
     """
     from beaminfer.products.window.compute import check_lmax
@@ -258,7 +278,7 @@ def export_products(
     blm_mean, se_bl = mean_blm(beams, lmax, mmax, used)
     blm_k = draw_blms(beams, index, lmax, mmax)
     pix, values = _healpix_map(draws, beams, nside)
-    grid = _grid_beam(draws, beams)
+    grid, clipped = _grid_beam(draws, beams)
     record = beam_record(draws, beams)
 
     inputs = [{"path": r["path"], "sha256": r["sha256"], "model": r["model"]} for r in draws.inputs]
@@ -327,6 +347,7 @@ def export_products(
             "bl_mc_standard_error_max": float(np.max(se_bl)),
             "bl": _bl_m0(blm_mean, lmax).tolist(),
         },
+        "grasp_clipped_min_of_peak": clipped,
         "conventions": CONVENTIONS,
         "files": {p.name: p.name for p in paths},
         **record,
