@@ -98,6 +98,7 @@ def _check_results(cfg, res, out):
     for r in res:
         assert r["status"] == "ok", r.get("error")
         assert (out / "sims" / f"sim_{r['index']:05d}.json").is_file()
+        assert r["likelihood"].startswith("white") and r["map_likelihood"] == r["likelihood"]
         for p in r["params"].values():
             assert 0 <= p["rank"] <= cfg.n_ranks
             assert np.isfinite(p["r_hat"]) and p["ess_bulk"] > 0
