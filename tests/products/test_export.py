@@ -192,24 +192,30 @@ def test_cli_export_run_dir_and_errors(tmp_path, capsys):
     assert not (tmp_path / "x").exists()
 
 
-def _hermite_posterior(tmp_path, *, draws=100, seed=0):
-    """A narrow hermite4 posterior at the pole: one coefficient set drawn from the prior."""
-    from beaminfer.beams import shapelets
+def _hermite_posterior(tmp_path, *, draws=100, seed=0, wing=None):
+    """A narrow hermite4 posterior at the pole: one coefficient set drawn from the prior
+    (with ``wing``, a hermite4w posterior whose wing amplitudes are all ``wing``)."""
+    from beaminfer.beams import shapelets, wings
     from beaminfer.formats.posterior import write_posterior
 
     rng = np.random.default_rng(seed)
     shape = (2, draws)
     post = {
-        "sigma_arcmin": 20.0 + 1e-4 * rng.standard_normal(shape),
+        "sigma_arcmin": 30.0 + 1e-4 * rng.standard_normal(shape),
         "r": 1.15 + 1e-6 * rng.standard_normal(shape),
         "eps_deg": 30.0 + 1e-4 * rng.standard_normal(shape),
     }
     coeffs = {k: rng.normal(0.0, shapelets.prior_sd(k)) for k in shapelets.coefficient_names(4)}
     for k, a in coeffs.items():
         post[k] = a + 1e-7 * rng.standard_normal(shape)
+    model = "hermite4"
+    if wing is not None:
+        model = "hermite4w"
+        for k in wings.NAMES:
+            post[k] = wing + 1e-7 * rng.standard_normal(shape)
     idata = az.from_dict(posterior=post)
-    idata.posterior.attrs.update(model="hermite4", x_star_nominal=0.0, y_star_nominal=0.0)
-    return write_posterior(idata, tmp_path / "posterior_hermite4.nc"), coeffs
+    idata.posterior.attrs.update(model=model, x_star_nominal=0.0, y_star_nominal=0.0)
+    return write_posterior(idata, tmp_path / f"posterior_{model}.nc"), coeffs
 
 
 def _hermite_model(u1, u2, sigma_arcmin, r, eps_deg, coeffs):
@@ -288,7 +294,7 @@ def test_gauss_hermite_export_m0_is_the_window_and_the_map_is_the_model(tmp_path
     from beaminfer.products.export.products import export_products
     from beaminfer.products.window.products import window_products
 
-    lmax, nside = 1200, 1024
+    lmax, nside = 800, 1024
     path, coeffs = _hermite_posterior(tmp_path, draws=20)
     window_products([path], tmp_path / "run", lmax=lmax)
     paths = export_products(
@@ -318,16 +324,16 @@ def test_gauss_hermite_export_m0_is_the_window_and_the_map_is_the_model(tmp_path
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
 
     # the model on the plane, centred on its centroid (found here numerically)
-    u = np.linspace(-1.0, 1.0, 801) * 0.05
+    u = np.linspace(-1.0, 1.0, 801) * 0.08
     uu, vv = np.meshgrid(u, u, indexing="ij")
-    jj = _hermite_model(uu, vv, 20.0, 1.15, 30.0, coeffs)
+    jj = _hermite_model(uu, vv, 30.0, 1.15, 30.0, coeffs)
     mass = jj.sum()
     cx, cy = (jj * uu).sum() / mass, (jj * vv).sum() / mass
     area = mass * (u[1] - u[0]) ** 2
-    pix = hp.query_disc(nside, (0.0, 0.0, 1.0), 0.05)
+    pix = hp.query_disc(nside, (0.0, 0.0, 1.0), 0.06)
     theta, phi = hp.pix2ang(nside, pix)
     x, y = np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi)
-    model = _hermite_model(x + cx, y + cy, 20.0, 1.15, 30.0, coeffs) / area
+    model = _hermite_model(x + cx, y + cy, 30.0, 1.15, 30.0, coeffs) / area
     peak = model.max()
     inside = model > 0.01 * peak
     assert inside.sum() > 500
@@ -339,3 +345,29 @@ def test_gauss_hermite_export_m0_is_the_window_and_the_map_is_the_model(tmp_path
     assert js["parameters"]["x_star"]["mean"] == pytest.approx(cx, abs=1e-9)
     assert js["parameters"]["y_star"]["mean"] == pytest.approx(cy, abs=1e-9)
     assert js["grasp_clipped_min_of_peak"] <= 0.0
+
+
+def test_gauss_hermite_wing_export_m0_is_the_window_and_the_map_the_blm(tmp_path):
+    """A hermite4w posterior (radial wings): m = 0 of the mean b_lm is the mean of the
+    draws' windows (draw_windows, what window.fits takes the median of) to 1e-12; the map
+    synthesised from them matches the exported HEALPix model within 1e-3 of the peak inside
+    -20 dB (the wing term is in both)."""
+    from beaminfer.products.export.products import export_products
+    from beaminfer.products.window.compute import draw_windows
+    from beaminfer.products.window.read import read_window_draws
+
+    lmax, nside = 800, 1024
+    path, _ = _hermite_posterior(tmp_path, draws=10, wing=0.5)
+    paths = export_products(tmp_path / "e", posteriors=[path], lmax=lmax, n_draws=2, nside=nside)
+    blm, mmax = hp.read_alm(str(paths[0]), return_mmax=True)
+    ell = np.arange(lmax + 1)
+    bl = blm[hp.Alm.getidx(lmax, ell, 0)].real * np.sqrt(4 * np.pi / (2 * ell + 1))
+    windows = draw_windows(read_window_draws([str(path)]), lmax)
+    np.testing.assert_allclose(bl, windows.mean(axis=0), rtol=0, atol=1e-12)
+    beam = hp.read_map(str(paths[2]), partial=True)
+    seen = np.flatnonzero(beam != hp.UNSEEN)
+    peak = beam[seen].max()
+    inside = seen[beam[seen] > 0.01 * peak]
+    synth = hp.alm2map(blm, nside, lmax=lmax, mmax=mmax)
+    assert np.max(np.abs(synth[inside] - beam[inside])) < 1e-3 * peak
+    assert json.loads(paths[4].read_text())["inputs"][0]["model"] == "hermite4w"
