@@ -20,6 +20,7 @@ that ``import beaminfer`` is fast and changes no global state:
 Everything else is internal.
 """
 
+import importlib
 from importlib.metadata import PackageNotFoundError, version
 
 try:
@@ -47,8 +48,6 @@ def __getattr__(name: str):
     if name in API:
         # by name, not an import statement: the layers below import this package for
         # __version__ only, and must not appear to depend on the top of the house
-        import importlib
-
         return getattr(importlib.import_module(f"{__name__}.api"), name)
     raise AttributeError(f"module 'beaminfer' has no attribute {name!r}")
 

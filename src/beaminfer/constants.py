@@ -23,6 +23,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from beaminfer.errors import ScenarioError
+
 ARCMIN_PER_RAD = 10800.0 / 3.141592653589793
 RAD_PER_ARCMIN = 1.0 / ARCMIN_PER_RAD
 SPEED_OF_LIGHT_KM_S = 299792.458
@@ -233,8 +235,6 @@ def published_tb(planet_name: str, freq_ghz: float, source: str = "planck_lfi") 
     beaminfer.errors.ScenarioError
         If the source has no value for that planet and band.
     """
-    from beaminfer.errors import ScenarioError
-
     key = (str(planet_name).strip().lower(), float(freq_ghz))
     rec = PUBLISHED_TB.get(key)
     if rec is None or rec.source_key != source:
@@ -250,8 +250,6 @@ def published_tb(planet_name: str, freq_ghz: float, source: str = "planck_lfi") 
 
 def planet(name: str) -> Planet:
     """Look up a planet by (case-insensitive) name; a clear error if unknown."""
-    from beaminfer.errors import ScenarioError
-
     key = str(name).strip().lower()
     if key not in PLANETS:
         raise ScenarioError(f"unknown planet {name!r}: choose one of {sorted(PLANETS)}")

@@ -10,6 +10,9 @@ just :func:`enable_float64`).
 from __future__ import annotations
 
 import os
+import sys
+import tempfile
+import time
 from pathlib import Path
 
 
@@ -86,8 +89,6 @@ def stage(name: str) -> None:
     writing) when the stage is reached, whatever the machine's speed.
     """
     if os.environ.get(STAGE_ENV):
-        import sys
-
         try:
             print(f"beaminfer-stage: {name}", file=sys.stderr, flush=True)
         except (OSError, ValueError):  # pragma: no cover - stderr closed
@@ -95,15 +96,11 @@ def stage(name: str) -> None:
 
 
 def _say(text: str) -> None:
-    import sys
-
     print(f"beaminfer: {text}", file=sys.stderr, flush=True)
 
 
 def _writable(folder: Path) -> bool:
     """Whether ``folder`` can be made and a file written into it (tried, not guessed)."""
-    import tempfile
-
     try:
         folder.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".probe-"):
@@ -126,8 +123,6 @@ def _remove_unreadable_entries(folder: Path) -> int:
     Only entries written (or changed) since the folder's last check are read: an entry
     is damaged when its write was cut short, so this costs little on every run.
     """
-    import time
-
     from jax._src.compilation_cache import decompress_executable
 
     stamp = folder / CHECKED_STAMP

@@ -20,6 +20,7 @@ import hashlib
 import json
 import math
 from dataclasses import dataclass
+from importlib.resources import files
 from pathlib import Path
 
 from beaminfer.config.schema import build, parse_toml, read_toml, reject_unknown, require
@@ -215,8 +216,6 @@ def load(path) -> FocalPlane:
 
 def shipped_path(name: str) -> Path | None:
     """The package's focal-plane file ``name`` (``"lfi"``), or None."""
-    from importlib.resources import files
-
     p = Path(str(files("beaminfer") / "data" / "focalplanes" / f"{name}.toml"))
     return p if p.is_file() else None
 

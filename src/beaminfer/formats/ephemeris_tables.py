@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from beaminfer.errors import EphemerisError
-from beaminfer.formats.files import sha256_file
+from beaminfer.formats.files import sha256_file, write_text_atomic
 
 __all__ = [
     "AU_KM",
@@ -557,8 +557,6 @@ def write_state_csv(path, jd_tdb, pos_km, vel_km_s=None, *, frame: str, centre: 
     header : iterable of str
         More ``# key: value`` lines (provenance).
     """
-    from beaminfer.formats.files import write_text_atomic
-
     cols = ["jd_tdb", "x_km", "y_km", "z_km"]
     data = [np.asarray(jd_tdb, float)[:, None], np.asarray(pos_km, float)]
     if vel_km_s is not None:

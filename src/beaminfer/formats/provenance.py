@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import subprocess
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
@@ -62,8 +63,6 @@ def git_record() -> dict:
     dict
         ``{"git_commit": str, "git_dirty": bool}`` or ``{}``.
     """
-    import subprocess
-
     src = Path(__file__).resolve().parents[1]  # the beaminfer package folder
     top = next((d for d in src.parents if (d / ".git").exists()), None)
     if top is None:

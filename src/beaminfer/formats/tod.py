@@ -20,6 +20,7 @@ present and finite (:func:`require_optional`).
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -79,8 +80,6 @@ def data_checksum(ds) -> str:
     str
         64 hexadecimal digits.
     """
-    import hashlib
-
     h = hashlib.sha256()
     for name in sorted(ds.data_vars):
         values = np.ascontiguousarray(ds[name].values)

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline
 
+from beaminfer.config.paths import is_kernel_name
 from beaminfer.constants import L2_DISTANCE_KM, SECONDS_PER_DAY, SPEED_OF_LIGHT_KM_S
 from beaminfer.errors import ScenarioError
 
@@ -74,8 +75,6 @@ def kernel_path(ephemeris: str) -> str:
     ScenarioError
         No installed package ships the named kernel, or the file does not exist.
     """
-    from beaminfer.config.paths import is_kernel_name
-
     if is_kernel_name(ephemeris):
         name = ephemeris.lower()
         try:
