@@ -14,6 +14,7 @@ barycentric), ``ring`` and ``spin_axis`` (sample, 3).
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -66,8 +67,6 @@ def flag_nonfinite(values: np.ndarray, flags: np.ndarray, name: str, where: str)
     A data gap (a NaN signal) is flagged rather than refused, and the count is said, so
     that no sample is lost without a word.
     """
-    import sys
-
     bad = ~np.isfinite(values)
     n_bad = int(bad.sum())
     if n_bad:

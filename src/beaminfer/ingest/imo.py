@@ -43,6 +43,7 @@ import numpy as np
 
 from beaminfer.config.focalplane import Detector, FocalPlane, dumps, loads
 from beaminfer.errors import BeamInferError
+from beaminfer.formats.files import refuse_existing, write_text_atomic
 from beaminfer.ingest.quaternions import axes
 
 #: T_CMB (K), Fixsen 2009.
@@ -222,8 +223,6 @@ def imo_focal_plane(
 
 def write_imo_focal_plane(path, out, *, force: bool = False, **options) -> Path:
     """Write :func:`imo_focal_plane`'s TOML to ``out`` (atomically); returns its path."""
-    from beaminfer.formats.files import refuse_existing, write_text_atomic
-
     out = Path(out)
     refuse_existing([out], force)
     fp = imo_focal_plane(path, **options)

@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from beaminfer.constants import SECONDS_PER_DAY
@@ -117,8 +118,6 @@ def read_litebird(path, detector: str, *, time_scale: str = "UTC") -> ExternalTO
     -------
     ExternalTOD
     """
-    import h5py
-
     p = Path(path)
     where = str(p)
     if not p.is_file():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from beaminfer.errors import BeamInferError
 from beaminfer.ingest.external import ExternalTOD
+from beaminfer.ingest.litebird import read_litebird
 
 #: The formats ``beaminfer import`` reads.
 FORMATS = ("generic", "litebird")
@@ -16,7 +17,5 @@ def read_external(fmt: str, path, detector: str) -> ExternalTOD:
 
         return read_generic(path, detector)
     if fmt == "litebird":
-        from beaminfer.ingest.litebird import read_litebird
-
         return read_litebird(path, detector)
     raise BeamInferError(f"unknown input format {fmt!r} (one of {', '.join(FORMATS)})")

@@ -25,10 +25,12 @@ import glob
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from beaminfer.constants import SECONDS_PER_DAY
 from beaminfer.errors import BeamInferError
+from beaminfer.formats.ephemeris_tables import read_state_table
 from beaminfer.formats.files import atomic_group, refuse_existing, sha256_file
 from beaminfer.formats.tod import write_tod
 from beaminfer.geometry.ephemeris import tabulate_body
@@ -46,6 +48,8 @@ from beaminfer.ingest.convert import (
 )
 from beaminfer.ingest.external import ExternalTOD
 from beaminfer.ingest.geometry import spacecraft, spacecraft_source
+from beaminfer.ingest.litebird import _epoch
+from beaminfer.ingest.read import read_external
 from beaminfer.ingest.timescale import to_jd_tdb
 
 __all__ = [
@@ -145,10 +149,6 @@ def _generic_span(path: Path):
 
 
 def _litebird_span(path: Path):
-    import h5py
-
-    from beaminfer.ingest.litebird import _epoch
-
     where = str(path)
     try:
         f = h5py.File(path, "r")
@@ -394,9 +394,6 @@ def import_timeline(
         A gap, an unreconcilable overlap, a file of another detector or noise level, no
         transit; nothing is written then.
     """
-    from beaminfer.formats.ephemeris_tables import read_state_table
-    from beaminfer.ingest.read import read_external
-
     if not chunk_s > 0:
         raise BeamInferError("--chunk-s must be > 0")
     if cut is None and radius_deg is not None:

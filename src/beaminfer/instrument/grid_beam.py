@@ -26,6 +26,14 @@ import numpy as np
 
 from beaminfer.constants import ARCMIN_PER_RAD, FWHM_PER_SIGMA
 from beaminfer.errors import BeamInferError
+from beaminfer.formats.grasp import (
+    GraspGrid,
+    GraspGridSet,
+    grid_to_uv,
+    read_grasp_grid,
+    uv_to_grid,
+    write_grasp_grid,
+)
 from beaminfer.instrument.beams import gaussian_response
 
 __all__ = [
@@ -310,8 +318,6 @@ class GridBeam:
         The grid coordinates are the offsets (u, v); x* and y* go in header lines
         ``x_star = ...``, ``y_star = ...`` that `from_grasp` reads back.
         """
-        from beaminfer.formats.grasp import GraspGrid, GraspGridSet, write_grasp_grid
-
         f = np.zeros(self.power.shape + (2,), dtype=np.complex128)
         f[..., 0] = np.sqrt(self.power)
         s = GraspGridSet(
@@ -368,8 +374,6 @@ class GridBeam:
         box of the file's points, with the file's finest angular step; points of that
         box outside the file's coverage get 0.
         """
-        from beaminfer.formats.grasp import grid_to_uv, read_grasp_grid
-
         g = read_grasp_grid(path)
         if not 0 <= set_index < g.nset:
             raise BeamError(f"{path}: set_index {set_index} out of range (NSET = {g.nset})")
@@ -458,8 +462,6 @@ def _span_axis(lo: float, hi: float, step: float) -> np.ndarray:
 def _resample_native(igrid, x, y, p, ua, va, method):
     """Power on the regular (ua, va) grid from a grid regular in GRASP coordinates (x, y)."""
     from scipy.interpolate import RegularGridInterpolator
-
-    from beaminfer.formats.grasp import uv_to_grid
 
     if x[0] > x[-1]:
         x, p = x[::-1], p[::-1, :]

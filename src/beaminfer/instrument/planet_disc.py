@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from beaminfer.constants import planet
+from beaminfer.constants import SATURN_RINGS, planet
 
 __all__ = ["DISCS", "disc_area_km2", "projected_polar_radius_km", "spheroid_area_km2"]
 
@@ -128,8 +128,6 @@ def saturn_ring_areas_km2(sub_latitude_rad: float, radius_eq_km=None, radius_pol
     tuple of float
         (hidden, ring) in km^2; (0, 0) at B = 0 (rings edge on).
     """
-    from beaminfer.constants import SATURN_RINGS
-
     p = planet("saturn")
     r_eq = p.radius_eq_km if radius_eq_km is None else float(radius_eq_km)
     r_pol = p.radius_pol_km if radius_pol_km is None else float(radius_pol_km)

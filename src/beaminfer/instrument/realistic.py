@@ -17,8 +17,11 @@ import math
 from functools import lru_cache
 from pathlib import Path
 
+from beaminfer.constants import ARCMIN_PER_RAD
 from beaminfer.errors import BeamInferError, ScenarioError
+from beaminfer.formats.files import sha256_file
 from beaminfer.instrument.grid_beam import GridBeam, gaussian_fit
+from beaminfer.instrument.physical_optics import load_physical_optics, physical_optics_beam
 
 __all__ = ["resolve_grid_file", "load_grid_beam", "grid_beam_attrs"]
 
@@ -54,11 +57,6 @@ def _load(path: str, mtime_ns: int, x_star: float, y_star: float) -> GridBeam:
         if p.suffix.lower() in GRASP_SUFFIXES:
             beam = GridBeam.from_grasp(p, x_star=x_star, y_star=y_star)
         else:
-            from beaminfer.instrument.physical_optics import (
-                load_physical_optics,
-                physical_optics_beam,
-            )
-
             po = load_physical_optics(p)
             po = dataclasses.replace(po, x_star=x_star, y_star=y_star)
             beam = physical_optics_beam(po)
@@ -86,9 +84,6 @@ def load_grid_beam(sc) -> GridBeam:
 
 def grid_beam_attrs(beam: GridBeam, level_db: float = -20.0) -> dict:
     """TOD attributes describing a grid beam: source, solid angle, main-lobe fit."""
-    from beaminfer.constants import ARCMIN_PER_RAD
-    from beaminfer.formats.files import sha256_file
-
     src = str(beam.meta.get("source", ""))
     shape = gaussian_fit(beam, level_db)
     eps_deg = math.degrees(shape.angle_rad)

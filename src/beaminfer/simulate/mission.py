@@ -8,7 +8,9 @@ from pathlib import Path
 import numpy as np
 
 from beaminfer.config.scenario import ScanLaw, Scenario
+from beaminfer.constants import PLANETS
 from beaminfer.errors import EphemerisError
+from beaminfer.formats.ephemeris_tables import read_observer_table, read_state_table
 from beaminfer.geometry.ephemeris import (
     BodyTable,
     Orbit,
@@ -131,8 +133,6 @@ def build_geometry(sc: Scenario, planets=None) -> MissionGeometry:
 def orbit_choice(sc: Scenario) -> OrbitChoice:
     """The scenario's spacecraft: ``mission.spacecraft_ephemeris`` (a state table) when
     given, else the L2 model on the ``mission.lissajous_*`` orbit."""
-    from beaminfer.formats.ephemeris_tables import read_state_table
-
     m = sc.mission
     table = read_state_table(m.spacecraft_ephemeris) if m.spacecraft_ephemeris else None
     return OrbitChoice(
@@ -146,9 +146,6 @@ def orbit_choice(sc: Scenario) -> OrbitChoice:
 
 def planet_observer_table(path) -> ObservedPlanet:
     """A planet's direction from a Horizons OBSERVER table (``mission.planet_table``)."""
-    from beaminfer.constants import PLANETS
-    from beaminfer.formats.ephemeris_tables import read_observer_table
-
     obs = observed_planet(read_observer_table(path))
     if obs.name not in PLANETS:
         raise EphemerisError(

@@ -6,6 +6,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from beaminfer import __version__
 from beaminfer.beams.scenario import scenario_beam
@@ -23,6 +24,7 @@ from beaminfer.instrument.noise import (
     white_sigma_from_net,
 )
 from beaminfer.instrument.planet_disc import disc_area_km2, saturn_ring_areas_km2
+from beaminfer.instrument.realistic import grid_beam_attrs
 from beaminfer.instrument.solid_angle import main_beam_solid_angle_sr
 from beaminfer.simulate.mission import MissionGeometry, build_geometry
 from beaminfer.simulate.transits import (
@@ -239,8 +241,6 @@ def simulate_transit(
             }
         )
     else:
-        from beaminfer.instrument.realistic import grid_beam_attrs
-
         attrs["grid_file"] = sc.beam.grid_file
         attrs.update(grid_beam_attrs(beam))
     return make_dataset(smp, signal, noise, attrs)
@@ -281,8 +281,6 @@ def simulate(
     list of Path
         The TOD files, one per transit.
     """
-    from tqdm.auto import tqdm
-
     seed = sc.seed if seed is None else seed
     out_dir = Path(out_dir)
     wanted = [(p, k) for p in sc.targets.planets for k in sc.targets.transits]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+from beaminfer.instrument.physical_optics import load_physical_optics, physical_optics_beam
 from beaminfer.studies.cmb.config import CmbConfig, RealisticBeam
 from beaminfer.studies.cmb.study import OffAxisBeam, gaussian_beam, standin_realistic_beam
 
@@ -22,8 +23,6 @@ def physical_optics_offaxis(rb: RealisticBeam) -> OffAxisBeam:
     -------
     OffAxisBeam
     """
-    from beaminfer.instrument.physical_optics import load_physical_optics, physical_optics_beam
-
     gb = physical_optics_beam(load_physical_optics(rb.grid_file))
     half = float(min(abs(gb.u_rad[0]), abs(gb.u_rad[-1]), abs(gb.v_rad[0]), abs(gb.v_rad[-1])))
     return OffAxisBeam(

@@ -12,6 +12,7 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from beaminfer.config.scenario import read_extension_table
 from beaminfer.config.schema import build, require
 from beaminfer.errors import ScenarioError
 from beaminfer.studies.cmb.study import STANDIN_LOBE, TABLE2_CIRCULAR, TABLE2_ELLIPTICAL
@@ -192,8 +193,6 @@ def read_cmb_config(path: str | Path) -> tuple[CmbConfig, str]:
     -------
     tuple of (CmbConfig, str)
     """
-    from beaminfer.config.scenario import read_extension_table
-
     p = Path(path)
     raw, text = read_extension_table(p, "cmb")
     return parse_cmb(raw, base=p.parent, where=str(p)), text

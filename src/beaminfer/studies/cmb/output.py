@@ -12,6 +12,7 @@ import numpy as np
 
 from beaminfer.formats.files import sha256_file, write_atomic, write_json_atomic
 from beaminfer.formats.provenance import version_attrs, version_record
+from beaminfer.studies.cmb.convolve import beam_pointing
 from beaminfer.studies.cmb.study import difference_pairs
 
 TOD_NAME = "cmb_tod.nc"
@@ -89,8 +90,6 @@ def tod_dataset(res, samples, beams, cfg, text: str, cl_path: Path):
     xarray.Dataset
     """
     import xarray as xr
-
-    from beaminfer.studies.cmb.convolve import beam_pointing
 
     data = {}
     dims = ("sample",)

@@ -14,6 +14,7 @@ from beaminfer.studies.cmb.config import (
     read_fits,
     with_fits,
 )
+from beaminfer.studies.cmb.spectrum import default_cl_path, load_cl
 
 
 @dataclass(frozen=True)
@@ -63,7 +64,6 @@ def run_cmb_study(
     from beaminfer.studies.cmb.beams import build_beams
     from beaminfer.studies.cmb.output import output_paths, write_cmb_products
     from beaminfer.studies.cmb.scan import scan_circles
-    from beaminfer.studies.cmb.spectrum import default_cl_path, load_cl
     from beaminfer.studies.cmb.study import run_study
 
     cfg, text = read_cmb_config(config_path)

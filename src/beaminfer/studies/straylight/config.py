@@ -14,6 +14,7 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from beaminfer.config.scenario import read_extension_table
 from beaminfer.config.schema import build, coerce, reject_unknown, require
 from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR
 from beaminfer.errors import ScenarioError
@@ -204,8 +205,6 @@ def load_straylight(path: str | os.PathLike, **overrides) -> tuple[StraylightCon
     -------
     tuple of (StraylightConfig, str)
     """
-    from beaminfer.config.scenario import read_extension_table
-
     path = Path(path)
     table, text = read_extension_table(path, "straylight")
     return parse_straylight(table, base=path.parent, where=str(path), **overrides), text

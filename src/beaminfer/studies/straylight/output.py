@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from beaminfer import __version__
 from beaminfer.formats.files import atomic_path, sha256_file, write_json_atomic
 from beaminfer.formats.provenance import version_record
 
@@ -135,8 +136,6 @@ def write_maps(out: Path, maps, names, scan) -> list[Path]:
         The files written.
     """
     import healpy as hp
-
-    from beaminfer import __version__
 
     out = Path(out)
     strategy = scan_strategy(scan)

@@ -13,6 +13,7 @@ the cuts of the paper's Fig. 1 (de Maagt et al. 1998).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -135,7 +136,6 @@ class ParametricPattern:
 
     def scaled(self, delta_db: float) -> ParametricPattern:
         """A copy with every sidelobe, lobe and floor level raised by ``delta_db``."""
-        import dataclasses
 
         def up(v):
             return None if v is None else v + delta_db

@@ -8,7 +8,17 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from tqdm import tqdm
+
 from beaminfer.formats.files import refuse_existing
+from beaminfer.studies.straylight.accumulate import TOTAL, simulate_straylight
+from beaminfer.studies.straylight.output import (
+    output_paths,
+    summary_record,
+    write_maps,
+    write_summary,
+)
+from beaminfer.studies.straylight.pattern import directivity_dbi
 
 
 @dataclass(frozen=True)
@@ -66,17 +76,7 @@ def run_straylight(
     -------
     StraylightProducts
     """
-    from tqdm import tqdm
-
-    from beaminfer.studies.straylight.accumulate import TOTAL, simulate_straylight
     from beaminfer.studies.straylight.config import load_straylight
-    from beaminfer.studies.straylight.output import (
-        output_paths,
-        summary_record,
-        write_maps,
-        write_summary,
-    )
-    from beaminfer.studies.straylight.pattern import directivity_dbi
 
     cfg, text = load_straylight(config_path, nside=nside, precession=precession)
     out = Path(out_dir)
