@@ -17,5 +17,9 @@ class OutputExistsError(BeamInferError):
     """An output exists and --force was not given."""
 
 
+class WindowError(BeamInferError):
+    """A window-function input or option is unusable."""
+
+
 class EphemerisError(BeamInferError):
     """An ephemeris file (spacecraft or planet table, JPL kernel) is missing or unusable."""

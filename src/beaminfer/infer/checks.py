@@ -29,7 +29,7 @@ import sys
 
 import numpy as np
 
-from beaminfer.config.scenario import PATCH_BEAM_SIGMAS
+from beaminfer.config.scenario import PATCH_BEAM_SIGMAS, embedded_scenario
 from beaminfer.errors import BeamInferError
 
 #: Smallest prior-to-posterior contraction of the centroid and width for a constrained beam.
@@ -167,7 +167,6 @@ def patch_half_width_deg(attrs) -> float | None:
         return value if math.isfinite(value) else None
     except (KeyError, TypeError, ValueError):
         pass
-    from beaminfer.config.scenario import embedded_scenario
 
     try:
         sc = embedded_scenario(attrs)

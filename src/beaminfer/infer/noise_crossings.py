@@ -33,13 +33,16 @@ O(N) series (:mod:`beaminfer.infer.quasisep`).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 from scipy.linalg import solve_triangular as solve_triangular_np
 
+from beaminfer.constants import RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
+from beaminfer.instrument.noise_psd import noise_covariance
 
 
 class CrossingsTooLong(BeamInferError):
@@ -266,7 +269,6 @@ def raw_covariance(spec, t_s) -> np.ndarray:
         C (mK^2).
     """
     from beaminfer.infer.noise_cov import ring_block_covariance
-    from beaminfer.instrument.noise_psd import noise_covariance
 
     t = np.asarray(t_s, dtype=float)
     q = (t - t[0]) * spec.sample_rate_hz
@@ -406,10 +408,6 @@ def locating_model(model):
         A white model of the same kind and priors on the kept samples (``model`` itself
         made white where nothing is left out).
     """
-    import dataclasses
-
-    from beaminfer.constants import RAD_PER_ARCMIN
-
     p = model.priors
     s_hi = p.sigma_median_arcmin * math.exp(3 * p.sigma_log_sd + 1.5 * p.ln_r_sd)
     radius = (LOCATE_SIGMAS * s_hi + 5 * p.centroid_sd_arcmin) * RAD_PER_ARCMIN

@@ -6,12 +6,13 @@ The files the inference writes are owned by :mod:`beaminfer.formats`
 
 from __future__ import annotations
 
-from beaminfer.config.scenario import Priors, embedded_scenario
+from beaminfer.config.scenario import Priors, embedded_scenario, load
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.tod import load_transits
 from beaminfer.infer.models import BeamModel
 from beaminfer.infer.noise_cov import noise_spec
 from beaminfer.infer.programs import ProgramCache
+from beaminfer.runtime import enable_compile_cache as enable_jax_cache
 
 
 def enable_compile_cache() -> ProgramCache:
@@ -24,8 +25,6 @@ def enable_compile_cache() -> ProgramCache:
         Pass it to :func:`~beaminfer.infer.sample.run_nuts`; memory only where the
         cache folder cannot be made.
     """
-    from beaminfer.runtime import enable_compile_cache as enable_jax_cache
-
     root = enable_jax_cache()
     return ProgramCache(root / "programs" if root is not None else None)
 
@@ -46,8 +45,6 @@ def priors_for(transits, scenario_path: str | None) -> Priors:
         The priors of the fit.
     """
     if scenario_path:
-        from beaminfer.config.scenario import load
-
         return load(scenario_path).priors
     sc = embedded_scenario(transits[0].attrs)
     return sc.priors if sc is not None else Priors()

@@ -38,7 +38,9 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+from tqdm.auto import tqdm
 
+from beaminfer.formats.files import atomic_path
 from beaminfer.infer.models import BeamModel
 from beaminfer.runtime import stage
 
@@ -297,8 +299,6 @@ def _save(path: Path, fn, *args):
     None if it cannot be saved."""
     from jax import export
 
-    from beaminfer.formats.files import atomic_path
-
     try:
         blob = export.export(fn)(*args).serialize()
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -378,8 +378,6 @@ def _drive(progs: Programs, args, n_iter: int, warmup: int, desc: str, progress:
     timing = {}
     bar = None
     if progress:
-        from tqdm.auto import tqdm
-
         bar = tqdm(total=n_iter, desc=f"{desc}: warmup", unit="it")
     try:
         leaves = progs.init(*args)

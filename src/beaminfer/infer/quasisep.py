@@ -61,6 +61,7 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 import numpy as np
+from celerite2 import driver
 from jax.extend.core import Primitive
 from jax.interpreters import ad, batching, mlir
 
@@ -173,8 +174,6 @@ class Factor:
         ndarray
             The product, the shape of ``y``.
         """
-        from celerite2 import driver
-
         y = np.asarray(y, dtype=np.float64)
         if y.shape[0] != self.t.size:
             raise BeamInferError(
@@ -209,8 +208,6 @@ def factor(t_s, white_var, amps, rates) -> Factor:
     BeamInferError
         The times are not sorted, or K is not positive definite to double precision.
     """
-    from celerite2 import driver
-
     t = np.ascontiguousarray(t_s, dtype=np.float64)
     if np.any(np.diff(t) < 0):
         raise BeamInferError("the celerite factorisation needs the samples in time order")

@@ -15,6 +15,7 @@ instead (the benchmark compares the two).
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass, field
 from functools import partial
@@ -276,8 +277,6 @@ def _in_batches(fn, draws: dict, step: int | None) -> np.ndarray:
 
 def to_inference_data(model: BeamModel, result: NutsDraws, info: dict, extra_attrs=None):
     """ArviZ InferenceData: posterior, sample_stats, observed_data, log_likelihood (per ring)."""
-    import json
-
     import arviz as az
 
     posterior = posterior_draws(model, result)
@@ -353,8 +352,6 @@ def draws_contraction(model: BeamModel, draws: dict) -> dict:
 
 def _check_attrs(model: BeamModel, posterior: dict, info: dict) -> dict:
     """Posterior attributes for :func:`summarize`'s checks: contraction, the MAP's chi2."""
-    import json
-
     out = {"contraction_json": json.dumps(draws_contraction(model, posterior))}
     fit = info.get("map") or {}
     if "chi2_dof" in fit and "dof" in fit:
@@ -434,8 +431,6 @@ def _eps_summary(eps):
 
 def _checks(attrs) -> dict:
     """The posterior's checks from its attributes (:func:`to_inference_data`)."""
-    import json
-
     out, messages = {}, []
     if "contraction_json" in attrs:
         contr = json.loads(str(attrs["contraction_json"]))

@@ -9,8 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
+from beaminfer.beams.sidelobe import SidelobeError, sidelobe_from_beam_model
 from beaminfer.constants import PLANETS, RAD_PER_ARCMIN, SATURN_RING_TB_K, planet
 from beaminfer.errors import BeamInferError
+from beaminfer.formats.files import sha256_file
 from beaminfer.formats.provenance import version_record
 from beaminfer.instrument.planet_disc import saturn_ring_areas_km2, spheroid_area_km2
 from beaminfer.products.budget.draws import DISCS, BeamDraws, draws_from_posterior
@@ -806,7 +808,6 @@ def _sidelobe_default(draws: list, given: float | None) -> tuple:
     """
     if given is not None:
         return given, None, None
-    from beaminfer.beams.sidelobe import SidelobeError, sidelobe_from_beam_model
 
     models = [d.meta.get("beam_model") for d in draws if isinstance(d, BeamDraws)]
     if models and models[0] is not None and all(m == models[0] for m in models):
@@ -856,8 +857,6 @@ def _posterior_entry(d: BeamDraws) -> dict:
 
 def budget_from_posteriors(paths, **options) -> dict:
     """Read posterior files and run :func:`tb_budget`; records each file's SHA-256."""
-    from beaminfer.formats.files import sha256_file
-
     paths = [Path(p) for p in ([paths] if isinstance(paths, str | Path) else paths)]
     if not paths:
         raise BudgetError("no posterior file given")

@@ -15,6 +15,7 @@ from beaminfer.constants import PLANETS, RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.posterior import PosteriorError, attr_list, input_files, read_posterior
 from beaminfer.formats.tod import read_tod
+from beaminfer.infer.params import reported
 from beaminfer.instrument.planet_disc import DISCS, disc_area_km2
 from beaminfer.instrument.solid_angle import gaussian_sphere_factor
 
@@ -395,7 +396,6 @@ def laplace_draws(model, map_result: dict, n_draws: int = 4000, seed: int = 0) -
         size = int(np.prod(shape)) if shape else 1
         idx[name] = slice(k, k + size)
         k += size
-    from beaminfer.infer.params import reported
 
     metas = [meta_from_tod_attrs(t.attrs) for t in model.transits]
     nat = {name: theta[:, idx[name]].ravel() for name in model.beam_names}

@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+import csv
+import io
 import math
 from pathlib import Path
 
 import numpy as np
 
+from beaminfer.formats.files import (
+    refuse_existing,
+    write_atomic,
+    write_json_atomic,
+    write_text_atomic,
+)
 from beaminfer.products.budget.compute import LABELS
 
 
@@ -98,9 +106,6 @@ CSV_COLUMNS = (
 
 def budget_csv(result: dict) -> str:
     """The budget rows as CSV text (the T_b intervals on each target's ``total`` row)."""
-    import csv
-    import io
-
     buf = io.StringIO()
     wr = csv.writer(buf, lineterminator="\n")
     wr.writerow(CSV_COLUMNS)
@@ -198,13 +203,6 @@ def write_budget(result: dict, out_dir, force: bool = False) -> list[Path]:
     OutputExistsError
         One of the outputs exists and ``force`` is False (nothing is written).
     """
-    from beaminfer.formats.files import (
-        refuse_existing,
-        write_atomic,
-        write_json_atomic,
-        write_text_atomic,
-    )
-
     out = Path(out_dir)
     paths = [out / name for name in OUTPUT_NAMES]
     refuse_existing(paths, force)

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from beaminfer.beams import registry
 from beaminfer.constants import R_HAT_MAX
 from beaminfer.errors import BeamInferError
+from beaminfer.infer.params import BEAM_NAMES, GAUSSIAN_NAMES
 
 MODES = ("sbc", "coverage")
 #: the likelihood's noise models (``--noise``)
@@ -122,8 +123,6 @@ def param_names(model: str) -> tuple[str, ...]:
         Its natural beam parameters and ``log_r_k``; for a ``hermite<n>`` model the
         Gaussian part's (its coefficients are the fixed beam shape, not ranked).
     """
-    from beaminfer.infer.params import BEAM_NAMES, GAUSSIAN_NAMES
-
     if registry.order_of(model):
         return (*GAUSSIAN_NAMES, "log_r_k")
     return (*BEAM_NAMES[model], "log_r_k")

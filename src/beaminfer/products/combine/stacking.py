@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from beaminfer.products.compare import compare_posteriors
+from beaminfer.products.compare.read import read_posteriors
 from beaminfer.products.window.compute import (
     WindowError,
     draw_windows,
@@ -310,9 +312,6 @@ def loo_weights(posterior_paths) -> tuple[list[str], np.ndarray]:
     tuple
         (model names in the given order, their weights).
     """
-    from beaminfer.products.compare import compare_posteriors
-    from beaminfer.products.compare.read import read_posteriors
-
     named = read_posteriors(list(posterior_paths))
     table = compare_posteriors([(n, idata) for n, idata, _ in named]).table
     names = [n for n, _, _ in named]

@@ -25,7 +25,17 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from beaminfer.beams import shapelets
 from beaminfer.constants import RAD_PER_ARCMIN
+from beaminfer.products.budget.draws import sphere_factor
+from beaminfer.products.window.compute import (
+    draw_windows,
+    first_below,
+    needed_lmax,
+    shape_coordinates,
+    sky_sigmas,
+)
+from beaminfer.products.window.read import posterior_draws
 
 #: Central interval of the reference that the simpler model's median must lie in.
 AGREEMENT_QUANTILES = (0.025, 0.975)
@@ -60,10 +70,6 @@ def _thin(n: int) -> np.ndarray:
 
 def _flux(post, draws, keep: np.ndarray) -> np.ndarray:
     """r_k Omega_sphere per kept draw and transit (the Gaussian or the hermite beam's Omega)."""
-    from beaminfer.beams import shapelets
-    from beaminfer.products.budget.draws import sphere_factor
-    from beaminfer.products.window.compute import shape_coordinates
-
     rk = np.asarray(post["r_k_mk"].values, dtype=np.float64)
     rk = rk.reshape(-1, int(np.prod(rk.shape[2:], dtype=int)))[keep]
     sig = draws.sigma_arcmin[keep]
@@ -97,14 +103,6 @@ def derived_products(idata, label: str = "posterior") -> Products:
         At most :data:`MAX_DRAWS` evenly spaced draws, lmax :data:`LMAX_MARGIN` times
         the 1e-3 point of the median Gaussian part's window.
     """
-    from beaminfer.products.window.compute import (
-        draw_windows,
-        first_below,
-        needed_lmax,
-        sky_sigmas,
-    )
-    from beaminfer.products.window.read import posterior_draws
-
     draws = posterior_draws(idata, label)
     keep = _thin(draws.n_draws)
     x0, y0 = float(np.mean(draws.x_star)), float(np.mean(draws.y_star))

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from beaminfer.errors import BeamInferError
+from beaminfer.products.compare.agreement import agreement, derived_products, describe
 from beaminfer.products.compare.read import POINTWISE_VAR, complexity, loo_data, pointwise
 
 #: A model within this many standard errors of the difference (dse) of the best
@@ -141,8 +142,6 @@ def compare_posteriors(named, products: dict | None = None) -> Comparison:
 
     def products_of(name):
         if name not in cache:
-            from beaminfer.products.compare.agreement import derived_products
-
             try:
                 cache[name] = derived_products(by_name[name], name)
             except BeamInferError as exc:
@@ -173,8 +172,6 @@ def choose(table, products_of=None) -> tuple[str, dict]:
         envelope), those whose products agree with the kept one's (it included), and per
         simpler model its agreement record (or ``{"unavailable": why}``).
     """
-    from beaminfer.products.compare.agreement import agreement
-
     ok = table[table["elpd_diff"] <= DSE_FACTOR * table["dse"]]
     simplest = ok.sort_values(["n_params", "elpd_loo"], ascending=[True, False], kind="stable")
     names = [str(n) for n in simplest.index]
@@ -265,7 +262,6 @@ def format_table(comparison: Comparison) -> str:
             f"{r['max_pareto_k']:>7.2f}{int(r['n_pareto_k_bad']):>6}  {bool(r['warning'])}"
         )
     lines.append(f"selected: {comparison.selected} ({comparison.rule})")
-    from beaminfer.products.compare.agreement import describe
 
     ref = comparison.agreement.get("reference")
     for name, rec in comparison.agreement.get("models", {}).items():

@@ -13,7 +13,9 @@ from beaminfer.products.compare.compute import (
     DSE_FACTOR,
     PARETO_K_MAX,
     Comparison,
+    compare_posteriors,
 )
+from beaminfer.products.compare.read import read_posteriors
 
 #: The files :func:`write_compare` writes.
 OUTPUT_NAMES = ("compare.csv", "compare.json")
@@ -114,9 +116,6 @@ def compare_files(posteriors, out_dir, *, force: bool = False):
     tuple
         ``(Comparison, [csv path, json path])``.
     """
-    from beaminfer.products.compare.compute import compare_posteriors
-    from beaminfer.products.compare.read import read_posteriors
-
     refuse_existing([Path(out_dir) / n for n in OUTPUT_NAMES], force)
     read = read_posteriors(posteriors)
     comparison = compare_posteriors([(name, idata) for name, idata, _ in read])

@@ -30,6 +30,7 @@ from beaminfer.formats.beam_files import write_alm_fits, write_partial_healpix
 from beaminfer.formats.files import refuse_existing, sha256_file, write_json_atomic
 from beaminfer.formats.names import header_text
 from beaminfer.formats.provenance import version_record
+from beaminfer.instrument.grid_beam import GridBeam
 from beaminfer.products.export.compute import (
     MEAN_DRAWS,
     ExportError,
@@ -44,6 +45,8 @@ from beaminfer.products.export.compute import (
     mean_index,
     sky_beams,
 )
+from beaminfer.products.window.compute import check_lmax
+from beaminfer.products.window.read import read_window_draws
 
 #: What ``export`` writes, in order.
 EXPORT_NAMES = (
@@ -161,8 +164,6 @@ def _healpix_map(draws, beams, nside: int):
 
 
 def _grid_beam(draws, beams):
-    from beaminfer.instrument.grid_beam import GridBeam
-
     half = map_radius(beams)
     step = 0.1 * float(np.min(beams.sigma_minus))
     return GridBeam.from_function(
@@ -227,9 +228,6 @@ def export_products(
         Bad options, an unusable run or posterior, a Gauss-Hermite posterior, existing
         outputs without ``force``. Nothing is written then.
     """
-    from beaminfer.products.window.compute import check_lmax
-    from beaminfer.products.window.read import read_window_draws
-
     if (run_dir is None) == (posteriors is None):
         raise ExportError("give a run directory or posterior files (one of them)")
     if posteriors is None:

@@ -9,13 +9,18 @@ and, for a simulated TOD, the true values.
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.files import refuse_existing, sha256_file, write_json_atomic
 from beaminfer.formats.products import read_json
 from beaminfer.formats.provenance import version_record
-from beaminfer.products.noise.compute import NoiseEstimate
+from beaminfer.formats.tod import read_tod
+from beaminfer.products.noise.compute import NoiseEstimate, estimate_noise
+from beaminfer.products.noise.read import default_radius_rad, off_beam_blocks
+from beaminfer.products.noise.welch import welch_spectrum
+from beaminfer.products.noise.whittle import whittle_fit
 
 FORMAT_NAME = "beaminfer-noise-estimate"
 FORMAT_VERSION = 1
@@ -168,11 +173,6 @@ def estimate_dataset(ds, radius_rad=None, *, method="auto", n_phase=48, prior_si
     tuple
         ``(NoiseBlocks or WelchSpectrum, NoiseEstimate)``.
     """
-    from beaminfer.products.noise.compute import estimate_noise
-    from beaminfer.products.noise.read import default_radius_rad, off_beam_blocks
-    from beaminfer.products.noise.welch import welch_spectrum
-    from beaminfer.products.noise.whittle import whittle_fit
-
     if radius_rad is None:
         radius_rad = default_radius_rad(ds.attrs, prior_sigma_arcmin)
     if noise_method(ds.attrs, method) == "blocks":
@@ -217,10 +217,6 @@ def make_noise(
     list of (Path, NoiseEstimate)
         The files written and their estimates.
     """
-    import math
-
-    from beaminfer.formats.tod import read_tod
-
     if not tods:
         raise BeamInferError("no TOD file given")
     refuse_existing([noise_path(t, out_dir) for t in tods], force)

@@ -47,6 +47,7 @@ import math
 import numpy as np
 
 from beaminfer.errors import BeamInferError
+from beaminfer.instrument.noise_psd import ou_rates, ou_variances
 from beaminfer.products.noise.compute import NoiseEstimate
 from beaminfer.products.noise.welch import WelchSpectrum
 
@@ -74,8 +75,6 @@ def ou_shape(f_hz, slope, sample_rate_hz, f_min_hz) -> np.ndarray:
     ndarray
         D_slope at ``f_hz``.
     """
-    from beaminfer.instrument.noise_psd import ou_rates, ou_variances
-
     lam = ou_rates(sample_rate_hz, f_min_hz)
     dt = 1.0 / sample_rate_hz
     v = ou_variances(lam, math.sqrt(sample_rate_hz / 2.0), sample_rate_hz, 1.0, slope)

@@ -11,6 +11,7 @@ peak) or from a MAP fit file (``beaminfer fit``). See ``docs/shape.md``.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
@@ -18,8 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
+from beaminfer.beams.scenario import scenario_beam
+from beaminfer.config.scenario import embedded_scenario
 from beaminfer.constants import ARCMIN_PER_RAD, RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError, TODError
+from beaminfer.formats.files import sha256_file
+from beaminfer.formats.tod import read_tod
 
 __all__ = [
     "NormalisedSamples",
@@ -119,8 +124,6 @@ def read_fit(path) -> dict:
 
 
 def _fit_index(fit: dict, tod_path: str) -> int:
-    from beaminfer.formats.files import sha256_file
-
     sha = sha256_file(tod_path)
     for i, inp in enumerate(fit.get("inputs", [])):
         if inp.get("sha256") == sha:
@@ -133,8 +136,6 @@ def _fit_index(fit: dict, tod_path: str) -> int:
 
 def normalise_tod(path, fit: dict | None = None) -> NormalisedSamples:
     """Read a TOD and turn its samples into beam values (see the module notes)."""
-    from beaminfer.formats.tod import read_tod
-
     ds = read_tod(path)
     good = ds.flags.values == 0
     if not good.any():
@@ -187,12 +188,6 @@ def true_grid_beam(attrs: dict):
     BeamInferError
         If the beam file is gone or changed since the simulation (sha256).
     """
-    import dataclasses
-
-    from beaminfer.beams.scenario import scenario_beam
-    from beaminfer.config.scenario import embedded_scenario
-    from beaminfer.formats.files import sha256_file
-
     src = str(attrs.get("grid_source", ""))
     if not src or not Path(src).is_file():
         raise BeamInferError(f"--compare-fit: the TOD's beam file {src!r} is not available")

@@ -58,7 +58,8 @@ import numpy as np
 
 from beaminfer.beams.harmonics import beam_frame_basis, blm_from_offsets
 from beaminfer.constants import RAD_PER_ARCMIN
-from beaminfer.errors import BeamInferError
+from beaminfer.errors import WindowError
+from beaminfer.products.window.hermite import hermite_windows
 
 #: The B_l^2 level up to which the window is reported and checked.
 BL2_FLOOR = 1e-3
@@ -71,10 +72,6 @@ SIMULTANEOUS_RULE = (
     "median_l +- c sd_l of B_l^2, c the 95 % quantile over draws of max_l |B_l^2 - median_l| "
     "/ sd_l (l with sd_l > 0): 95 % of the draws lie inside at every l at once"
 )
-
-
-class WindowError(BeamInferError):
-    """A window-function input or option is unusable."""
 
 
 def check_lmax(lmax) -> int:
@@ -720,8 +717,6 @@ def draw_windows(
     """
     x0, y0 = float(np.mean(draws.x_star)), float(np.mean(draws.y_star))
     if getattr(draws, "order", 0):
-        from beaminfer.products.window.hermite import hermite_windows
-
         bl = hermite_windows(
             draws.sigma_arcmin,
             *shape_coordinates(draws.r, draws.eps_deg),

@@ -48,7 +48,8 @@ import numpy as np
 
 from beaminfer.beams import registry, shapelets, wings
 from beaminfer.beams.harmonics import beam_frame_basis
-from beaminfer.products.window.compute import WindowError
+from beaminfer.constants import RAD_PER_ARCMIN
+from beaminfer.errors import WindowError
 
 #: The points a Gauss-Hermite window can be symmetrised about.
 CENTRES = ("centroid", "gaussian")
@@ -298,8 +299,6 @@ def draw_arrays(sigma_arcmin, g1, g2, coeffs: dict, order: int) -> tuple:
     tuple
         sigma (rad), g1, g2, each shape (n,), and :func:`coefficient_matrix` (n, n_modes).
     """
-    from beaminfer.constants import RAD_PER_ARCMIN
-
     sig = np.atleast_1d(np.asarray(sigma_arcmin, dtype=np.float64)) * RAD_PER_ARCMIN
     n = sig.size
     g1 = np.broadcast_to(np.asarray(g1, dtype=np.float64), (n,))

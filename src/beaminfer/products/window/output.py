@@ -12,9 +12,22 @@ from pathlib import Path
 import numpy as np
 
 from beaminfer import __version__
-from beaminfer.formats.files import write_atomic, write_json_atomic, write_text_atomic
+from beaminfer.errors import BeamInferError
+from beaminfer.formats.files import (
+    refuse_existing,
+    write_atomic,
+    write_json_atomic,
+    write_text_atomic,
+)
 from beaminfer.formats.provenance import version_record
-from beaminfer.formats.window_files import NORMALISATION, PIXEL_WINDOW
+from beaminfer.formats.window_files import (
+    NORMALISATION,
+    PIXEL_WINDOW,
+    WindowFile,
+    WindowMeta,
+    write_window_fits,
+    write_window_text,
+)
 from beaminfer.products.window.compute import (
     BANDS,
     BL2_FLOOR,
@@ -89,8 +102,6 @@ def window_file(result):
         (LMAX, normalisation, pixel window, beam model, inputs with checksums, version,
         scenario, seeds, the sidelobe settings).
     """
-    from beaminfer.formats.window_files import WindowFile, WindowMeta
-
     st, s = result.stats, result.settings
     cards = []
     f_sl = s["sidelobe_fraction"]
@@ -149,8 +160,6 @@ def write_fits(path, result, *, force: bool = True) -> Path:
     Path
         ``path``. The HDUs: :func:`beaminfer.formats.window_files.window_hdus`.
     """
-    from beaminfer.formats.window_files import write_window_fits
-
     return write_window_fits(path, window_file(result), force=force)
 
 
@@ -171,8 +180,6 @@ def write_text_window(path, result, *, force: bool = True) -> Path:
     Path
         ``path``.
     """
-    from beaminfer.formats.window_files import write_window_text
-
     st = result.stats
     lines = [
         "variance_fraction = " + " ".join(f"{f:.6f}" for f in st.variance_fraction),
@@ -341,9 +348,6 @@ def check_out(out_dir, force: bool) -> Path:
     BeamInferError
         ``out_dir`` is not a folder, or an output exists and not ``force``.
     """
-    from beaminfer.errors import BeamInferError
-    from beaminfer.formats.files import refuse_existing
-
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise BeamInferError(f"--out: not a folder: {out}")

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from beaminfer.beams import registry, shapelets
+from beaminfer.beams import registry, shapelets, wings
 from beaminfer.beams.scenario import scenario_beam
+from beaminfer.config.scenario import embedded_scenario
 from beaminfer.constants import DESIGN_X_STAR, DESIGN_Y_STAR
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.files import sha256_file
@@ -163,8 +165,6 @@ def _hermite_order(path, post, model: str) -> int:
 
 def _wing_names(path, post, model: str) -> tuple[str, ...]:
     """The wing parameters of a posterior: all of them for a ``hermite<n>w`` model, else none."""
-    from beaminfer.beams import wings
-
     found = tuple(str(k) for k in post.data_vars if re.fullmatch(r"wing\d+", str(k)))
     if registry.has_wings(model):
         missing = [k for k in wings.NAMES if k not in found]
@@ -275,8 +275,6 @@ def input_beam(attrs) -> tuple[object | None, str]:
         :class:`~beaminfer.instrument.grid_beam.GridBeam` (None when no scenario is
         embedded or its grid file cannot be found), and a line saying where it came from.
     """
-    from beaminfer.config.scenario import embedded_scenario
-
     try:
         sc = embedded_scenario(attrs, "<posterior scenario>")
     except BeamInferError as exc:
@@ -302,8 +300,6 @@ def _grid_from_tods(sc, attrs) -> tuple[object, str] | None:
     embedded text has lost; the TODs the posterior was sampled from record the file's
     absolute path and checksum. Used only when that file is still there, unchanged.
     """
-    import dataclasses
-
     files = attrs.get("files", [])
     for tod in [files] if isinstance(files, str) else list(files):
         try:

@@ -44,8 +44,12 @@ from pathlib import Path
 
 import numpy as np
 
+from beaminfer.beams.sidelobe import RADIUS_FWHM, grid_sidelobe_fraction
 from beaminfer.constants import ARCMIN_PER_RAD
-from beaminfer.products.window.compute import WindowError, check_lmax, grid_window
+from beaminfer.errors import BeamInferError, WindowError
+from beaminfer.instrument.grid_beam import GridBeam, gaussian_fit
+from beaminfer.instrument.physical_optics import load_physical_optics, physical_optics_beam
+from beaminfer.products.window.compute import check_lmax, grid_window
 
 #: The treatments of B_l(sidelobes) (module docstring).
 TREATMENTS = ("beam model", "far")
@@ -209,15 +213,11 @@ def model_grid(beam_model: Mapping):
     WindowError
         The file is missing.
     """
-    from beaminfer.instrument.grid_beam import GridBeam
-
     path = Path(str(beam_model["path"]))
     if not path.is_file():
         raise WindowError(f"beam model file not found: {path}")
     centre = {k: beam_model[k] for k in ("x_star", "y_star") if beam_model.get(k) is not None}
     if str(beam_model.get("model")) == "physical_optics" or path.suffix.lower() == ".toml":
-        from beaminfer.instrument.physical_optics import load_physical_optics, physical_optics_beam
-
         po = dataclasses.replace(load_physical_optics(path), **centre)
         return physical_optics_beam(po)
     return GridBeam.from_grasp(path, **centre)
@@ -256,8 +256,6 @@ def model_sidelobes(
         The model cannot be read, or its f_sl is not ``f_sl`` (then the budget's f_sl did
         not come from it).
     """
-    from beaminfer.beams.sidelobe import RADIUS_FWHM, grid_sidelobe_fraction
-
     k = RADIUS_FWHM if radius_fwhm is None else float(radius_fwhm)
     grid = model_grid(beam_model)
     beyond = float(beam_model.get("beyond", 0.0) or 0.0)
@@ -274,7 +272,6 @@ def model_sidelobes(
             f"f_sl = {f_sl:.6g} is not the beam model's ({res.f_sl:.6g}, {res.boundary}): "
             "it did not come from this model"
         )
-    from beaminfer.instrument.grid_beam import gaussian_fit
 
     fwhm_rad = gaussian_fit(grid).fwhm_rad
     radius = k * fwhm_rad
@@ -315,8 +312,6 @@ def sidelobe_treatment(
     tuple
         (:class:`SidelobeWindow`, a note when the beam model was given but not used).
     """
-    from beaminfer.errors import BeamInferError
-
     if beam_model is None:
         return far_sidelobes(f_sl, lmax), None
     try:
