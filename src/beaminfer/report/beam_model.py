@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from beaminfer.products.compare.agreement import describe
 from beaminfer.report.cells import fmt, kv_table, table, td
 from beaminfer.report.results import img, read_optional
 
@@ -94,7 +95,6 @@ def agreement_pairs(agreement: dict) -> list[tuple[str, str]]:
     ref = agreement.get("reference")
     if not ref:
         return []
-    from beaminfer.products.compare.agreement import describe
 
     rows = [("reference (richest model within 2 dse)", ref)]
     for name, rec in agreement.get("models", {}).items():

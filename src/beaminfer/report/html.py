@@ -12,7 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from beaminfer import __version__
+from beaminfer.beams.axes import axis_centred
 from beaminfer.constants import ESS_MIN, R_HAT_MAX
+from beaminfer.formats.diagnostics import converged
 from beaminfer.formats.files import write_atomic, write_text_atomic
 from beaminfer.formats.posterior import read_posterior
 from beaminfer.formats.products import (
@@ -82,8 +84,6 @@ _fmt, _td, _table, _kv_table, _img = fmt, td, table, kv_table, img
 
 def _same_branch(centre, *angles):
     """Axis angles (deg) moved by multiples of 180 deg to within 90 deg of ``centre``."""
-    from beaminfer.beams.axes import axis_centred
-
     return tuple(None if a is None else float(axis_centred(a, float(centre))) for a in angles)
 
 
@@ -230,8 +230,6 @@ def shown_posterior(idata, post: dict):
     arviz.InferenceData
         ``idata`` itself when nothing moves, else a copy with ``eps_deg`` centred.
     """
-    from beaminfer.beams.axes import axis_centred
-
     centre = post.get("eps_deg", {}).get("mean")
     if "eps_deg" not in idata.posterior or centre is None:
         return idata
@@ -334,8 +332,6 @@ def build_report(run_dir, *, manifest: dict | None = None) -> list[Path]:
     list of Path
         The PNG figures, then ``report.html``.
     """
-    from beaminfer.formats.diagnostics import converged
-
     d = Path(run_dir)
     manifest = manifest if manifest is not None else read_json(d / MANIFEST)
     settings = manifest["settings"]

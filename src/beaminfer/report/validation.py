@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -16,8 +17,6 @@ from beaminfer.products.calibration.config import INTERVALS, EnsembleConfig, par
 
 def to_dataset(cfg: EnsembleConfig, results: list[dict], summary: dict):
     """xarray Dataset: per-simulation ranks, truths, posterior moments, diagnostics; tests."""
-    import json
-
     import xarray as xr
 
     names = list(param_names(cfg.model))

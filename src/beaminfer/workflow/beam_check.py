@@ -13,11 +13,18 @@ from the simulator, :func:`beaminfer.instrument.solid_angle.main_beam_solid_angl
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
 from beaminfer.beams import registry, shapelets
+from beaminfer.beams.scenario import scenario_beam
 from beaminfer.constants import RAD_PER_ARCMIN
+from beaminfer.formats.files import write_json_atomic
+from beaminfer.formats.posterior import read_posterior
+from beaminfer.formats.products import jsonable
+from beaminfer.formats.provenance import version_record
+from beaminfer.instrument.solid_angle import main_beam_solid_angle_sr
 
 #: Name of the product.
 BEAM_MODEL_JSON = "beam_model.json"
@@ -99,9 +106,6 @@ def beam_record(posterior_path, true_beam) -> dict:
         ``input_db`` (the input in dB), ``max_abs_difference_in_contour`` and
         ``omega_sphere_rel_diff``.
     """
-    from beaminfer.formats.posterior import read_posterior
-    from beaminfer.instrument.solid_angle import main_beam_solid_angle_sr
-
     post = posterior_path
     if not hasattr(post, "data_vars"):
         post = read_posterior(posterior_path).posterior
@@ -169,12 +173,5 @@ def write_beam_record(posterior_path, sc, out_dir) -> list:
     list of Path
         The one file.
     """
-    from pathlib import Path
-
-    from beaminfer.beams.scenario import scenario_beam
-    from beaminfer.formats.files import write_json_atomic
-    from beaminfer.formats.products import jsonable
-    from beaminfer.formats.provenance import version_record
-
     record = {**version_record(), **jsonable(beam_record(posterior_path, scenario_beam(sc)))}
     return [write_json_atomic(Path(out_dir) / BEAM_MODEL_JSON, record, force=True)]

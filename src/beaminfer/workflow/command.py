@@ -7,10 +7,17 @@ only collects the sub-commands' parsers).
 from __future__ import annotations
 
 import contextlib
+import errno
+import gc
+import os
 import sys
 from pathlib import Path
 
 from beaminfer.errors import BeamInferError
+from beaminfer.formats.files import remove_stale_temporaries, sha256_file
+from beaminfer.runtime import enable_float64, stage, use_agg_backend
+from beaminfer.workflow.interrupt import Interrupt, arm, exit_code, message
+from beaminfer.workflow.rundir import claim_folder
 
 
 def execute(build_parser, argv=None) -> int:
@@ -38,9 +45,6 @@ def execute(build_parser, argv=None) -> int:
     (:mod:`beaminfer.workflow.interrupt`; the entry point installs its handlers before
     anything heavy is imported).
     """
-    from beaminfer.runtime import stage
-    from beaminfer.workflow.interrupt import Interrupt, arm
-
     name = "beaminfer"
     try:
         # the latch: an interrupt a library swallows (one landing in JAX's garbage-
@@ -56,7 +60,6 @@ def execute(build_parser, argv=None) -> int:
                 return 2
             name = f"beaminfer {args.command}"
             stage("parsed")
-            from beaminfer.runtime import enable_float64, use_agg_backend
 
             if getattr(args, "uses_jax", True):  # False: the command never loads JAX
                 enable_float64()
@@ -122,7 +125,6 @@ def _claim_output(args):
     folder = output_folder(args)
     if folder is None:
         return None
-    from beaminfer.workflow.rundir import claim_folder
 
     identity = None
     names = getattr(args, "identity", None)
@@ -140,8 +142,6 @@ def refuse_repeated_inputs(args) -> None:
     BeamInferError
         Naming both files.
     """
-    from beaminfer.formats.files import sha256_file
-
     for value in vars(args).values():
         if not isinstance(value, list | tuple) or len(value) < 2:
             continue
@@ -163,17 +163,12 @@ def _identity_value(value):
     if isinstance(value, list | tuple):
         return [_identity_value(v) for v in value]
     if isinstance(value, str | Path) and Path(value).is_file():
-        from beaminfer.formats.files import sha256_file
-
         return {"sha256": sha256_file(value)}
     return value
 
 
 def _os_error_text(exc: OSError) -> str:
     """One line for an OSError: what failed, on which file."""
-    import errno
-    import os
-
     where = f": {exc.filename}" if getattr(exc, "filename", None) else ""
     if exc.errno in (errno.ENOSPC, getattr(errno, "EDQUOT", -1)):
         return f"no space left on the device{where}; nothing half-written was kept"
@@ -186,8 +181,6 @@ def _os_error_text(exc: OSError) -> str:
 def _close_open_files() -> None:
     """Close every HDF5 file still open (xarray's cache, h5py), so that the interpreter's
     shutdown does not crash in the HDF5 library after a failed write."""
-    import gc
-
     with contextlib.suppress(Exception):
         if "xarray" in sys.modules:
             from xarray.backends.file_manager import FILE_CACHE
@@ -208,8 +201,6 @@ def _close_open_files() -> None:
 
 def _remove_stale_temporaries(name: str, args) -> None:
     """Remove the temporaries that killed writers left in the command's output folder."""
-    from beaminfer.formats.files import remove_stale_temporaries
-
     folder = output_folder(args)
     if folder is None:
         return
@@ -219,10 +210,6 @@ def _remove_stale_temporaries(name: str, args) -> None:
 
 def _exit_interrupted(name: str) -> None:
     """Say the command was interrupted, flush stdio and leave with 130 / 143 at once."""
-    import os
-
-    from beaminfer.workflow.interrupt import exit_code, message
-
     try:
         print(message(name), file=sys.stderr)
         for stream in (sys.stdout, sys.stderr):

@@ -20,6 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from beaminfer.errors import BeamInferError
+from beaminfer.formats.files import atomic_group, refuse_existing
+from beaminfer.formats.provenance import sha256_text, version_record
 
 __all__ = ["transits_path", "write_ephemeris"]
 
@@ -64,8 +66,6 @@ def _utc(jd_tdb) -> list[str]:
 
 
 def _header(sc, geom, step_h: float, detectors) -> list[str]:
-    from beaminfer.formats.provenance import sha256_text, version_record
-
     lines = [f"# {k}: {v}" for k, v in version_record().items()]
     lines += [
         f"# scenario: {sc.path}",
@@ -136,7 +136,6 @@ def write_ephemeris(
         A step that is not positive, or more than 10 million rows; an ephemeris file that
         does not cover the mission; existing outputs without ``force``.
     """
-    from beaminfer.formats.files import atomic_group, refuse_existing
     from beaminfer.simulate.mission import build_geometry
     from beaminfer.simulate.predict import planet_track, predict_transits
 

@@ -13,8 +13,9 @@ from dataclasses import asdict, replace
 from pathlib import Path
 
 from beaminfer.beams.registry import order_of
+from beaminfer.config.scenario import load
 from beaminfer.errors import BeamInferError
-from beaminfer.formats.files import write_text_atomic
+from beaminfer.formats.files import sha256_file, write_text_atomic
 from beaminfer.formats.products import (
     MANIFEST,
     PPC,
@@ -25,11 +26,14 @@ from beaminfer.formats.products import (
     sample_paths,
 )
 from beaminfer.formats.provenance import sha256_text, version_record
+from beaminfer.infer.ppc import PPC_DRAWS
+from beaminfer.products.budget import check_budget_table
 from beaminfer.products.compare import OUTPUT_NAMES as COMPARE_NAMES
 from beaminfer.runtime import stage
 from beaminfer.workflow.beam_check import BEAM_MODEL_JSON, write_beam_record
 from beaminfer.workflow.interrupt import Interrupt
 from beaminfer.workflow.rundir import RunDir, now
+from beaminfer.workflow.sample import sample_products
 from beaminfer.workflow.select import AUTO, run_selection
 from beaminfer.workflow.settings import RunSettings
 from beaminfer.workflow.steps import (
@@ -74,8 +78,6 @@ def run_pipeline(settings: RunSettings, out_dir, *, force: bool = False, progres
 
 
 def _run(settings: RunSettings, out_dir, force, progress, interrupt) -> Path:
-    from beaminfer.config.scenario import load
-
     scenario_path = Path(settings.scenario)
     sc = load(scenario_path)
     planets = sorted(set(sc.targets.planets))
@@ -98,8 +100,6 @@ def check_run_scenario(sc, where) -> None:
     BeamInferError
         Naming the key.
     """
-    from beaminfer.products.budget import check_budget_table
-
     if not (sc.noise.white_sigma_mk > 0 or sc.noise.net_uk_sqrt_s > 0):
         raise BeamInferError(
             f"{where}: noise.white_sigma_mk = {sc.noise.white_sigma_mk} and noise.net_uk_sqrt_s "
@@ -110,9 +110,6 @@ def check_run_scenario(sc, where) -> None:
 
 
 def _run_steps(settings: RunSettings, sc, scenario_path: Path, rd: RunDir, progress, interrupt):
-    from beaminfer.infer.ppc import PPC_DRAWS
-    from beaminfer.workflow.sample import sample_products
-
     t_start = time.perf_counter()
     total = 6
     sim_seed = sc.seed if settings.sim_seed is None else settings.sim_seed
@@ -320,8 +317,6 @@ def verify_products(rd: RunDir) -> None:
         A step is not done, or a file it recorded is missing or differs from the
         SHA-256 the manifest records.
     """
-    from beaminfer.formats.files import sha256_file
-
     steps = rd.manifest.get("steps", {})
     missing = [s for s in REPORT_INPUTS if s not in steps]
     if missing:

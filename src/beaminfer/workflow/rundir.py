@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import contextlib
 import datetime
+import fcntl
 import os
+import shutil
 from pathlib import Path
 
 from beaminfer.errors import BeamInferError, OutputExistsError
@@ -70,8 +72,6 @@ class DirLock:
 
     @staticmethod
     def _acquire(path: Path):
-        import fcntl
-
         lock = path / LOCK_NAME
         while True:
             fh = open(lock, "a+")  # noqa: SIM115 - held open for the whole run
@@ -353,8 +353,6 @@ def check_output_folder(path, flag: str = "--out") -> None:
         ``path`` is a file; the nearest existing folder above it is not writable or has
         less than :data:`MIN_FREE_BYTES` free.
     """
-    import shutil
-
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise BeamInferError(f"{flag} {p} is a file, not a folder")

@@ -6,10 +6,15 @@ command line maps them to its flags.
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import sys
 from pathlib import Path
 
 from beaminfer.constants import ESS_MIN, NUTS_CHAINS, NUTS_DRAWS, NUTS_WARMUP, R_HAT_MAX
-from beaminfer.formats.files import refuse_existing
+from beaminfer.errors import BeamInferError
+from beaminfer.formats.diagnostics import converged
+from beaminfer.formats.files import refuse_existing, sha256_file
 from beaminfer.formats.posterior import write_posterior
 from beaminfer.formats.products import (
     fit_path,
@@ -21,6 +26,8 @@ from beaminfer.formats.products import (
     write_summary,
 )
 from beaminfer.formats.provenance import inputs_record
+from beaminfer.formats.tod import load_transits, read_tod
+from beaminfer.products.noise import estimate_dataset, noise_path, read_noise
 from beaminfer.workflow.settings import require_at_least
 
 
@@ -47,10 +54,6 @@ def noise_estimates(tods, files=None) -> list | None:
         A file is not a noise estimate, their number is not the TODs', or an estimate
         was made of another TOD (its recorded SHA-256 differs).
     """
-    from beaminfer.errors import BeamInferError
-    from beaminfer.formats.files import sha256_file
-    from beaminfer.products.noise import noise_path, read_noise
-
     if files and len(files) != len(tods):
         raise BeamInferError(f"{len(files)} --noise-estimate files for {len(tods)} TOD files")
     out = []
@@ -97,14 +100,7 @@ def correlated_estimates(tods, estimates, noise, scenario=None) -> list | None:
     BeamInferError
         No estimate can be made (the message names ``beaminfer noise`` and its options).
     """
-    import dataclasses
-    import math
-    import sys
-
-    from beaminfer.errors import BeamInferError
-    from beaminfer.formats.tod import load_transits, read_tod
     from beaminfer.infer.products import priors_for
-    from beaminfer.products.noise import estimate_dataset
 
     if noise != "correlated":
         return estimates
@@ -256,7 +252,6 @@ def sample_products(
         A NUTS setting is out of range (it names ``chains``, ``draws``, ``warmup`` or
         ``seed``).
     """
-    from beaminfer.formats.diagnostics import converged
     from beaminfer.infer.fisher import fisher_bounds
     from beaminfer.infer.fit import fit_map, format_table, truth_from_attrs
     from beaminfer.infer.products import build_model, enable_compile_cache

@@ -19,11 +19,20 @@ run's window is the envelope of all the models within 2 dse (``candidates`` of
 
 from __future__ import annotations
 
+import json
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from beaminfer.beams import registry
+from beaminfer.errors import BeamInferError
+from beaminfer.formats.files import write_text_atomic
+from beaminfer.formats.posterior import read_posterior
+from beaminfer.products.compare import DSE_FACTOR, compare_posteriors, write_compare
+from beaminfer.products.compare.read import POINTWISE_VAR, loo_data, pointwise
 
 #: ``beaminfer run --model auto``.
 AUTO = "auto"
@@ -55,8 +64,6 @@ def candidates(cap: int = ORDER_CAP, family: str = FAMILY) -> list[str]:
         elliptical, then hermite3 ... hermite<cap> (hermite3w ... for
         ``"wings"``).
     """
-    from beaminfer.errors import BeamInferError
-
     if not registry.MIN_ORDER <= cap <= registry.MAX_ORDER:
         raise BeamInferError(
             f"order cap must be in {registry.MIN_ORDER}..{registry.MAX_ORDER}, got {cap}"
@@ -118,8 +125,6 @@ def select_sequence(
     Selection
         The choice, the final table and the stopping reason.
     """
-    from beaminfer.products.compare import DSE_FACTOR, compare_posteriors
-
     name = names or (lambda kind: kind)
     fitted, history, stop, comparison = [], [], "", None
     posteriors, idle, products = [], 0, {}
@@ -176,12 +181,7 @@ def pair_dse(posteriors, a: str, b: str) -> float:
         sqrt(n var(elpd_i(a) - elpd_i(b))) over the rings both compare (those whose
         log-likelihood varies over the draws).
     """
-    import warnings
-
     import arviz as az
-    import numpy as np
-
-    from beaminfer.products.compare.read import POINTWISE_VAR, loo_data, pointwise
 
     by_name = dict(posteriors)
     pts = {n: pointwise(by_name[n]) for n in (a, b)}
@@ -220,8 +220,6 @@ def laplace_posterior(model, fit: dict, *, chains: int = 2, draws: int = 500, se
     arviz.InferenceData
         With ``approximation = "laplace"`` among its posterior attributes.
     """
-    import numpy as np
-
     from beaminfer.infer.programs import STAT_NAMES
     from beaminfer.infer.sample import NutsDraws, to_inference_data
 
@@ -290,11 +288,6 @@ def run_selection(sample: Callable, out_dir, stem: Callable, cap: int = ORDER_CA
         :func:`selection_record` plus ``paths`` (every file written, the candidates'
         products then compare.csv and compare.json).
     """
-    import json
-
-    from beaminfer.formats.posterior import read_posterior
-    from beaminfer.products.compare import write_compare
-
     paths, written = {}, []
 
     def posterior_of(kind):
@@ -309,7 +302,6 @@ def run_selection(sample: Callable, out_dir, stem: Callable, cap: int = ORDER_CA
     compare_json = Path(files[1])
     data = json.loads(compare_json.read_text())
     data["sequence"] = record
-    from beaminfer.formats.files import write_text_atomic
 
     write_text_atomic(compare_json, json.dumps(data, indent=2) + "\n", force=True)
     return {**record, "paths": [*written, *files]}

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from beaminfer.products.window.truth import write_true_window
+
 
 def simulate_products(
     sc, out_dir, *, seed: int | None = None, force: bool = False, progress: bool = True, check=None
@@ -31,7 +33,6 @@ def simulate_products(
         The TOD files (``<planet>_<n>.nc``), then ``beam_window_true.fits`` and
         ``beam_window_true.csv`` (:mod:`beaminfer.products.window.truth`).
     """
-    from beaminfer.products.window.truth import write_true_window
     from beaminfer.simulate.run import simulate
 
     tods = simulate(sc, out_dir, seed=seed, force=force, progress=progress, check=check)

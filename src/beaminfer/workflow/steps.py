@@ -9,6 +9,15 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from beaminfer.formats.posterior import read_posterior
+from beaminfer.formats.products import write_ppc
+from beaminfer.infer.ppc import ppc
+from beaminfer.products.budget import budget_from_posteriors, write_budget
+from beaminfer.products.combine.envelope import EnvelopeModels
+from beaminfer.products.window.compute import needed_lmax, sky_sigmas
+from beaminfer.products.window.products import window_products
+from beaminfer.workflow.simulation import simulate_products
+
 
 def simulate_step(sc, out_dir, seed: int, progress: bool, check=None) -> list[Path]:
     """Simulate the scenario's transits into ``out_dir``.
@@ -32,8 +41,6 @@ def simulate_step(sc, out_dir, seed: int, progress: bool, check=None) -> list[Pa
         The TOD files (all of them or, on an error or interrupt, none), then the input
         beam's true window (:func:`beaminfer.workflow.simulation.simulate_products`).
     """
-    from beaminfer.workflow.simulation import simulate_products
-
     return simulate_products(sc, out_dir, seed=seed, force=True, progress=progress, check=check)
 
 
@@ -54,8 +61,6 @@ def budget_step(posterior_path, out_dir, options: dict) -> list[Path]:
     list of Path
         ``budget.json``, ``budget.csv``, ``budget_shares.png``.
     """
-    from beaminfer.products.budget import budget_from_posteriors, write_budget
-
     result = budget_from_posteriors([str(posterior_path)], **options)
     return [Path(p) for p in write_budget(result, out_dir, force=True)]
 
@@ -89,8 +94,6 @@ def window_lmax(fit: dict) -> int:
     int
         lmax.
     """
-    from beaminfer.products.window.compute import needed_lmax, sky_sigmas
-
     p = fit["params"]
 
     def value(name, default):
@@ -171,9 +174,6 @@ def window_step(posterior_path, out_dir, params: dict, candidates=None) -> list[
         ``window.fits``, ``window.csv``, ``window.png``, ``window.txt``,
         ``window.json``.
     """
-    from beaminfer.products.combine.envelope import EnvelopeModels
-    from beaminfer.products.window.products import window_products
-
     if candidates is not None and len(candidates) > 1:
         paths, step = [str(p) for p in candidates], EnvelopeModels(label="LOO-equivalent models")
     else:
@@ -202,9 +202,6 @@ def ppc_step(settings, tods, posterior_path, scenario_path, out_path) -> Path:
     Path
         ``out_path``.
     """
-    from beaminfer.formats.posterior import read_posterior
-    from beaminfer.formats.products import write_ppc
-    from beaminfer.infer.ppc import ppc
     from beaminfer.infer.products import build_model
 
     idata = read_posterior(posterior_path)  # its noise model is the PPC's

@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import time
+from importlib.resources import files
 from pathlib import Path
 
 from beaminfer.config.focalplane import load as load_focal_plane
@@ -18,6 +19,7 @@ from beaminfer.formats.provenance import version_record
 from beaminfer.report.focalplane import build_page
 from beaminfer.workflow.campaign.compute import CampaignConfig
 from beaminfer.workflow.campaign.engine import NutsSettings
+from beaminfer.workflow.campaign.export import write_detector_scenarios
 from beaminfer.workflow.campaign.output import channel_budgets, write_table
 
 #: The campaign scenario used when none is given (package data; also models/lfi_campaign.toml).
@@ -71,14 +73,10 @@ def write_scenarios(cfg: CampaignConfig, out_dir) -> list[Path]:
     ``beaminfer simulate OUT/scenarios/NAME.toml --out TODS/NAME`` then writes the TODs
     the campaign simulates for NAME; ``beaminfer campaign --tods TODS`` reads them.
     """
-    from beaminfer.workflow.campaign.export import write_detector_scenarios
-
     return write_detector_scenarios(cfg, Path(out_dir) / "scenarios")
 
 
 def _default_scenario() -> str:
-    from importlib.resources import files
-
     return str(files("beaminfer") / "data" / "scenarios" / DEFAULT_SCENARIO)
 
 

@@ -23,14 +23,20 @@ from pathlib import Path
 import numpy as np
 
 from beaminfer.beams import registry
+from beaminfer.beams.axes import axis_centred, axis_mean_deg
 from beaminfer.config.focalplane import Detector, detector_digest
 from beaminfer.config.focalplane import loads as load_focal_plane
 from beaminfer.config.scenario import loads as load_scenario
 from beaminfer.constants import ESS_MIN, R_HAT_MAX
 from beaminfer.errors import BeamInferError
+from beaminfer.formats.diagnostics import converged
+from beaminfer.formats.tod import load_transit
+from beaminfer.products.budget.draws import hermite_factors, sphere_factor
+from beaminfer.runtime import enable_float64
 from beaminfer.workflow.campaign.detector import PATCH_SIGMAS, channel_tb_k, detector_scenario
 from beaminfer.workflow.campaign.engine import NutsSettings, fit_batch, sample_batch
 from beaminfer.workflow.campaign.tods import NOMINAL_CENTRE, read_detector_tods, tod_hashes
+from beaminfer.workflow.select import laplace_posterior, select_sequence
 
 #: Reported parameters of every detector, in table order.
 PARAMS = ("sigma_arcmin", "r", "eps_deg", "x_star", "y_star")
@@ -161,8 +167,6 @@ def _param_stats(x: np.ndarray, truth: float, axial: bool = False) -> dict:
     """Mean, sd, R-hat, ESS and z = (mean - truth)/sd of (chain, draw) draws."""
     import arviz as az
 
-    from beaminfer.beams.axes import axis_centred, axis_mean_deg
-
     if axial:
         centre = axis_mean_deg(x)
         x = axis_centred(x, centre)
@@ -274,14 +278,11 @@ class DetectorRunner:
         list of dict
             JSON-able results, in the order of ``names``.
         """
-        from beaminfer.runtime import enable_float64
-
         enable_float64()  # a Dask worker does not go through the command entry point
         if self._program_cache is None:
             from beaminfer.infer.products import enable_compile_cache
 
             self._program_cache = enable_compile_cache()
-        from beaminfer.formats.tod import load_transit
         from beaminfer.infer.models import BeamModel
 
         recs, built = {}, []
@@ -390,7 +391,6 @@ def select_detector_model(transits, priors, noise: str, cap: int) -> tuple[str, 
     """
     from beaminfer.infer.fit import fit_map
     from beaminfer.infer.models import BeamModel
-    from beaminfer.workflow.select import laplace_posterior, select_sequence
 
     chi2 = {}
 
@@ -444,9 +444,7 @@ def summarise(model, fit: dict, draws, sc) -> dict:
     dict
         JSON-able.
     """
-    from beaminfer.formats.diagnostics import converged
     from beaminfer.infer.sample import posterior_draws
-    from beaminfer.products.budget.draws import sphere_factor
 
     post = posterior_draws(model, draws)
     b, first = sc.beam, model.transits[0].attrs
@@ -488,8 +486,6 @@ def summarise(model, fit: dict, draws, sc) -> dict:
     order = registry.order_of(model.kind)
     extra = {}
     if order:  # the series' solid angle: quadrature of each kept draw's beam on the sphere
-        from beaminfer.products.budget.draws import hermite_factors
-
         series = {
             k: _thin(flat[k], KEPT_DRAWS)
             for k in ("sigma_arcmin", "g1", "g2", "x_star", "y_star", *shape_params)

@@ -31,6 +31,7 @@ import math
 
 from beaminfer.config.focalplane import Detector
 from beaminfer.config.scenario import PATCH_BEAM_SIGMAS, Scenario, with_overrides
+from beaminfer.constants import PUBLISHED_TB, published_tb
 
 #: Default patch half-width, in major-axis beam sigmas (the paper's 4.15 deg is 15.6).
 PATCH_SIGMAS = 8.0
@@ -42,8 +43,6 @@ def nominal_band_ghz(planet: str, frequency_ghz: float, source: str = "planck_lf
     A focal plane gives centre frequencies (LFI: 28.4, 44.1, 70.4 GHz); the published
     values are keyed by nominal band (30, 44, 70 GHz).
     """
-    from beaminfer.constants import PUBLISHED_TB
-
     bands = [f for (p, f), r in PUBLISHED_TB.items() if p == planet and r.source_key == source]
     near = [f for f in bands if abs(f / frequency_ghz - 1.0) <= 0.1]
     return min(near, key=lambda f: abs(f - frequency_ghz)) if near else None
@@ -71,8 +70,6 @@ def channel_tb_k(sc: Scenario, planet: str, frequency_ghz: float) -> tuple[float
     tuple
         ``(t_b_k, source)``.
     """
-    from beaminfer.constants import published_tb
-
     if planet in sc.targets.t_b_k:
         return float(sc.targets.t_b_k[planet]), "scenario targets.t_b_k"
     band = nominal_band_ghz(planet, frequency_ghz)

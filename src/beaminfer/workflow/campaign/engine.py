@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from beaminfer.errors import BeamInferError
+
 
 @dataclass(frozen=True)
 class NutsSettings:
@@ -76,7 +78,6 @@ def fit_batch(models, program_cache=None) -> list:
         One :func:`~beaminfer.infer.fit.fit_map` record per model, or the
         :class:`~beaminfer.errors.BeamInferError` of a failed fit in its place.
     """
-    from beaminfer.errors import BeamInferError
     from beaminfer.infer.fit import fit_map
 
     try:

@@ -16,6 +16,7 @@ import tomllib
 from pathlib import Path
 
 from beaminfer.errors import BeamInferError
+from beaminfer.formats.files import write_text_atomic
 from beaminfer.formats.names import inside, safe_name
 from beaminfer.workflow.campaign.detector import detector_overrides
 
@@ -113,8 +114,6 @@ def write_detector_scenarios(cfg, out_dir) -> list[Path]:
     list of Path
         The files written, in plane order.
     """
-    from beaminfer.formats.files import write_text_atomic
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     return [

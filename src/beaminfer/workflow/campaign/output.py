@@ -16,6 +16,8 @@ import numpy as np
 
 from beaminfer.formats.files import atomic_path, write_json_atomic, write_text_atomic
 from beaminfer.formats.provenance import version_attrs, version_record
+from beaminfer.products.budget.compute import tb_budget
+from beaminfer.products.budget.draws import BeamDraws
 from beaminfer.workflow.campaign.compute import PARAMS, CampaignConfig
 
 OUTPUT_NAMES = ("results.csv", "results.nc", "channels.json")
@@ -88,8 +90,6 @@ def write_table(results: list[dict], out_dir, cfg: CampaignConfig) -> list[Path]
 
 def beam_draws(rec: dict):
     """The :class:`~beaminfer.products.budget.draws.BeamDraws` of one detector's result."""
-    from beaminfer.products.budget.draws import BeamDraws
-
     d, trs = rec["draws"], rec["transits"]
     return BeamDraws(
         sigma_arcmin=np.asarray(d["sigma_arcmin"]),
@@ -130,8 +130,6 @@ def channel_budgets(results: list[dict], *, calibration: float = 0.01, n_mc: int
         ``channels``: per channel its detectors and, per planet, the combined T_b
         (median, sd, 68/95 % intervals, input, coverage) and the budget rows.
     """
-    from beaminfer.products.budget.compute import tb_budget
-
     out = {}
     by_channel: dict[str, list[dict]] = {}
     for rec in results:

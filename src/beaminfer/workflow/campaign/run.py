@@ -17,13 +17,20 @@ ensemble's), the wait-and-collect loop :func:`beaminfer.workflow.dask_tasks.coll
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
 from pathlib import Path
 
 from distributed import WorkerPlugin
+from tqdm.auto import tqdm
 
 from beaminfer.errors import BeamInferError
+from beaminfer.formats.files import write_json_atomic
+from beaminfer.formats.names import inside, safe_name
 from beaminfer.workflow.campaign.compute import CampaignConfig, DetectorRunner
+from beaminfer.workflow.campaign.plan import plan_tasks
+from beaminfer.workflow.campaign.tods import read_detector_tods
 from beaminfer.workflow.dask_session import (
     DASHBOARD_ADDRESS,
     WORKER_TIMEOUT_S,
@@ -59,8 +66,6 @@ def run_on_worker(name: str, detectors: list) -> list[dict]:
 
 def result_path(out_dir, name: str) -> Path:
     """Where detector ``name``'s result is kept: ``out_dir/detectors/<name>.json``."""
-    from beaminfer.formats.names import inside, safe_name
-
     folder = Path(out_dir) / "detectors"
     return inside(folder, folder / f"{safe_name(name, 'detector name')}.json")
 
@@ -131,12 +136,6 @@ def run_campaign(
         A bad scheduler address or option, an unreachable scheduler, no worker, or
         detectors lost (the others are kept: rerun to finish).
     """
-    import os
-
-    from tqdm.auto import tqdm
-
-    from beaminfer.formats.files import write_json_atomic
-
     check_session_options(scheduler, n_workers)
     if batch_size < 1:
         raise BeamInferError(f"--batch must be >= 1, got {batch_size}")
@@ -147,15 +146,11 @@ def run_campaign(
     if not todo:
         return [done[n] for n in names]
     if cfg.tod_dir:  # every imported TOD checked before anything starts (tods.py)
-        from beaminfer.workflow.campaign.tods import read_detector_tods
-
         by_name, sc = {d.name: d for d in cfg.focal_plane.detectors}, cfg.scenario
         for n in todo:
             read_detector_tods(cfg.tod_dir, by_name[n], sc)
-    from beaminfer.workflow.campaign.plan import plan_tasks
 
     batches = [b for _, b in plan_tasks(cfg, todo, batch_size)]  # the costliest first
-    import hashlib
 
     plugin = (
         "beaminfer-campaign-"

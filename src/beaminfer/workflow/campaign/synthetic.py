@@ -16,6 +16,7 @@ import numpy as np
 
 from beaminfer.config.focalplane import Detector, dumps, loads
 from beaminfer.errors import BeamInferError
+from beaminfer.formats.files import refuse_existing, write_text_atomic
 
 #: name: (frequency GHz, FWHM arcmin, ellipticity, NET uK s^1/2, sample rate Hz)
 LFI_LIKE_CHANNELS = {
@@ -106,7 +107,5 @@ def synthetic_text(n: int, *, seed: int = 0, **options) -> str:
 def write_synthetic(path, n: int, *, seed: int = 0, force: bool = False):
     """Write :func:`synthetic_text` to ``path`` (atomically; refused if it exists, unless
     ``force``); returns the path."""
-    from beaminfer.formats.files import refuse_existing, write_text_atomic
-
     refuse_existing([path], force)
     return write_text_atomic(path, synthetic_text(n, seed=seed))

@@ -31,6 +31,8 @@ import math
 from pathlib import Path
 
 from beaminfer.errors import TODError
+from beaminfer.formats.files import sha256_file
+from beaminfer.formats.tod import read_tod
 
 #: The nominal beam centre (x*, y*) of every campaign TOD: the boresight. The centroid
 #: prior is centred on each detector's focal-plane centre instead (detector_scenario), so
@@ -50,8 +52,6 @@ def tod_paths(tod_dir, name: str, sc) -> list[Path]:
 
 def tod_hashes(tod_dir, name: str, sc) -> list[str]:
     """SHA-256 of each of the detector's TOD files (a missing one: TODError naming it)."""
-    from beaminfer.formats.files import sha256_file
-
     out = []
     for p in tod_paths(tod_dir, name, sc):
         if not p.is_file():
@@ -136,8 +136,6 @@ def read_detector_tods(tod_dir, det, sc) -> list:
     TODError
         A file missing, unreadable, damaged or not the detector's; one line naming it.
     """
-    from beaminfer.formats.tod import read_tod
-
     wanted = [(p, k) for p in sc.targets.planets for k in sc.targets.transits]
     out = []
     for (planet, k), path in zip(wanted, tod_paths(tod_dir, det.name, sc), strict=True):

@@ -6,6 +6,7 @@ import csv
 import datetime as dt
 import html
 import io
+import json
 from pathlib import Path
 
 from beaminfer.formats.files import atomic_group
@@ -119,7 +120,6 @@ def write_outputs(out_dir, rows: list[dict], *, models: str, quick: bool, force:
     }
     paths = [out_dir / n for n in NAMES]
     texts = (to_html(rows, header), to_csv(rows))
-    import json
 
     with atomic_group(paths, force=force) as tmps:
         for tmp, text in zip(tmps, texts, strict=False):

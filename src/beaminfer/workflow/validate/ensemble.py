@@ -21,12 +21,16 @@ timings to ``timeline.json`` (:class:`Timeline`).
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 
 from distributed import WorkerPlugin
+from tqdm.auto import tqdm
 
 from beaminfer.errors import BeamInferError
+from beaminfer.formats.files import write_json_atomic
+from beaminfer.formats.provenance import version_record
 from beaminfer.products.calibration.config import EnsembleConfig
 from beaminfer.workflow.dask_session import (
     DASHBOARD_ADDRESS,
@@ -265,8 +269,6 @@ class Timeline:
 
     def to_dict(self) -> dict:
         """The timeline, JSON-able, with the version stamp and the ensemble's digest."""
-        from beaminfer.formats.provenance import version_record
-
         return {
             **version_record(),
             "config_digest": self.cfg.digest(),
@@ -279,8 +281,6 @@ class Timeline:
 
     def write(self, path: Path) -> None:
         """Write the timeline atomically to ``path``."""
-        from beaminfer.formats.files import write_json_atomic
-
         write_json_atomic(path, self.to_dict())
 
 
@@ -317,8 +317,6 @@ def _check_out_dir(cfg: EnsembleConfig, out_dir: Path, force: bool) -> bool:
 
 def _claim_out_dir(cfg: EnsembleConfig, out_dir: Path, discard: bool) -> None:
     """Make ``out_dir``, discard another ensemble's results, write ``ensemble.json``."""
-    from beaminfer.formats.files import write_json_atomic
-
     (out_dir / "sims").mkdir(parents=True, exist_ok=True)
     if discard:
         for p in (out_dir / "sims").glob("sim_*.json"):
@@ -432,12 +430,6 @@ def run_ensemble(
         (none joined or all lost), another ensemble in ``out_dir`` (without
         ``force``), a batch below 1, or simulations lost.
     """
-    import os
-
-    from tqdm.auto import tqdm
-
-    from beaminfer.formats.files import write_json_atomic
-
     t_start = time.time()
     check_session_options(scheduler, n_workers)
     if batch < 1:

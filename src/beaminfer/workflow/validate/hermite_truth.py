@@ -33,6 +33,7 @@ import math
 
 import numpy as np
 
+from beaminfer.config.scenario import with_overrides
 from beaminfer.constants import RAD_PER_ARCMIN
 from beaminfer.products.calibration.config import param_names
 
@@ -111,7 +112,6 @@ def simulate_hermite(runner, index: int):
     tuple
         ``(truth, transit, sim_seed)`` as :meth:`SimulationRunner.simulate`.
     """
-    from beaminfer.config.scenario import with_overrides
     from beaminfer.simulate.run import simulate_transit
 
     cfg, s = runner.cfg, runner.scene

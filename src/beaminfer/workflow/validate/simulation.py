@@ -20,14 +20,22 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import threading
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from beaminfer.beams import registry
+from beaminfer.config.scenario import loads, with_overrides
 from beaminfer.errors import BeamInferError
+from beaminfer.formats.diagnostics import converged
+from beaminfer.formats.tod import load_transit
+from beaminfer.infer.params import natural, reported
 from beaminfer.products.calibration.config import INTERVALS, EnsembleConfig, param_names
+from beaminfer.runtime import enable_float64
+from beaminfer.workflow.validate.hermite_truth import simulate_hermite
 
 
 @dataclass(frozen=True)
@@ -59,7 +67,6 @@ def build_scene(cfg: EnsembleConfig) -> Scene:
     BeamInferError
         The planet has fewer transits than the one asked for.
     """
-    from beaminfer.config.scenario import loads
     from beaminfer.simulate.mission import build_geometry
     from beaminfer.simulate.transits import find_transits
 
@@ -124,8 +131,6 @@ class SimulationRunner:
     """
 
     def __init__(self, cfg: EnsembleConfig):
-        import threading
-
         self.cfg = cfg
         self._scene: Scene | None = None
         self._beam_prior = None
@@ -159,8 +164,6 @@ class SimulationRunner:
         return self._program_cache
 
     def _transit_data(self, ds, noise_scale: float):
-        from beaminfer.formats.tod import load_transit
-
         td = load_transit(ds)
         if noise_scale != 1.0:
             td = dataclasses.replace(td, sigma_mk=td.sigma_mk * noise_scale)
@@ -217,13 +220,9 @@ class SimulationRunner:
             ``(truth, transit, sim_seed)``: the true natural parameters, the
             :class:`~beaminfer.formats.tod.TransitData` to fit and the noise seed.
         """
-        from beaminfer.config.scenario import with_overrides
-        from beaminfer.infer.params import natural, reported
         from beaminfer.simulate.run import simulate_transit
 
         if registry.order_of(self.cfg.model):  # the beam shape fixed (hermite_truth)
-            from beaminfer.workflow.validate.hermite_truth import simulate_hermite
-
             return simulate_hermite(self, index)
         cfg, s = self.cfg, self.scene
         sc = s.scenario
@@ -270,8 +269,6 @@ class SimulationRunner:
 
     def _prepare(self):
         """Float64 and the program cache (a Dask worker skips the command entry point)."""
-        from beaminfer.runtime import enable_float64
-
         enable_float64()
         return self.program_cache  # also switches JAX's compilation cache on
 
@@ -445,7 +442,6 @@ class SimulationRunner:
         """The result fields of a sampled simulation: ranks, R-hat, ESS, convergence."""
         import arviz as az
 
-        from beaminfer.formats.diagnostics import converged
         from beaminfer.infer.sample import posterior_draws
 
         cfg = self.cfg
@@ -496,8 +492,6 @@ class BlockClock:
     """
 
     def __init__(self, runner: SimulationRunner):
-        import os
-
         self.runner = runner
         self.start_unix = time.time()
         self._t = time.perf_counter()
