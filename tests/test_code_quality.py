@@ -2,11 +2,13 @@
 every public function and class), the import-linter contracts (imports only go down:
 formats < config < geometry < instrument < beams < simulate | studies < ingest < infer <
 products < report < workflow < cli; the report free of the sampler, the orchestration and
-Dask; the posterior products layered; the forward studies independent) and the beam
-registry owning the model kinds."""
+Dask; the posterior products layered; the forward studies independent), the beam
+registry owning the model kinds, no import circle between modules, and imports at the top
+of modules except the heavy optional packages (``HEAVY``)."""
 
 from __future__ import annotations
 
+import ast
 import re
 import shutil
 import subprocess
@@ -15,6 +17,7 @@ import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "src"
 
 
 def _tool(name: str) -> str:
@@ -101,3 +104,231 @@ def test_no_global_state_changed_on_import():
     )
     assert res.returncode == 0, res.stderr[-3000:]
     assert int(res.stdout.split()[-1]) > 50
+
+
+#: Third-party packages heavy enough to import only in the function that needs them:
+#: importing each (the submodules beaminfer uses: scipy.stats, scipy.optimize,
+#: astropy.time, ...) costs at least 0.2 s of CPU in a fresh interpreter, more than
+#: ``import numpy`` (``benchmarks/bench_import_cost.py``; the figures are in
+#: docs/benchmarks.md). healpy loads matplotlib, xarray loads pandas. Kept out of the
+#: modules' tops, they leave ``beaminfer --help`` and a refused argument at numpy's cost
+#: (the parsers' defaults come from library modules). numpy, h5py, celerite2, ducc0
+#: and tqdm are not heavy: they go at the top of the modules that use them.
+HEAVY = frozenset(
+    {
+        "jax",
+        "jaxlib",
+        "numpyro",
+        "dask",
+        "distributed",
+        "matplotlib",
+        "arviz",
+        "corner",
+        "healpy",
+        "xarray",
+        "pandas",
+        "scipy",
+        "astropy",
+    }
+)
+#: Optional extras (``[jpl]``), absent from a plain install: imported where used.
+OPTIONAL = frozenset({"jplephem", "skyfield", "skyfield_data"})
+#: The edge of the house, which may import anything where it is used (only parses, or
+#: is the lazily imported public API).
+EDGE = ("beaminfer.cli", "beaminfer.api")
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(SRC).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _is_type_checking(node: ast.If) -> bool:
+    return ast.unparse(node.test) in ("TYPE_CHECKING", "typing.TYPE_CHECKING")
+
+
+def _loaded_only_if_present(node: ast.If) -> str | None:
+    """The package of ``if "pkg" in sys.modules:``, whose imports load nothing new."""
+    t = node.test
+    if (
+        isinstance(t, ast.Compare)
+        and isinstance(t.left, ast.Constant)
+        and isinstance(t.ops[0], ast.In)
+        and ast.unparse(t.comparators[0]) == "sys.modules"
+    ):
+        return str(t.left.value).split(".")[0]
+    return None
+
+
+def _catches_import_error(node: ast.Try) -> bool:
+    """Whether ``try: ... except ImportError`` (an optional or platform package)."""
+    return any(
+        h.type is not None
+        and re.search(r"\b(ImportError|ModuleNotFoundError)\b", ast.unparse(h.type))
+        for h in node.handlers
+    )
+
+
+class _ImportMap:
+    """The package's modules, each with what it imports when it is imported (the module
+    level: ``if TYPE_CHECKING`` blocks excluded) and the imports inside its functions."""
+
+    def __init__(self) -> None:
+        paths = sorted((SRC / "beaminfer").rglob("*.py"))
+        self.modules = {_module_name(p): p for p in paths}
+        self.packages = {_module_name(p) for p in paths if p.name == "__init__.py"}
+        self.top: dict[str, set[str]] = {}
+        self.named: dict[str, set[str]] = {}
+        self.inner: dict[str, list[ast.stmt]] = {}
+        for name, path in self.modules.items():
+            top: list[ast.stmt] = []
+            inner: list[ast.stmt] = []
+            self._collect(ast.parse(path.read_text()).body, top, inner, None)
+            self.top[name] = {t for node in top for t in self.targets(node, name)}
+            self.named[name] = {t for node in top for t in self.targets(node, name, False)}
+            self.inner[name] = inner
+
+    def _collect(self, body, top, inner, where) -> None:
+        """Sort the imports of ``body``: ``where`` is None at module level, else what a
+        function's block lets load nothing new (a package name under ``if "pkg" in
+        sys.modules``, ``"*"`` under ``try: ... except ImportError``, else ``""``)."""
+        for node in body:
+            if isinstance(node, ast.Import | ast.ImportFrom):
+                if where is None:
+                    top.append(node)
+                elif where not in ("*", _top_package(node)):
+                    inner.append(node)
+            elif isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                self._collect(node.body, top, inner, where or "")
+            elif isinstance(node, ast.If) and _is_type_checking(node):
+                continue
+            else:
+                guard = None
+                if where is not None and isinstance(node, ast.If):
+                    guard = _loaded_only_if_present(node)
+                elif (
+                    where is not None and isinstance(node, ast.Try) and _catches_import_error(node)
+                ):
+                    guard = "*"
+                for field in ("body", "orelse", "finalbody", "handlers"):
+                    block = getattr(node, field, None)
+                    if isinstance(block, list):
+                        self._collect(
+                            block, top, inner, guard if guard and field == "body" else where
+                        )
+
+    def targets(self, node: ast.stmt, module: str, packages: bool = True) -> list[str]:
+        """The modules ``node`` runs: the module it names (``from p import name`` runs
+        ``p.name`` too when that is a module) and, with ``packages``, each package on
+        the way."""
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        else:
+            base = node.module or ""
+            if node.level:
+                here = module.split(".") if module in self.packages else module.split(".")[:-1]
+                here = here[: len(here) - node.level + 1]
+                base = ".".join([*here, *([node.module] if node.module else [])])
+            names = [base, *(f"{base}.{a.name}" for a in node.names)]
+        out = []
+        for name in names:
+            parts = name.split(".")
+            for i in range(1 if packages else len(parts), len(parts) + 1):
+                prefix = ".".join(parts[:i])
+                if prefix in self.modules or parts[0] != "beaminfer":
+                    out.append(prefix)
+        return out
+
+    def heavy(self) -> set[str]:
+        """The modules that import a heavy package when imported, directly or through
+        other modules (a fixed point, circles included)."""
+        heavy = {m for m, ts in self.top.items() if any(t.split(".")[0] in HEAVY for t in ts)}
+        grown = True
+        while grown:
+            new = {m for m, ts in self.top.items() if m not in heavy and ts & heavy}
+            heavy |= new
+            grown = bool(new)
+        return heavy
+
+
+def _top_package(node: ast.stmt) -> str:
+    name = node.names[0].name if isinstance(node, ast.Import) else (node.module or "")
+    return name.split(".")[0]
+
+
+def test_imports_are_at_the_top_unless_heavy():
+    """Below the cli/api edge, an import inside a function is one of a heavy package
+    (``HEAVY``: JAX, Dask, matplotlib, ...), of a module that imports one, or of an
+    optional extra; every other import is at the top of its module."""
+    imports = _ImportMap()
+    heavy = imports.heavy()
+    assert {"beaminfer.infer.sample", "beaminfer.workflow.dask_session"} <= heavy
+    assert "beaminfer.errors" not in heavy and "beaminfer.beams.registry" not in heavy
+    lazy_ok = HEAVY | OPTIONAL
+    found = []
+    for name, nodes in sorted(imports.inner.items()):
+        if name.startswith(EDGE):
+            continue
+        for node in nodes:
+            targets = imports.targets(node, name)
+            if not any(t in heavy or t.split(".")[0] in lazy_ok for t in targets):
+                path = imports.modules[name].relative_to(ROOT)
+                found.append(f"{path}:{node.lineno}: {ast.unparse(node)}")
+    assert not found, (
+        f"{len(found)} imports inside functions that belong at the top of their module "
+        "(their target imports nothing heavy):\n" + "\n".join(found)
+    )
+
+
+def test_no_import_circle_between_modules():
+    """No two modules import each other at module level, directly or round a circle (a
+    package is not in a circle with its own submodules for being run before them, only
+    when a submodule imports a name from it)."""
+    imports = _ImportMap()
+    graph = {
+        m: {t for t in ts if t in imports.modules and t != m and not m.startswith(f"{t}.")}
+        | {t for t in imports.named[m] if t in imports.modules and t != m}
+        for m, ts in imports.top.items()
+    }
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    circles = []
+
+    def visit(v: str) -> None:  # Tarjan's strongly connected components
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                circles.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    assert not circles, f"modules importing each other at module level: {circles}"
+
+
+def test_help_and_a_refused_argument_load_no_heavy_package():
+    """``beaminfer --help`` builds every sub-command's parser, and an argument error
+    stops there: neither loads JAX, Dask, matplotlib, scipy, astropy or xarray."""
+    code = (
+        "import sys\nfrom beaminfer.cli import main\n"
+        "for argv in (['--help'], ['budget', '--no-such-option']):\n"
+        "    try:\n        main(argv)\n    except SystemExit:\n        pass\n"
+        f"print(sorted({{m.split('.')[0] for m in sys.modules}} & set({sorted(HEAVY)!r})))\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert res.stdout.splitlines()[-1] == "[]", res.stdout[-500:]
