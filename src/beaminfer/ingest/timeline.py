@@ -11,7 +11,7 @@ one at a time, keeps only the samples that pass the :class:`~beaminfer.ingest.co
 the next file is read, so the memory is one file plus the kept samples. The planet's table
 and the spacecraft's orbit are built once, over the whole timeline, so a transit split
 across files gives the same TOD, bit for bit, as the same samples in one file
-(tests/test_import_timeline.py).
+(tests/ingest/test_import_timeline.py).
 
 Every output TOD records the files and their checksums, one a line in time order
 (``import_source``, ``import_source_sha256``, ``import_n_files``), and the cut
@@ -41,6 +41,7 @@ from beaminfer.ingest.convert import (
     TRANSIT_GAP_DAYS,
     Cut,
     Kept,
+    check_gap_days,
     cut_samples,
     kept_datasets,
     no_transit_error,
@@ -396,6 +397,7 @@ def import_timeline(
     """
     if not chunk_s > 0:
         raise BeamInferError("--chunk-s must be > 0")
+    check_gap_days(gap_days, None)
     if cut is None and radius_deg is not None:
         cut = Cut.make(half_width_deg, radius_deg=radius_deg)
     if cut is None:  # the options checked before any file is read; the FWHM comes later
@@ -413,6 +415,7 @@ def import_timeline(
         ext = read_external(fmt, f.path, detector)
         if first is None:
             first = ext
+            check_gap_days(gap_days, ext.sample_rate_hz)  # before the files are cut
             jd0, jd1 = ext.jd_epoch_tdb, files[-1].jd_last_tdb
             body = tabulate_body(planet, jd0, jd1, ephemeris)
             if cut is None:
