@@ -131,8 +131,9 @@ HEAVY = frozenset(
         "astropy",
     }
 )
-#: Optional extras (``[jpl]``), absent from a plain install: imported where used.
-OPTIONAL = frozenset({"jplephem", "skyfield", "skyfield_data"})
+#: Optional packages, absent from a plain install (the ``[jpl]`` extra; psutil, which
+#: the window's memory check falls back from): imported where used.
+OPTIONAL = frozenset({"jplephem", "skyfield", "skyfield_data", "psutil"})
 #: The edge of the house, which may import anything where it is used (only parses, or
 #: is the lazily imported public API).
 EDGE = ("beaminfer.cli", "beaminfer.api")

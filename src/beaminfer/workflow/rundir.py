@@ -18,6 +18,7 @@ import datetime
 import fcntl
 import os
 import shutil
+import sys
 from pathlib import Path
 
 from beaminfer.errors import BeamInferError, OutputExistsError
@@ -137,8 +138,6 @@ class DirLock:
 def _say_if_stale(path: Path, holder: str) -> None:
     """Say so when the lock file names a process that is gone: a killed command's lock
     (``fcntl.flock`` died with it, the file stayed), which this process now takes over."""
-    import sys
-
     if holder.isdigit() and int(holder) != os.getpid() and not process_alive(int(holder)):
         print(
             f"beaminfer: {path}: taking over the lock left by PID {holder}, a process that "

@@ -6,23 +6,16 @@ command line maps them to its flags.
 
 from __future__ import annotations
 
-<<<<<<< HEAD
 import dataclasses
 import math
+import os
 import sys
 from pathlib import Path
 
 from beaminfer.constants import ESS_MIN, NUTS_CHAINS, NUTS_DRAWS, NUTS_WARMUP, R_HAT_MAX
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.diagnostics import converged
-from beaminfer.formats.files import refuse_existing, sha256_file
-=======
-import os
-from pathlib import Path
-
-from beaminfer.constants import ESS_MIN, NUTS_CHAINS, NUTS_DRAWS, NUTS_WARMUP, R_HAT_MAX
 from beaminfer.formats.files import atomic_group, refuse_existing, sha256_file
->>>>>>> main
 from beaminfer.formats.posterior import write_posterior
 from beaminfer.formats.products import (
     fit_path,
@@ -34,12 +27,9 @@ from beaminfer.formats.products import (
     write_summary,
 )
 from beaminfer.formats.provenance import inputs_record
-<<<<<<< HEAD
 from beaminfer.formats.tod import load_transits, read_tod
 from beaminfer.products.noise import estimate_dataset, noise_path, read_noise
-=======
 from beaminfer.workflow.rundir import products_state, write_product_record
->>>>>>> main
 from beaminfer.workflow.settings import require_at_least
 
 

@@ -170,17 +170,12 @@ def _healpix_map(draws, beams, nside: int):
 
 
 def _grid_beam(draws, beams):
-<<<<<<< HEAD
-=======
     """The GRASP grid beam and the most negative response it clipped (over the peak).
 
     A Gauss-Hermite series can dip below zero in the beam's outskirts; a GRASP field
     (F1 = sqrt(power)) cannot, so the grid holds max(beam, 0) and the record says how
     negative the model went.
     """
-    from beaminfer.instrument.grid_beam import GridBeam
-
->>>>>>> main
     half = map_radius(beams)
     step = 0.1 * float(np.min(beams.sigma_minus))
     lowest = [0.0]
