@@ -121,7 +121,9 @@ def test_every_product_exists_and_manifest_checksums(run_dir):
         assert (run_dir / name).is_file(), name
     man = json.loads((run_dir / "manifest.json").read_text())
     listed = {f["path"]: f for f in man["files"]}
-    on_disk = {p.name for p in run_dir.iterdir() if p.name != "manifest.json"}
+    from beaminfer.workflow.rundir import HOUSEKEEPING  # the folder's lock and owner record
+
+    on_disk = {p.name for p in run_dir.iterdir() if p.name not in {"manifest.json", *HOUSEKEEPING}}
     assert on_disk == set(listed), on_disk ^ set(listed)
     for name, f in listed.items():
         assert f["sha256"] == hashlib.sha256((run_dir / name).read_bytes()).hexdigest(), name
@@ -271,16 +273,6 @@ def test_rerun_resumes_every_step(run_dir):
     assert before == after
 
 
-def test_report_command_rebuilds(run_dir):
-    (run_dir / "ppc.png").unlink()
-    res = beaminfer("report", run_dir)
-    assert res.returncode == 0, res.stderr[-2000:]
-    assert (run_dir / "ppc.png").is_file()
-    man = json.loads((run_dir / "manifest.json").read_text())
-    shas = {f["path"]: f["sha256"] for f in man["files"]}
-    assert shas["report.html"] == hashlib.sha256((run_dir / "report.html").read_bytes()).hexdigest()
-
-
 #: ``beaminfer ARGS``, then the heavy packages the command loaded (one line, ``HEAVY [...]``):
 #: the sampler's and the Dask cluster's (xarray itself may load ``dask``, an optional
 #: array backend of its own, so that one is not asked about)
@@ -291,10 +283,12 @@ HEAVY_RUNNER = (
 )
 
 
-def test_report_command_builds_the_pages_without_jax_or_dask(run_dir):
-    """``beaminfer report DIR`` reads products only: JAX, NumPyro and Dask's cluster never
-    load (the runtime's float64 switch waits for JAX to be imported)."""
+def test_report_command_rebuilds_the_pages_without_jax_or_dask(run_dir):
+    """``beaminfer report DIR`` rebuilds the figures and the page from the products only
+    (the manifest records the new page): JAX, NumPyro and Dask's cluster never load (the
+    runtime's float64 switch waits for JAX to be imported)."""
     (run_dir / "trace.png").unlink()
+    (run_dir / "ppc.png").unlink()
     res = subprocess.run(
         [sys.executable, "-c", HEAVY_RUNNER, "report", str(run_dir)],
         capture_output=True,
@@ -303,8 +297,11 @@ def test_report_command_builds_the_pages_without_jax_or_dask(run_dir):
         timeout=600,
     )
     assert res.returncode == 0, res.stderr[-2000:]
-    assert (run_dir / "trace.png").is_file()
+    assert (run_dir / "trace.png").is_file() and (run_dir / "ppc.png").is_file()
     assert "HEAVY []" in res.stdout, res.stdout[-500:]
+    man = json.loads((run_dir / "manifest.json").read_text())
+    shas = {f["path"]: f["sha256"] for f in man["files"]}
+    assert shas["report.html"] == hashlib.sha256((run_dir / "report.html").read_bytes()).hexdigest()
 
 
 def test_default_scenario_is_package_data_equal_to_models_copy():
@@ -322,6 +319,10 @@ def test_not_a_run_directory(tmp_path):
     assert res.returncode == 2 and "manifest.json" in res.stderr
 
 
+# > 20 s (a run cut in its sampler, then run again from sample): the fast tier keeps the
+# all-or-nothing writes (test_kills.py: test_atomic_group_is_all_or_nothing) and the resume
+# of every step (test_rerun_resumes_every_step); signals at each stage are test_kills.py's
+@pytest.mark.slow
 def test_sigint_leaves_no_partial_file_then_resumes_bit_for_bit(run_dir, tmp_path):
     import arviz as az
 

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 
 import jax
 import jax.numpy as jnp
@@ -128,14 +126,10 @@ def test_log_density_gradient_matches_finite_differences(tods):
     assert np.isfinite(float(g))
 
 
-def _cli(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "beaminfer.cli", *map(str, args)], capture_output=True, text=True
-    )
-
-
-def test_bad_tod_files_give_clear_errors(tmp_path, tods):
+def test_bad_tod_files_give_clear_errors(tmp_path, tods, capsys):
     import xarray as xr
+
+    from beaminfer.cli import main
 
     bad = tmp_path / "bad.nc"
     bad.write_text("this is not a netCDF file")
@@ -159,7 +153,8 @@ def test_bad_tod_files_give_clear_errors(tmp_path, tods):
     with pytest.raises(TODError, match="missing variable 'x_t'"):
         load_transits([tmp_path / "nox.nc"])
     out = tmp_path / "out"
-    for f in (bad, tmp_path / "nan.nc", tmp_path / "nox.nc"):
-        r = _cli("fit", f, "--out", out)
-        assert r.returncode == 2 and r.stderr.count("\n") == 1 and "error:" in r.stderr
+    capsys.readouterr()
+    for f in (bad, tmp_path / "nan.nc", tmp_path / "nox.nc"):  # in process: no JAX start each
+        code, err = main(["fit", str(f), "--out", str(out)]), capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1 and "error:" in err
     assert not out.exists() or not any(out.iterdir())

@@ -117,6 +117,10 @@ def test_elliptical_model_on_circular_input(tods):
     assert float(mean @ np.linalg.solve(cov, mean)) < 11.8  # r = 1 inside the 99.7 % region
 
 
+# > 30 s (4 x 1000 steps of a 222-parameter model): the pointing model's recovery is
+# checked fast by its MAP fit (tests/infer/test_infer_map.py) and its parts
+# (tests/infer/test_model_parts.py); NUTS itself by the other tests here
+@pytest.mark.slow
 def test_nuts_pointing_model_recovers_r(tods):
     """1' pointing error: the hierarchical pointing model's posterior covers the input r."""
     m = BeamModel("elliptical", load_transits([tods[("pointing", "jupiter", 1)]]), pointing=True)

@@ -69,10 +69,31 @@ def _products(d, *, r_hat: float):
     return {"settings": settings, "scenario_name": "tiny", "files": []}, fit
 
 
+#: a stand-in for a figure's PNG (the signature only)
+_PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture
+def unrendered_figures(monkeypatch):
+    """The page without drawing its figures (about 5 s of CPU a page): the same figure
+    names, each a stand-in PNG. The figures are drawn by the converged case of
+    test_report_from_products and by tests/cli/test_run_report.py, which decodes them."""
+    from beaminfer.report import html
+
+    def names_only(idata, transits, post, truth, ppc):
+        maps = [f"maps_{i}" for i in range(len(transits))]
+        names = ["trace", "rank", "energy", "corner", *maps, "beam_contours", "ppc"]
+        return {n: (_PNG, n) for n in names}
+
+    monkeypatch.setattr(html, "_figures", names_only)
+
+
 @pytest.mark.parametrize("r_hat,verdict", [(1.0, "converged:"), (1.2, "NOT converged")])
-def test_report_from_products(tmp_path, r_hat, verdict):
+def test_report_from_products(tmp_path, r_hat, verdict, request):
     from beaminfer.report.html import build_report
 
+    if r_hat > 1.01:  # the verdict and the cell's class; the figures are the first case's
+        request.getfixturevalue("unrendered_figures")
     manifest, fit = _products(tmp_path, r_hat=r_hat)
     written = build_report(tmp_path, manifest=manifest)
     assert written[-1] == tmp_path / REPORT
@@ -88,7 +109,7 @@ def test_report_from_products(tmp_path, r_hat, verdict):
     assert r_hat_cell in html
 
 
-def test_manifest_read_from_the_folder(tmp_path):
+def test_manifest_read_from_the_folder(tmp_path, unrendered_figures):
     from beaminfer.report.html import build_report
 
     manifest, _ = _products(tmp_path, r_hat=1.0)
@@ -144,7 +165,7 @@ def _budget_json(d):
 
 
 @pytest.mark.parametrize("truth", [True, False])
-def test_headline_toc_budget_and_window_sections(tmp_path, truth):
+def test_headline_toc_budget_and_window_sections(tmp_path, truth, unrendered_figures):
     """From product files alone: the headline (T_b, its intervals, beam, verdicts), the
     table of contents, the T_b and budget tables, and the window section of window.json."""
     from beaminfer.report.html import SECTIONS, build_report
@@ -187,7 +208,7 @@ def test_headline_toc_budget_and_window_sections(tmp_path, truth):
     assert budget["targets"][0]["target"] in html
 
 
-def test_missing_window_and_tension(tmp_path):
+def test_missing_window_and_tension(tmp_path, unrendered_figures):
     """No window.json: a notice; a PPC p outside [0.025, 0.975] is flagged in the headline."""
     from beaminfer.report.html import build_report
 
