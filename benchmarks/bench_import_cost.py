@@ -10,6 +10,7 @@ runs. Then the command line's own start: ``import beaminfer.cli`` and
 loaded (none may be).
 
 Run: python benchmarks/bench_import_cost.py [--repeat 5] [--packages numpy jax ...]
+[--src OTHER/src]
 (figures go to docs/benchmarks.md)
 """
 
@@ -55,9 +56,12 @@ PACKAGES = (
 WATCH = ("jax", "numpyro", "dask", "distributed", "matplotlib", "arviz", "corner", "healpy")
 
 
+SRC = [ROOT / "src"]
+
+
 def run(code: str) -> tuple[float, float, str]:
     """CPU seconds (user + sys) and wall seconds of ``python -c code``, and its stdout."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "MPLBACKEND": "Agg"}
+    env = {**os.environ, "PYTHONPATH": str(SRC[0]), "MPLBACKEND": "Agg"}
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     res = subprocess.run(
@@ -88,7 +92,15 @@ def main(argv=None) -> None:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--packages", nargs="*", default=list(PACKAGES))
     ap.add_argument("--json", action="store_true", help="one JSON line per row")
+    ap.add_argument(
+        "--src",
+        type=Path,
+        help="another source tree to import beaminfer from (say, `git archive REV src` "
+        "unpacked), for a before/after",
+    )
     args = ap.parse_args(argv)
+    if args.src:
+        SRC[0] = args.src.resolve()
 
     cpu0, wall0, _ = best("pass", args.repeat)
     rows = []

@@ -2,33 +2,29 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import subprocess
 import sys
+from types import SimpleNamespace
 
 import pytest
 from helpers import MODELS
 
+from beaminfer.cli import main
+
 
 def _run(tmp_path, text, *extra):
+    """``beaminfer simulate`` of the scenario ``text``, in this process (a fresh
+    interpreter each would cost more than the check; test_missing_scenario_file runs
+    the command as a process): its exit code, stdout and stderr."""
     sc = tmp_path / "s.toml"
     sc.write_text(text)
     out = tmp_path / "out"
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "beaminfer.cli",
-            "simulate",
-            str(sc),
-            "--out",
-            str(out),
-            "--quiet",
-            *extra,
-        ],
-        capture_output=True,
-        text=True,
-    )
-    return r, out
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        code = main(["simulate", str(sc), "--out", str(out), "--quiet", *extra])
+    return SimpleNamespace(returncode=code, stdout=stdout.getvalue(), stderr=stderr.getvalue()), out
 
 
 BASE = (MODELS / "paper_saturn1_elliptical.toml").read_text()

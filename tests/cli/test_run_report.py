@@ -311,12 +311,14 @@ def test_default_scenario_is_package_data_equal_to_models_copy():
     assert RunSettings().scenario == str(default_scenario())
 
 
-def test_not_a_run_directory(tmp_path):
+def test_not_a_run_directory(tmp_path, capsys):
+    from beaminfer.cli import main  # in process: refused before any work
+
     (tmp_path / "stray.txt").write_text("x")
-    res = beaminfer("run", SCENARIO, "--out", tmp_path, *TINY)
-    assert res.returncode == 2 and "not a beaminfer run directory" in res.stderr
-    res = beaminfer("report", tmp_path)
-    assert res.returncode == 2 and "manifest.json" in res.stderr
+    assert main(["run", str(SCENARIO), "--out", str(tmp_path), *TINY]) == 2
+    assert "not a beaminfer run directory" in capsys.readouterr().err
+    assert main(["report", str(tmp_path)]) == 2
+    assert "manifest.json" in capsys.readouterr().err
 
 
 # > 20 s (a run cut in its sampler, then run again from sample): the fast tier keeps the
