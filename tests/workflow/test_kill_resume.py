@@ -59,7 +59,8 @@ def test_the_comparison_finds_a_difference(tmp_path):
 @pytest.mark.parametrize("command", ["run", "sample", "campaign", "validate"])
 def test_a_kill_at_any_moment_leaves_a_folder_that_resumes_to_the_same_result(tmp_path, command):
     kr = _study_module()
-    record = kr.study([command], 3, 28, 1e-10, tmp_path, log=lambda *a: None)
+    # no warm-up run: the moments follow the latest uninterrupted wall time anyway
+    record = kr.study([command], 3, 28, 1e-10, tmp_path, log=lambda *a: None, warm_up=False)
     rows = record["commands"][command]["trials"]
     assert len(rows) == 3
     for row in rows:
