@@ -543,13 +543,23 @@ def main(argv=None) -> int:
     return 0 if all(v["n_ok"] == len(v["trials"]) for v in record["commands"].values()) else 1
 
 
+def _cpu_model() -> str:
+    """The processor's name (Linux: /proc/cpuinfo), else the platform's machine type."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def _about(args, argv, t0: float) -> dict:
     """Version, date, machine, wall time and command line of a record."""
     return {
         "beaminfer_version": _version(),
         "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-        "machine": f"{platform.machine()} {platform.processor() or ''} "
-        f"{os.cpu_count()} cores, {platform.platform()}".strip(),
+        "machine": f"{_cpu_model()}, {os.cpu_count()} cores, {platform.platform()}",
         "wall_s": round(time.monotonic() - t0, 1),
         "command": " ".join(["python benchmarks/kill_resume.py", *(argv or sys.argv[1:])]),
     }
