@@ -12,7 +12,9 @@ campaign (:mod:`beaminfer.workflow.campaign.run`) both run in one.
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
+import signal
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
@@ -77,23 +79,63 @@ def local_cluster(
         The running cluster; the caller closes it.
     """
     # off: Dask still serves its HTTP endpoints (health, metrics), on loopback and a free port
-    return LocalCluster(
-        n_workers=n_workers,
-        threads_per_worker=threads_per_worker,
-        processes=True,
-        host=LOCAL_HOST,
-        dashboard_address=dashboard_address or DASHBOARD_ADDRESS,
-        scheduler_kwargs={"dashboard": dashboard_address is not None},
-        worker_dashboard_address=None,
-        env={
-            "OMP_NUM_THREADS": "1",
-            "XLA_FLAGS": os.environ.get("XLA_FLAGS", ""),
-            # workers sharing a GPU: each takes what it needs, not 75 % of it up front
-            "XLA_PYTHON_CLIENT_PREALLOCATE": os.environ.get(
-                "XLA_PYTHON_CLIENT_PREALLOCATE", "false"
-            ),
-        },
-    )
+    with _sigint_blocked():  # the cluster's processes never see a Ctrl-C: this one closes them
+        return LocalCluster(
+            n_workers=n_workers,
+            threads_per_worker=threads_per_worker,
+            processes=True,
+            host=LOCAL_HOST,
+            dashboard_address=dashboard_address or DASHBOARD_ADDRESS,
+            scheduler_kwargs={"dashboard": dashboard_address is not None},
+            worker_dashboard_address=None,
+            env={
+                "OMP_NUM_THREADS": "1",
+                "XLA_FLAGS": os.environ.get("XLA_FLAGS", ""),
+                # workers sharing a GPU: each takes what it needs, not 75 % of it up front
+                "XLA_PYTHON_CLIENT_PREALLOCATE": os.environ.get(
+                    "XLA_PYTHON_CLIENT_PREALLOCATE", "false"
+                ),
+            },
+            silence_logs=logging.ERROR,  # a worker killed as the cluster closes is no news
+        )
+
+
+def _quiet_resource_tracker() -> None:
+    """Start multiprocessing's resource tracker with its stderr on /dev/null (a no-op when
+    it runs): a command that a signal ends leaves with ``os._exit``, and the tracker would
+    print a warning about the cluster's semaphores after the command's last line."""
+    from multiprocessing import resource_tracker
+
+    saved, null = os.dup(2), os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(null, 2)
+        resource_tracker.ensure_running()
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(null)
+
+
+@contextlib.contextmanager
+def _sigint_blocked() -> Iterator[None]:
+    """SIGINT blocked in this thread while the LocalCluster is made.
+
+    The thread that runs the cluster's event loop, the scheduler's and the nannies'
+    processes and the workers they start inherit the mask: a Ctrl-C in a terminal (sent to
+    the whole foreground process group) reaches this process alone, which ends the command
+    and closes the cluster itself (issue 28: the workers printed tracebacks). A SIGINT that
+    arrives meanwhile is delivered to another thread of this process (the signal watcher)
+    and handled as always, or kept pending until the mask is restored.
+    """
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
+        yield
+        return
+    _quiet_resource_tracker()
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def wait_for_a_worker(client, timeout_s: float, where: str) -> None:
@@ -213,6 +255,10 @@ def dask_session(
     try:
         wait_for_a_worker(client, worker_timeout_s, session.where)
         yield session
+    except KeyboardInterrupt:
+        # interrupted: the tasks cancelled as the cluster closes are no news either
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
+        raise
     finally:
         for name in session.plugins:
             try:
