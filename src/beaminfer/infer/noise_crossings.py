@@ -285,8 +285,6 @@ class _GridKernel:
     """
 
     def __init__(self, spec, t_sorted, groups, contexts):
-        from beaminfer.instrument.noise_psd import noise_covariance
-
         self.spec, self.t = spec, t_sorted
         self.table = None
         rate = spec.sample_rate_hz

@@ -143,9 +143,6 @@ def correlated_estimates(tods, estimates, noise, scenario=None) -> list | None:
 
 def _say_auto_white(tods, estimates) -> None:
     """``--noise auto``: one stderr line per TOD fitted white for want of a noise estimate."""
-    import math
-    import sys
-
     import xarray as xr
 
     for k, tod in enumerate(tods):
