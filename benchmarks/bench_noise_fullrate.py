@@ -15,11 +15,15 @@ tests/psd_synthesis.py (32.5 Hz, one circle a minute, ``--circles`` 820: 1.60 M 
    crossings' MAP and errors against the exact series' (|d mean| / sd, sd ratio);
 3. with ``--nuts``: NUTS ``--chains`` x (``--warmup`` + ``--draws``) with both
    likelihoods, twice each with one program cache (the second run warm), side by side;
-   R-hat and ESS from the draws (the per-ring log-likelihood that ``sample`` adds for
-   LOO is left out: at the full rate it costs one O(N) series pass per draw).
+   R-hat and ESS from the draws, steps per draw, the time of the sampler's likelihood
+   arrays (``whiten``: the crossings' conditioning) and the CPU cost of one gradient
+   (the per-ring log-likelihood that ``sample`` adds for LOO is left out: at the full
+   rate it costs one O(N) series pass per draw).
 
-Run: python benchmarks/bench_noise_fullrate.py [--circles 820] [--f-knee 0.1] [--nuts]
-     [--chains 4 --warmup 500 --draws 1000]
+Run: OPENBLAS_NUM_THREADS=1 python benchmarks/bench_noise_fullrate.py [--circles 820]
+     [--f-knee 0.1] [--nuts] [--chains 4 --warmup 500 --draws 1000]
+(one BLAS thread: on a loaded 2-core machine OpenBLAS's two threads slow the crossings'
+small dense solves many-fold; the setting is recorded in the output).
 (figures go to docs/benchmarks.md, section "Full-rate 1/f noise").
 """
 
@@ -70,6 +74,7 @@ def main() -> None:
         "cpus": os.cpu_count(),
         "load_average_1m": os.getloadavg()[0],
         "python": platform.python_version(),
+        "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
         "date_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
     }
     ds, out["synthesis_s"] = timed(
@@ -101,12 +106,15 @@ def main() -> None:
         ("correlated_exact", corr, {"likelihood": "exact"}),
     ):
         first, t1 = timed(fit_map, model, strict=False, **kw)
+        c = time.process_time()
         fit, t2 = timed(fit_map, model, strict=False, **kw)
+        cpu_warm = time.process_time() - c
         fits[name] = fit
         sd = np.sqrt(np.diag(fit["_cov"]))
         out[name] = {
             "map_first_s": t1,
             "map_warm_s": t2,
+            "map_warm_cpu_s": cpu_warm,
             "evaluations": fit["n_evaluations"],
             "chi2_dof": fit["chi2_dof"],
             "chi2_outside_band": fit["chi2_outside_band"],
@@ -123,6 +131,9 @@ def main() -> None:
             np.max(np.abs(np.sqrt(np.diag(fits["correlated"]["_cov"])) / sd - 1))
         ),
     }
+    out["ratio_map_warm_cpu_correlated_over_white"] = (
+        out["correlated"]["map_warm_cpu_s"] / out["white"]["map_warm_cpu_s"]
+    )
     for k in ("first", "warm"):
         out[f"ratio_map_{k}_correlated_over_white"] = (
             out["correlated"][f"map_{k}_s"] / out["white"][f"map_{k}_s"]
@@ -144,9 +155,9 @@ def nuts(args, models, fits) -> dict:
     res = {}
     for name, model in models.items():
         cache = ProgramCache()
-        walls = []
+        walls, cpus = [], []
         for seed in (0, 1):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             mcmc, info = run_nuts(
                 model,
                 chains=args.chains,
@@ -158,7 +169,13 @@ def nuts(args, models, fits) -> dict:
                 program_cache=cache,
             )
             walls.append(time.perf_counter() - t)
-            print(name, f"NUTS run {seed}: {walls[-1]:.1f} s", flush=True)
+            cpus.append(time.process_time() - c)
+            print(name, f"NUTS run {seed}: {walls[-1]:.1f} s ({cpus[-1]:.1f} s CPU)", flush=True)
+        # the sampler's likelihood arrays (run_nuts builds them first: for the correlated
+        # model the crossings' factorisation), timed apart
+        c = time.process_time()
+        whitened, t_whiten = timed(model.whiten, fits[name]["_vec"], fits[name]["_cov"])
+        cpu_whiten = time.process_time() - c
         # diagnostics from the draws alone (the per-ring log-likelihood of LOO is not
         # timed here: at the full rate it costs one series pass per draw)
         draws = posterior_draws(model, mcmc)
@@ -166,16 +183,48 @@ def nuts(args, models, fits) -> dict:
         res[name] = {
             "nuts_first_s": walls[0],
             "nuts_warm_s": walls[1],
+            "nuts_first_cpu_s": cpus[0],
+            "nuts_warm_cpu_s": cpus[1],
+            "whiten_s": t_whiten,
+            "whiten_cpu_s": cpu_whiten,
+            "gradient_cpu_us": gradient_cost(whitened, args.chains),
+            "warm_timing": info["timing"],
+            "steps_per_draw": float(np.mean(np.asarray(mcmc.stats["n_steps"]))),
+            "mean_step_size": float(np.mean(np.asarray(mcmc.stats["step_size"]))),
             "n_likelihood_samples": info["n_likelihood_samples"],
             "max_r_hat": float(az.rhat(idata).to_array().max()),
             "min_ess_bulk": float(az.ess(idata).to_array().min()),
             "divergences": int(np.sum(np.asarray(mcmc.stats["diverging"]))),
         }
         print(name, "NUTS", json.dumps(res[name], indent=1), flush=True)
-    res["ratio_warm_correlated_over_white"] = (
-        res["correlated"]["nuts_warm_s"] / res["white"]["nuts_warm_s"]
-    )
+    for k in ("nuts_warm_s", "nuts_warm_cpu_s", "steps_per_draw", "gradient_cpu_us"):
+        res[f"ratio_{k}_correlated_over_white"] = res["correlated"][k] / res["white"][k]
     return res
+
+
+def gradient_cost(whitened, chains: int, n: int = 2000, repeats: int = 3) -> float:
+    """CPU microseconds of one value-and-gradient of the sampler's potential, all chains
+    vectorized, inside a compiled loop (no dispatch): the sampler's cost per step."""
+    import jax
+    import jax.numpy as jnp
+    from numpyro.infer.util import potential_energy
+
+    def energy(z, arrays, whitening):
+        return potential_energy(whitened, (arrays, whitening), {}, {"z": z})
+
+    vg = jax.vmap(jax.value_and_grad(energy), in_axes=(0, None, None))
+
+    @jax.jit
+    def loop(z, arrays, whitening):
+        return jax.lax.fori_loop(0, n, lambda i, z: z + 1e-9 * vg(z, arrays, whitening)[1], z)
+
+    z = jnp.full((chains, whitened.whitening[0].size), 0.01)
+    args = (z, whitened.likelihood_arrays, whitened.whitening)
+    loop(*args).block_until_ready()
+    c = time.process_time()
+    for _ in range(repeats):
+        loop(*args).block_until_ready()
+    return (time.process_time() - c) / (n * repeats) * 1e6
 
 
 if __name__ == "__main__":

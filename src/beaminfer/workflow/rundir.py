@@ -15,7 +15,10 @@ from __future__ import annotations
 
 import contextlib
 import datetime
+import fcntl
 import os
+import shutil
+import sys
 from pathlib import Path
 
 from beaminfer.errors import BeamInferError, OutputExistsError
@@ -75,8 +78,6 @@ class DirLock:
 
     @staticmethod
     def _acquire(path: Path):
-        import fcntl
-
         lock = path / LOCK_NAME
         while True:
             fh = open(lock, "a+")  # noqa: SIM115 - held open for the whole run
@@ -137,8 +138,6 @@ class DirLock:
 def _say_if_stale(path: Path, holder: str) -> None:
     """Say so when the lock file names a process that is gone: a killed command's lock
     (``fcntl.flock`` died with it, the file stayed), which this process now takes over."""
-    import sys
-
     if holder.isdigit() and int(holder) != os.getpid() and not process_alive(int(holder)):
         print(
             f"beaminfer: {path}: taking over the lock left by PID {holder}, a process that "
@@ -379,8 +378,6 @@ def check_output_folder(path, flag: str = "--out") -> None:
         ``path`` is a file; the nearest existing folder above it is not writable or has
         less than :data:`MIN_FREE_BYTES` free.
     """
-    import shutil
-
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise BeamInferError(f"{flag} {p} is a file, not a folder")

@@ -6,10 +6,15 @@ command line maps them to its flags.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import os
+import sys
 from pathlib import Path
 
 from beaminfer.constants import ESS_MIN, NUTS_CHAINS, NUTS_DRAWS, NUTS_WARMUP, R_HAT_MAX
+from beaminfer.errors import BeamInferError
+from beaminfer.formats.diagnostics import converged
 from beaminfer.formats.files import atomic_group, refuse_existing, sha256_file
 from beaminfer.formats.posterior import write_posterior
 from beaminfer.formats.products import (
@@ -22,6 +27,8 @@ from beaminfer.formats.products import (
     write_summary,
 )
 from beaminfer.formats.provenance import inputs_record
+from beaminfer.formats.tod import load_transits, read_tod
+from beaminfer.products.noise import estimate_dataset, noise_path, read_noise
 from beaminfer.workflow.rundir import products_state, write_product_record
 from beaminfer.workflow.settings import require_at_least
 
@@ -49,10 +56,6 @@ def noise_estimates(tods, files=None) -> list | None:
         A file is not a noise estimate, their number is not the TODs', or an estimate
         was made of another TOD (its recorded SHA-256 differs).
     """
-    from beaminfer.errors import BeamInferError
-    from beaminfer.formats.files import sha256_file
-    from beaminfer.products.noise import noise_path, read_noise
-
     if files and len(files) != len(tods):
         raise BeamInferError(f"{len(files)} --noise-estimate files for {len(tods)} TOD files")
     out = []
@@ -75,7 +78,10 @@ def correlated_estimates(tods, estimates, noise, scenario=None) -> list | None:
     A TOD with no ``beaminfer noise`` estimate whose attributes record no 1/f noise
     (no ``f_knee_hz``, or 0: imported data, a white simulation) gets its estimate made
     here (:func:`beaminfer.products.noise.estimate_dataset`, in memory), and a line on
-    stderr says so; where none can be made the error says how to make one.
+    stderr says so; where none can be made the error says how to make one. With
+    ``--noise auto`` (or none) nothing is estimated: a TOD with no estimate that records
+    no ``f_knee_hz`` at all (imported data) is fitted white, and one line on stderr says
+    so and how to make an estimate.
 
     Parameters
     ----------
@@ -99,15 +105,10 @@ def correlated_estimates(tods, estimates, noise, scenario=None) -> list | None:
     BeamInferError
         No estimate can be made (the message names ``beaminfer noise`` and its options).
     """
-    import dataclasses
-    import math
-    import sys
-
-    from beaminfer.errors import BeamInferError
-    from beaminfer.formats.tod import load_transits, read_tod
     from beaminfer.infer.products import priors_for
-    from beaminfer.products.noise import estimate_dataset
 
+    if noise in (None, "auto"):
+        _say_auto_white(tods, estimates)
     if noise != "correlated":
         return estimates
     out = list(estimates) if estimates else [None] * len(tods)
@@ -138,6 +139,28 @@ def correlated_estimates(tods, estimates, noise, scenario=None) -> list | None:
         doc = {"estimate": dataclasses.asdict(est), "selection": data.selection()}
         out[k] = (f"estimated now ({est.method})", doc)
     return out
+
+
+def _say_auto_white(tods, estimates) -> None:
+    """``--noise auto``: one stderr line per TOD fitted white for want of a noise estimate."""
+    import xarray as xr
+
+    for k, tod in enumerate(tods):
+        if estimates and estimates[k] is not None:
+            continue
+        try:  # the attributes only (the fit reads and checks the whole TOD)
+            with xr.open_dataset(tod, engine="h5netcdf") as ds:
+                f_knee = ds.attrs.get("f_knee_hz")
+        except (OSError, ValueError):
+            continue  # the fit's own read names the problem
+        if f_knee is not None and math.isfinite(float(f_knee)):
+            continue  # the TOD says what its noise is (0: white)
+        print(
+            f"beaminfer: --noise auto: {tod} has no noise estimate and records no f_knee_hz: "
+            f"fitting white noise; `beaminfer noise {tod}` makes an estimate (--noise auto "
+            "then uses it: correlated where its f_knee > 0), or --noise correlated makes one now",
+            file=sys.stderr,
+        )
 
 
 def fit_products(
@@ -258,7 +281,6 @@ def sample_products(
         A NUTS setting is out of range (it names ``chains``, ``draws``, ``warmup`` or
         ``seed``).
     """
-    from beaminfer.formats.diagnostics import converged
     from beaminfer.infer.fisher import fisher_bounds
     from beaminfer.infer.fit import fit_map, format_table, truth_from_attrs
     from beaminfer.infer.products import build_model, enable_compile_cache
