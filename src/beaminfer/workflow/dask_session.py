@@ -17,6 +17,7 @@ import os
 import signal
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from multiprocessing import resource_tracker
 
 import dask
 from distributed import Client, LocalCluster
@@ -104,8 +105,6 @@ def _quiet_resource_tracker() -> None:
     """Start multiprocessing's resource tracker with its stderr on /dev/null (a no-op when
     it runs): a command that a signal ends leaves with ``os._exit``, and the tracker would
     print a warning about the cluster's semaphores after the command's last line."""
-    from multiprocessing import resource_tracker
-
     saved, null = os.dup(2), os.open(os.devnull, os.O_WRONLY)
     try:
         os.dup2(null, 2)
