@@ -106,14 +106,16 @@ def test_no_global_state_changed_on_import():
     assert int(res.stdout.split()[-1]) > 50
 
 
-#: Third-party packages heavy enough to import only in the function that needs them:
-#: importing each (the submodules beaminfer uses: scipy.stats, scipy.optimize,
-#: astropy.time, ...) costs at least 0.2 s of CPU in a fresh interpreter, more than
-#: ``import numpy`` (``benchmarks/bench_import_cost.py``; the figures are in
-#: docs/benchmarks.md). healpy loads matplotlib, xarray loads pandas. Kept out of the
-#: modules' tops, they leave ``beaminfer --help`` and a refused argument at numpy's cost
-#: (the parsers' defaults come from library modules). numpy, h5py, celerite2, ducc0
-#: and tqdm are not heavy: they go at the top of the modules that use them.
+#: Third-party packages heavy enough to import only in the function that needs them
+#: (``benchmarks/bench_import_cost.py``, figures in docs/benchmarks.md): the optional
+#: machinery, whatever it costs (the sampler: jax, jaxlib, numpyro, arviz, corner; the
+#: ensembles' Dask; the figures' matplotlib, and healpy, which loads it), and the numerical
+#: packages whose import costs at least three times numpy's 0.12 s of CPU (xarray, which
+#: loads pandas, 0.7 s; scipy.optimize 0.6 s and scipy.stats 1.2 s; astropy.units, .time
+#: and .coordinates 0.46-0.77 s). Kept out of the modules' tops they leave
+#: ``beaminfer --help`` and a refused argument at numpy's cost: the parsers' defaults come
+#: from library modules. numpy, h5py (0.17-0.22 s), celerite2, ducc0 and tqdm are not
+#: heavy: they go at the top of the modules that use them.
 HEAVY = frozenset(
     {
         "jax",

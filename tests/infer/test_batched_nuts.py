@@ -104,7 +104,8 @@ def test_padding_adds_only_a_constant(three_fits):
 def test_batched_ensemble_has_every_simulation_once_and_resumes(tmp_path):
     """Blocks of 2: every simulation exactly once; a deleted result is recomputed in its
     block, the same to the bit, and the block's other result is left as it was."""
-    cfg = tiny_config(n_sims=3, **KW)
+    # the bookkeeping does not depend on the chains' length: 50 + 50 steps, not KW's 150 + 150
+    cfg = tiny_config(n_sims=3, chains=2, draws=50, warmup=50)
     assert blocks(3, 2, [2]) == [[2]] and blocks(5, 2, [0, 3]) == [[0, 1], [2, 3]]
     res = run_ensemble(cfg, tmp_path, n_workers=1, progress=False, batch=2, nuts_batch=2)
     assert [r["index"] for r in res] == [0, 1, 2]
