@@ -17,7 +17,16 @@ in one process (the campaign's engine on a CPU takes one per program).
 
 The campaigns run white noise by default (``--noise white``, the campaign the acceptance and the
 3-minute target were measured on); ``--noise auto`` simulates each detector's 1/f noise
-and fits it with the correlated likelihood (one program per detector, no batching).
+and fits it with the correlated likelihood (the shipped ``beaminfer campaign``'s default),
+its ring blocks padded to buckets so that detectors of similar size share programs.
+
+``python benchmarks/bench_campaign.py lfi --noise auto --batch 8 --cache-dir DIR --out OUT``
+(issue 32): the campaign as ``beaminfer campaign lfi`` ships it, with JAX's and the NUTS
+programs' caches in ``DIR`` (an empty folder: a cold run; run again: warm). The record
+then also holds, per worker, the XLA compilations (``compiles``: programs compiled or
+loaded; ``cache_misses``: compiled from scratch), the seconds spent tracing, lowering and
+compiling (``compile_s``: wall seconds of the worker's one thread, so under load they
+include the other jobs' share), and the NUTS and MAP programs the worker holds.
 
 Each prints one JSON record (and write it to OUT/bench.json).
 """
@@ -50,6 +59,57 @@ def _worker_usage(client) -> dict:
     return client.run(usage)
 
 
+#: JAX's monitoring events counted per worker (:func:`_count_compiles`)
+COMPILE_EVENTS = {
+    "/jax/core/compile/backend_compile_duration": "backend_s",
+    "/jax/core/compile/jaxpr_trace_duration": "trace_s",
+    "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower_s",
+}
+
+
+def _count_compiles() -> None:
+    """In a worker: count JAX's compilations and their seconds from now on (idempotent)."""
+    import builtins
+
+    from jax import monitoring
+
+    if getattr(builtins, "_beaminfer_compiles", None) is not None:
+        return
+    tally = {"compiles": 0, "cache_misses": 0, "cache_hits": 0}
+    tally.update(dict.fromkeys(COMPILE_EVENTS.values(), 0.0))
+    builtins._beaminfer_compiles = tally
+
+    def on_duration(name, secs, **_):
+        if name in COMPILE_EVENTS:
+            tally[COMPILE_EVENTS[name]] += secs
+            tally["compiles"] += name.endswith("backend_compile_duration")
+
+    def on_event(name, **_):
+        if name.endswith("cache_misses"):
+            tally["cache_misses"] += 1
+        elif name.endswith("cache_hits"):
+            tally["cache_hits"] += 1
+
+    monitoring.register_event_duration_secs_listener(on_duration)
+    monitoring.register_event_listener(on_event)
+
+
+def _compile_tally(dask_worker=None) -> dict:
+    """In a worker: the tally of :func:`_count_compiles` and the programs its runner holds."""
+    import builtins
+
+    tally = dict(getattr(builtins, "_beaminfer_compiles", None) or {})
+    tally["compile_s"] = sum(tally.get(k, 0.0) for k in COMPILE_EVENTS.values())
+    kinds: dict[str, int] = {}
+    for plugin in dask_worker.plugins.values() if dask_worker is not None else ():
+        cache = getattr(getattr(plugin, "runner", None), "_program_cache", None)
+        for key in getattr(cache, "programs", {}):
+            kind = key[0] if isinstance(key[0], str) else "nuts"
+            kinds[kind] = kinds.get(kind, 0) + 1
+    tally["programs_held"] = kinds
+    return tally
+
+
 def _run(cfg, out, workers: int, batch: int) -> tuple[list, float, dict]:
     from distributed import Client
 
@@ -60,12 +120,15 @@ def _run(cfg, out, workers: int, batch: int) -> tuple[list, float, dict]:
     try:
         with Client(cluster) as c:
             c.wait_for_workers(workers, timeout=120)
+            c.run(_count_compiles)
             t0 = time.perf_counter()
             res = run_campaign(
                 cfg, out, scheduler=cluster.scheduler_address, batch_size=batch, progress=True
             )
             wall = time.perf_counter() - t0
             rss = _worker_usage(c)
+            for addr, tally in c.run(_compile_tally).items():
+                rss.setdefault(addr, {}).update(tally)
     finally:
         try:
             cluster.close(timeout=60)
@@ -115,6 +178,11 @@ def lfi(args) -> dict:
         "all_converged": all(r["converged"] for r in res),
         "tb_covers_input_95": covers,
         "workers_usage": rss,
+        "worker_cpu_s": sum(u["cpu_s"] for u in rss.values()),
+        "compiles": sum(u.get("compiles", 0) for u in rss.values()),
+        "cache_misses": sum(u.get("cache_misses", 0) for u in rss.values()),
+        "compile_s": sum(u.get("compile_s", 0.0) for u in rss.values()),
+        "cache_dir": os.environ.get("XDG_CACHE_HOME", ""),
         "mean_detector_timing_s": {
             k: sum(r["timing_s"][k] for r in ok) / max(len(ok), 1)
             for k in ("simulate", "map", "nuts")
@@ -239,7 +307,15 @@ def main(argv=None) -> int:
     p.add_argument("--detectors", nargs="*", default=(), help="lfi: a subset of radiometers")
     p.add_argument("--n", type=int, default=1000, help="synthetic: plane size")
     p.add_argument("--subset", type=int, default=24, help="synthetic: detectors run")
+    p.add_argument(
+        "--cache-dir",
+        default=None,
+        help="the compile caches' folder (XDG_CACHE_HOME of the workers): an empty one "
+        "gives a cold run, a used one a warm run",
+    )
     args = p.parse_args(argv)
+    if args.cache_dir:  # before any worker starts: they inherit it
+        os.environ["XDG_CACHE_HOME"] = str(Path(args.cache_dir).resolve())
     from beaminfer.runtime import enable_float64
 
     enable_float64()

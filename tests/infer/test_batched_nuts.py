@@ -159,19 +159,96 @@ def dataclasses_replace_attrs(model, **attrs):
     return BeamModel(model.kind, transits, priors=model.priors)
 
 
-def test_correlated_models_run_one_per_program_unpadded(three_fits):
-    """Correlated-noise likelihoods (per-ring blocks) are never padded: one fit per
-    program, the one-at-a-time chains to rounding (a program of one fit vmapped over the
-    fit axis reduces in another order; over 300 + 500 steps that grows to ~1e-4)."""
+@pytest.fixture(scope="module")
+def correlated_fits(three_fits):
+    """Two of the fits with the correlated (per-ring block) likelihood, and their MAPs."""
     models, _, seeds = three_fits
     corr = [
         BeamModel("circular", m.transits, priors=m.priors, noise="correlated") for m in models[:2]
     ]
-    assert all(m.noise == "correlated" for m in corr)
-    fits = [fit_map(m) for m in corr]
-    batched = run_nuts_batched(corr, seeds=seeds[:2], map_results=fits, batch_size=2, **KW)
-    for m, f, s, (res, info) in zip(corr, fits, seeds[:2], batched, strict=True):
+    assert all(m.noise == "correlated" and "w_inv" in m.arrays[0] for m in corr)
+    return corr, [fit_map(m) for m in corr], seeds[:2]
+
+
+def test_padded_ring_blocks_add_exactly_nothing(correlated_fits):
+    """Ring blocks padded to a bucket of rings and samples per ring (and the sample axis
+    to its bucket): the same log-density and gradient, to rounding (issue 32)."""
+    import jax
+    from numpyro.infer.util import potential_energy
+
+    from beaminfer.infer.batched import block_shapes, pad_to_buckets
+
+    corr, fits, _ = correlated_fits
+    w = corr[0].whiten(fits[0]["_vec"], fits[0]["_cov"])
+    p = pad_to_buckets(w)
+    (r, m), (r_p, m_p) = block_shapes(w)[0], block_shapes(p)[0]
+    assert (r_p, m_p) != (r, m) and r_p >= r and m_p >= m  # something was padded
+    assert p.likelihood_arrays[0]["w_inv"].shape == (r_p, m_p, m_p)
+
+    def u(model, z):
+        return potential_energy(model, (model.likelihood_arrays, model.whitening), {}, {"z": z})
+
+    for z in (np.zeros(w.n_params), 0.3 * np.ones(w.n_params), -np.arange(w.n_params) / 4):
+        assert float(u(p, z)) == pytest.approx(float(u(w, z)), rel=1e-12, abs=1e-9)
+        np.testing.assert_allclose(
+            jax.grad(lambda z: u(p, z))(z), jax.grad(lambda z: u(w, z))(z), rtol=1e-10, atol=1e-9
+        )
+
+
+def test_bucketed_correlated_map_is_the_unpadded_map(correlated_fits):
+    """The batched MAP of a correlated model padded to its bucket is the unpadded one's to
+    1e-8 (same Levenberg-Marquardt steps: the pads whiten to 0), and fit_map's (MINPACK)
+    to its tolerance; chi2 and the covariance too (issue 32)."""
+    import jax
+    import jax.numpy as jnp
+
+    from beaminfer.infer.batched import pad_to_buckets
+    from beaminfer.infer.batched_fit import _solver, fit_map_batched
+
+    corr, fits, _ = correlated_fits
+    model = corr[0]
+    padded = pad_to_buckets(model)
+    assert padded.likelihood_arrays[0]["obs"].shape[0] > model.arrays[0]["obs"].shape[0]
+    mean, sd = (jnp.asarray(v) for v in model.prior_vectors())
+    x0 = jnp.asarray(model.initial_vector())
+
+    def solve(m):
+        arrays = [{k: jnp.asarray(v) for k, v in a.items()} for a in m.likelihood_arrays]
+        return jax.device_get(jax.jit(_solver(m))(arrays, mean, sd, x0))
+
+    exact, bucketed = solve(model), solve(padded)
+    assert bool(exact["converged"]) and bool(bucketed["converged"])
+    err = np.sqrt(np.diag(exact["cov"]))
+    assert np.max(np.abs(bucketed["vec"] - exact["vec"]) / err) < 1e-8
+    assert float(bucketed["chi2"]) == pytest.approx(float(exact["chi2"]), rel=1e-10)
+    np.testing.assert_allclose(bucketed["cov"], exact["cov"], rtol=1e-8)
+    assert float(bucketed["p_eff"]) == pytest.approx(float(exact["p_eff"]), rel=1e-8)
+    # the campaign's batched fit (one program per bucket) against fit_map (MINPACK)
+    for f, b in zip(fits, fit_map_batched(corr, batch_size=1), strict=True):
+        e = np.sqrt(np.diag(f["_cov"]))
+        assert np.all(np.abs(b["_vec"] - f["_vec"]) < 1e-5 * e)
+        for key in ("chi2", "dof", "chi2_dof", "p_eff"):
+            assert b[key] == pytest.approx(f[key], rel=1e-8), key
+
+
+def test_correlated_models_share_bucketed_programs(correlated_fits):
+    """Correlated ring-block likelihoods are padded to their bucket: two fits of one
+    bucket run one compiled program, the posterior of run_nuts (unpadded) within Monte
+    Carlo error (the padding changes only the order of the sums)."""
+    from beaminfer.infer.programs import ProgramCache
+
+    corr, fits, seeds = correlated_fits
+    cache = ProgramCache()
+    batched = run_nuts_batched(
+        corr, seeds=seeds, map_results=fits, batch_size=1, program_cache=cache, **KW
+    )
+    assert len(cache.programs) == 1  # one program for both fits
+    for m, f, s, (res, info) in zip(corr, fits, seeds, batched, strict=True):
         one, one_info = run_nuts(m, seed=s, map_result=f, progress=False, **KW)
         assert info["batch_size"] == 1
-        assert info["n_likelihood_samples"] == one_info["n_likelihood_samples"]
-        np.testing.assert_allclose(res.z, one.z, atol=1e-3)
+        assert info["n_likelihood_samples"] >= one_info["n_likelihood_samples"]
+        a, b = posterior_draws(m, res), posterior_draws(m, one)
+        for name in ("dx_arcmin", "dy_arcmin", "log_sigma", "log_r_k"):
+            x, y = np.ravel(a[name]), np.ravel(b[name])
+            assert abs(x.mean() - y.mean()) < 0.25 * y.std(), name
+            assert 0.7 < x.std() / y.std() < 1.4, name

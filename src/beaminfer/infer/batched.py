@@ -22,6 +22,11 @@ A list that differs in any of these is refused with a one-line
 each fit's pruning, :meth:`~beaminfer.infer.models.BeamModel.whiten`) may differ:
 each transit's arrays are padded to a common length with samples whose model is 0
 for any parameter (a constant term of the log-density, as ``whiten``'s own padding).
+A correlated-noise model's per-ring blocks (:func:`~beaminfer.infer.noise_cov.ring_whiteners`)
+are padded too, to a bucket of rings and of samples per ring (:func:`block_bucket`): the
+rings and entries added have a zero whitener, mask, shift and log-determinant, so they
+add exactly 0 to the log-likelihood, and detectors of similar size share one compiled
+program. The every-circle series factors (``q_*``) are not padded (one fit per program).
 """
 
 from __future__ import annotations
@@ -57,6 +62,14 @@ STRUCTURE_FIELDS = (
 )
 #: where the likelihood sample counts sit in the structure (padded to a common length)
 LENGTHS = 8
+#: where a correlated model's noise-factor shapes sit in the structure (ring blocks padded)
+NOISE_SHAPES = 10
+#: ring blocks are padded to a :func:`block_bucket` of this many rings ...
+RING_UNIT = 8
+#: ... and of this many samples per ring
+BLOCK_UNIT = 4
+#: the ring-block arrays of :func:`~beaminfer.infer.noise_cov.ring_whiteners` (rings first)
+BLOCK_KEYS = ("w_index", "w_mask", "w_inv", "w_shift", "w_half_logdet", "w_count")
 
 
 class JittedPrograms(dict):
@@ -139,18 +152,127 @@ def check_structure(models: list[BeamModel], *, lengths: bool = False) -> None:
     """
     if not models:
         raise BeamInferError("batched NUTS needs at least one model")
-    ref = structure(models[0])
+    ref = _comparable(structure(models[0]), lengths)
     for i, m in enumerate(models[1:], start=1):
-        s = structure(m)
+        s = _comparable(structure(m), lengths)
         for k in range(max(len(s), len(ref))):
             a, b = (s[k] if k < len(s) else None), (ref[k] if k < len(ref) else None)
-            if a == b or (k == LENGTHS and not lengths):
+            if a == b:
                 continue
             field = STRUCTURE_FIELDS[k] if k < len(STRUCTURE_FIELDS) else "noise model"
             raise BeamInferError(
                 f"batched NUTS needs one model structure: fit {i} differs from fit 0 "
                 f"in its {field} ({a!r} vs {b!r}); run it in another batch"
             )
+
+
+def _comparable(s: tuple, lengths: bool) -> tuple:
+    """A structure with what padding makes equal (sample counts, ring-block shapes)
+    blanked, unless ``lengths``."""
+    if lengths:
+        return s
+    s = list(s)
+    s[LENGTHS] = None
+    if len(s) > NOISE_SHAPES:  # a correlated model: its factors' names, without the shapes
+        s[NOISE_SHAPES] = tuple(
+            tuple(k for k, shape in t if k not in BLOCK_KEYS) + (("w_*",) if _has_blocks(t) else ())
+            for t in s[NOISE_SHAPES]
+        )
+    return tuple(s)
+
+
+def batch_key(model: BeamModel) -> tuple:
+    """The model's :func:`~beaminfer.infer.programs.structure` without what a batch pads
+    (the sample counts, the ring-block shapes): models of one key can share a batch."""
+    return _comparable(structure(model), lengths=False)
+
+
+def _has_blocks(shapes) -> bool:
+    return any(k in BLOCK_KEYS for k, _ in shapes)
+
+
+def block_bucket(n: int, unit: int) -> int:
+    """``n`` rounded up to a multiple of ``unit`` with at most three significant bits (as
+    :func:`bucket_length`: at most 25 % more).
+
+    Parameters
+    ----------
+    n : int
+        Rings, or samples per ring, of a transit's noise blocks.
+    unit : int
+        :data:`RING_UNIT` or :data:`BLOCK_UNIT`.
+
+    Returns
+    -------
+    int
+        The bucket, >= n.
+    """
+    units = max(1, math.ceil(n / unit))
+    shift = max(0, units.bit_length() - 3)
+    return (-(-units >> shift) << shift) * unit
+
+
+def paddable(model: BeamModel) -> bool:
+    """Whether the likelihood arrays can be padded: white noise, or ring blocks only."""
+    if model.noise == "white":
+        return True
+    return all(
+        "w_inv" in a and not any(k.startswith("q_") for k in a) for a in model.likelihood_arrays
+    )
+
+
+def block_shapes(model: BeamModel) -> list:
+    """Each transit's ring-block shape ``(rings, samples per ring)``; None without blocks."""
+    return [
+        tuple(int(v) for v in np.shape(a["w_inv"])[:2]) if "w_inv" in a else None
+        for a in model.likelihood_arrays
+    ]
+
+
+def common_blocks(models: list[BeamModel], padding: str = "bucket") -> list:
+    """The per-transit ring-block shapes a batch of models is padded to (None: none).
+
+    Parameters
+    ----------
+    models : list of BeamModel
+        Models of one structure.
+    padding : {"bucket", "max", "exact"}
+        The largest shape, each size rounded up to its :func:`block_bucket`; the
+        largest; or the models' own.
+
+    Returns
+    -------
+    list
+        One ``(rings, samples per ring)`` or None per transit.
+    """
+    shapes = [block_shapes(m) for m in models]
+    out = []
+    for t in range(models[0].n_transits):
+        per = [s[t] for s in shapes]
+        if any(p is None for p in per):
+            out.append(None)
+            continue
+        r, m = max(p[0] for p in per), max(p[1] for p in per)
+        if padding == "bucket":
+            r, m = block_bucket(r, RING_UNIT), block_bucket(m, BLOCK_UNIT)
+        out.append((r, m))
+    return out
+
+
+def _pad_blocks(arr: dict, shape) -> dict:
+    """Ring-block arrays of ``arr`` padded to ``shape`` = (rings, samples per ring) with
+    zeros: added rings and entries add exactly 0 to the log-likelihood."""
+    r_have, m_have = (int(v) for v in np.shape(arr["w_inv"])[:2])
+    r, m = shape
+    if r < r_have or m < m_have:
+        raise BeamInferError(f"cannot pad ring blocks of {(r_have, m_have)} to {(r, m)}")
+    out = {}
+    for k in BLOCK_KEYS:
+        v = np.asarray(arr[k])
+        new = np.zeros((r,) + tuple(m for _ in v.shape[1:]), dtype=v.dtype)
+        new[tuple(slice(0, n) for n in v.shape)] = v
+        out[k] = jnp.asarray(new)
+    return out
 
 
 def bucket_length(n: int) -> int:
@@ -173,19 +295,24 @@ def bucket_length(n: int) -> int:
     return (-(-units >> shift) << shift) * PAD_TO
 
 
-def pad_likelihood(model: BeamModel, lengths) -> BeamModel:
+def pad_likelihood(model: BeamModel, lengths, blocks=None) -> BeamModel:
     """A copy of a whitened model whose likelihood arrays have the given lengths.
 
     The samples added repeat the last one with ``dist_corr = 0`` and ``obs = 0``:
     their model is 0 for any parameter, so they add a constant to the log-density
-    (as :meth:`~beaminfer.infer.models.BeamModel.whiten`'s padding does).
+    (as :meth:`~beaminfer.infer.models.BeamModel.whiten`'s padding does). A correlated
+    model's ring blocks are padded to ``blocks`` with zero whiteners: no block refers to
+    the added samples, and the added rings and entries add exactly 0.
 
     Parameters
     ----------
     model : BeamModel
-        A whitened model.
+        A whitened model (or any model whose likelihood arrays to pad).
     lengths : sequence of int
         One length per transit, each >= its present one.
+    blocks : sequence, optional
+        One ``(rings, samples per ring)`` (or None) per transit, each >= its present
+        ring-block shape (:func:`common_blocks`); None: the blocks as they are.
 
     Returns
     -------
@@ -195,30 +322,45 @@ def pad_likelihood(model: BeamModel, lengths) -> BeamModel:
     Raises
     ------
     BeamInferError
-        A length below the present one.
+        A length or block shape below the present one, or series factors (``q_*``),
+        which cannot be padded.
     """
+    blocks = [None] * len(lengths) if blocks is None else list(blocks)
     out, changed = [], False
-    for arr, n in zip(model.likelihood_arrays, lengths, strict=True):
+    for arr, n, shape in zip(model.likelihood_arrays, lengths, blocks, strict=True):
         have = int(arr["obs"].shape[0])
         if n < have:
             raise BeamInferError(f"cannot pad {have} likelihood samples to {n}")
-        if n == have:
+        same_blocks = shape is None or tuple(np.shape(arr["w_inv"])[:2]) == tuple(shape)
+        if n == have and same_blocks:
             out.append(arr)
             continue
+        if any(k.startswith("q_") for k in arr):
+            raise BeamInferError("every-circle series factors cannot be padded")
         changed = True
         idx = np.concatenate([np.arange(have), np.full(n - have, have - 1)])
         pad = np.arange(n) >= have
         new = {}
         for k, v in arr.items():
-            if k == "sigma":
+            if k == "sigma" or k in BLOCK_KEYS:
                 new[k] = v
                 continue
             v = np.asarray(v)[..., idx]
             if k in ("dist_corr", "obs"):
                 v = np.where(pad, 0.0, v)
             new[k] = jnp.asarray(v)
+        if not same_blocks:
+            new.update(_pad_blocks(arr, shape))
         out.append(new)
     return dataclasses.replace(model, likelihood_arrays=out) if changed else model
+
+
+def pad_to_buckets(model: BeamModel) -> BeamModel:
+    """The model padded to its own buckets (:func:`bucket_length`, :func:`block_bucket`);
+    a model whose arrays cannot be padded (:func:`paddable`) as it is."""
+    if not paddable(model):
+        return model
+    return pad_likelihood(model, common_lengths([model]), common_blocks([model]))
 
 
 def common_lengths(models: list[BeamModel], padding: str = "bucket") -> list[int]:
@@ -289,9 +431,10 @@ def run_nuts_batched(
         its last fit (their draws are dropped), so every batch uses one program.
     padding : {"bucket", "max", "exact"}
         How the fits' likelihood lengths are made equal within a batch
-        (:func:`common_lengths`): "bucket" (default) keeps the number of distinct
+        (:func:`common_lengths`, and a correlated model's ring blocks,
+        :func:`common_blocks`): "bucket" (default) keeps the number of distinct
         compiled programs small; "exact" refuses unequal lengths (as is done for
-        correlated-noise models, whose noise factors are not padded).
+        every-circle series factors, which are not padded: one fit per program).
     program_cache : ProgramCache, optional
         Traced programs to reuse and keep (in memory, and on disk with a folder);
         None traces them for this call only.
@@ -328,15 +471,12 @@ def run_nuts_batched(
     if batch_size is not None and batch_size < 1:
         raise BeamInferError(f"batch_size must be >= 1, got {batch_size}")
     use_jitted_programs(program_cache)
-    correlated = any(m.noise != "white" for m in models)
-    # A correlated model's likelihood is per-ring blocks whose shapes differ between fits;
-    # padding its sample axis would break them: one fit per program, unpadded.
-    check_structure(models[:1] if correlated else models)
+    check_structure(models)
     if map_results is None:
         map_results = [fit_map(m) for m in models]
     whitened = [m.whiten(f["_vec"], f["_cov"]) for m, f in zip(models, map_results, strict=True)]
     size = batch_size or len(models)
-    if correlated:
+    if not all(paddable(w) for w in whitened):  # series factors: one fit per program, as is
         size, padding = 1, "exact"
     groups = [list(range(s, min(s + size, len(models)))) for s in range(0, len(models), size)]
     fills = [g + [g[-1]] * (size - len(g)) for g in groups]
@@ -363,17 +503,26 @@ def run_nuts_batched(
 
 def _program_name(whitened: list[BeamModel], padding: str, settings: tuple) -> str:
     """:func:`~beaminfer.infer.first_use.program_name` of the program a batch runs."""
-    key = list(structure(whitened[0]))
-    key[LENGTHS] = tuple(common_lengths(whitened, padding))
+    if padding == "exact" or not all(paddable(w) for w in whitened):
+        key = structure(whitened[0])
+    else:
+        key = structure(
+            pad_likelihood(
+                whitened[0], common_lengths(whitened, padding), common_blocks(whitened, padding)
+            )
+        )
     return program_name(*key, *settings)
 
 
 def _run_group(whitened, seeds, fits, n_real, chains, draws, warmup, accept, padding, cache, bar):
     """One batch: pad, stack, run; the first ``n_real`` fits' (NutsDraws, info)."""
-    if padding == "exact" or any(getattr(w, "noise", "white") != "white" for w in whitened):
-        check_structure(whitened, lengths=True)  # correlated-noise factors are not padded
-    lengths = common_lengths(whitened, padding)
-    padded = [pad_likelihood(w, lengths) for w in whitened]
+    if padding == "exact" or not all(paddable(w) for w in whitened):
+        check_structure(whitened, lengths=True)  # series factors are not padded
+        lengths, padded = common_lengths(whitened, "exact"), whitened
+    else:
+        lengths = common_lengths(whitened, padding)
+        blocks = common_blocks(whitened, padding)
+        padded = [pad_likelihood(w, lengths, blocks) for w in whitened]
     z0 = np.stack(
         [_initial_params(w.n_params, chains, s) for w, s in zip(padded, seeds, strict=True)]
     )

@@ -12,7 +12,10 @@ Levenberg-Marquardt with Marquardt's diagonal scaling, vmapped over the fits, th
 the Gauss-Newton covariance, chi2, effective parameters and DOF, the reported
 parameters with their delta-method errors, and fit_map's checks. The record has
 fit_map's keys and meaning; it converges to the same minimum (to the tolerances).
-White-noise models only: a correlated-noise model is fitted by fit_map.
+White-noise models, and correlated ones whose likelihood is per-ring blocks (padded to a
+bucket of rings and samples per ring, :func:`~beaminfer.infer.batched.common_blocks`:
+the pads whiten to 0, so one program serves detectors of similar size); an every-circle
+(series) correlated model is fitted by fit_map.
 """
 
 from __future__ import annotations
@@ -25,7 +28,13 @@ import numpy as np
 
 from beaminfer.errors import BeamInferError
 from beaminfer.formats.provenance import version_record
-from beaminfer.infer.batched import bucket_length, check_structure, pad_likelihood
+from beaminfer.infer.batched import (
+    check_structure,
+    common_blocks,
+    common_lengths,
+    pad_likelihood,
+    paddable,
+)
 from beaminfer.infer.fit import delta_method, fit_map, reported_vector_fn
 from beaminfer.infer.models import BeamModel
 from beaminfer.infer.programs import ProgramCache, structure
@@ -39,11 +48,11 @@ FTOL = 1e-12
 
 def _solver(model: BeamModel):
     """(one fit's) arrays, mean, sd, x0 -> solution, covariance and what the record needs."""
-    n_data_pad = sum(int(a["obs"].shape[0]) for a in model.likelihood_arrays)
     reported_fn = reported_vector_fn(model)
+    n_params = model.n_params
 
     def residuals(vec, arrays, mean, sd):
-        return jnp.concatenate([model.data_residuals(vec, arrays), (vec - mean) / sd])
+        return jnp.concatenate([model.padded_data_residuals(vec, arrays), (vec - mean) / sd])
 
     jac_fn = jax.jacfwd(residuals)
 
@@ -75,8 +84,8 @@ def _solver(model: BeamModel):
         v, _, c, done, it, _ = jax.lax.while_loop(cond, body, init)
         j = jac_fn(v, arrays, mean, sd)
         cov = jnp.linalg.inv(j.T @ j)
-        jd = j[:n_data_pad]
-        chi2 = jnp.sum(model.data_residuals(v, arrays) ** 2)
+        jd = j[:-n_params]
+        chi2 = jnp.sum(model.padded_data_residuals(v, arrays) ** 2)
         p_eff = jnp.trace(jd.T @ jd @ cov)
         vals = reported_fn(v)
         return {
@@ -115,8 +124,9 @@ def fit_map_batched(
     ----------
     models : list of BeamModel
         Models sharing :func:`~beaminfer.infer.programs.structure` apart from their
-        sample counts (a one-line error otherwise); white noise (correlated-noise
-        models are fitted one at a time by :func:`~beaminfer.infer.fit.fit_map`).
+        sample counts and ring-block shapes (a one-line error otherwise); white noise or
+        per-ring correlated blocks (every-circle correlated models are fitted one at a
+        time by :func:`~beaminfer.infer.fit.fit_map`).
     strict : bool
         As fit_map's: refuse a fit whose data do not constrain the beam or whose
         beam is too wide for the patch.
@@ -144,7 +154,7 @@ def fit_map_batched(
     if errors not in ("raise", "return"):
         raise BeamInferError(f"errors must be 'raise' or 'return', got {errors!r}")
     models = list(models)
-    if any(m.noise != "white" for m in models):  # per-ring noise blocks: fit_map each
+    if not all(paddable(m) for m in models):  # every-circle series factors: fit_map each
         return [_one(fit_map, m, strict, errors) for m in models]
     check_structure(models)
     cache = ProgramCache() if program_cache is None else program_cache
@@ -172,11 +182,8 @@ def _one(fn, model, strict, errors):
 def _fit_group(models: list[BeamModel], n_real: int, strict: bool, cache: ProgramCache) -> list:
     """One batch of fits: pad, stack, solve; records (or exceptions) of the first n_real."""
     t0 = time.perf_counter()
-    lengths = [
-        bucket_length(max(int(m.arrays[t]["obs"].shape[0]) for m in models))
-        for t in range(models[0].n_transits)
-    ]
-    padded = [pad_likelihood(m, lengths) for m in models]
+    lengths, blocks = common_lengths(models), common_blocks(models)
+    padded = [pad_likelihood(m, lengths, blocks) for m in models]
     stack = lambda *xs: jnp.stack(xs)  # noqa: E731
     arrays = jax.tree.map(
         stack,

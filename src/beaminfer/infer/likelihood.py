@@ -233,6 +233,23 @@ class NoiseLikelihood:
             return noise_cov.block_whiten(arr, resid).reshape(-1)[self.valid[i]]
         return noise_cov.series_whiten(arr, resid)
 
+    def padded_residuals(self, arrays, models):
+        """All transits' whitened residuals with the ring blocks' pads kept (as zeros).
+
+        The same sum of squares as :meth:`residuals` (a pad, of a ring block or of the
+        sample axis, whitens to exactly 0), but its length is that of the arrays' shapes
+        alone, so that it traces for arrays padded to a bucket
+        (:func:`beaminfer.infer.batched.pad_likelihood`): white noise, or ring blocks.
+        """
+        if self.kind == "white":
+            return self.residuals(arrays, models)
+        out = []
+        for a, m in zip(arrays, models, strict=True):
+            if "w_inv" not in a:
+                raise BeamInferError("padded residuals need white noise or ring blocks")
+            out.append(noise_cov.block_whiten(a, a["obs"] - m).reshape(-1))
+        return jnp.concatenate(out)
+
     def residuals(self, arrays, models):
         """All transits' whitened residuals, concatenated (their sum of squares: chi2)."""
         if self.kind == "white":

@@ -486,6 +486,11 @@ class BeamModel:
         arrays = self.arrays if arrays is None else arrays
         return self.likelihood.residuals(arrays, self.model_signal(vec, arrays))
 
+    def padded_data_residuals(self, vec, arrays):
+        """:meth:`data_residuals` of arrays padded to a bucket (their pads as zeros: the
+        same chi2; :meth:`~beaminfer.infer.likelihood.NoiseLikelihood.padded_residuals`)."""
+        return self.likelihood.padded_residuals(arrays, self.model_signal(vec, arrays))
+
     def initial_vector(self):
         """Start of the MAP fit: prior means, r_k from the data's peak, g1 = 0.05."""
         mean, _ = self.prior_vectors()

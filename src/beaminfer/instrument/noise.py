@@ -139,10 +139,19 @@ def ring_averaged_one_over_f(
     return out
 
 
+#: Rows of one call of the OU scan program: every series is cut into blocks of this many
+#: samples (the last one padded), so that one compiled program serves every length.
+SCAN_BLOCK = 8192
+#: OU components per pass of the scan (the program's columns; a last group is padded)
+SCAN_GROUP = 8
+
+
 @functools.cache
 def _ou_scan():
-    """The jitted OU recursion x_i = a_i x_{i-1} + d_i (an associative scan), summed over
-    components; built once per process so that repeated draws do not recompile."""
+    """The jitted OU recursion x_i = a_i x_{i-1} + d_i over one block of ``SCAN_BLOCK``
+    samples and ``SCAN_GROUP`` components (an associative scan), started from the carry
+    x_{-1}: (the block's sum over components, its last row). Built once per process and
+    of one shape only, so that no series length compiles a program of its own."""
     import jax
 
     def combine(left, right):
@@ -150,7 +159,33 @@ def _ou_scan():
         a_r, b_r = right
         return a_l * a_r, a_r * b_l + b_r
 
-    return jax.jit(lambda a, d: jax.lax.associative_scan(combine, (a, d))[1].sum(axis=1))
+    def block(a, d, carry):
+        d = d.at[0].add(a[0] * carry)
+        x = jax.lax.associative_scan(combine, (a, d))[1]
+        return x.sum(axis=1), x[-1]
+
+    return jax.jit(block)
+
+
+def _scan_blocks(a: np.ndarray, drive: np.ndarray) -> np.ndarray:
+    """sum_j x_ij of the OU recursion of (n, k <= SCAN_GROUP) arrays, block after block.
+
+    The padding (rows after the last sample, columns after the last component) has
+    a = 1 and d = 0: it adds nothing to the samples and leaves the carry as it is.
+    """
+    import jax.numpy as jnp
+
+    n, k = a.shape
+    scan = _ou_scan()
+    carry = jnp.zeros(SCAN_GROUP)
+    out = np.empty(n)
+    for s in range(0, n, SCAN_BLOCK):
+        rows = min(SCAN_BLOCK, n - s)
+        a_b, d_b = np.ones((SCAN_BLOCK, SCAN_GROUP)), np.zeros((SCAN_BLOCK, SCAN_GROUP))
+        a_b[:rows, :k], d_b[:rows, :k] = a[s : s + rows], drive[s : s + rows]
+        x, carry = scan(jnp.asarray(a_b), jnp.asarray(d_b), carry)
+        out[s : s + rows] = np.asarray(x)[:rows]
+    return out
 
 
 def one_over_f_noise(
@@ -163,8 +198,6 @@ def one_over_f_noise(
     f_min_hz: float | None = None,
 ):
     """1/f noise (mK) at sorted sample times (s), exact across gaps; no white part."""
-    import jax.numpy as jnp
-
     t = np.asarray(time_s, dtype=float)
     if t.size == 0:
         return np.zeros(0)
@@ -175,14 +208,13 @@ def one_over_f_noise(
     lam, var = ou_components(sigma_mk, sample_rate_hz, f_knee_hz, slope, f_min)
     dt = np.diff(t, prepend=t[0])
 
-    scan = _ou_scan()
     out = np.zeros(t.size)
-    group = 8  # components per pass, to bound memory at (n, 8) arrays
+    group = SCAN_GROUP  # components per pass, to bound memory at (n, 8) arrays
     for j in range(0, lam.size, group):
         lam_g, var_g = lam[j : j + group], var[j : j + group]
         a = np.exp(-np.outer(dt, lam_g))
         xi = rng.standard_normal(a.shape)
         drive = np.sqrt(var_g * (1.0 - a**2)) * xi
         drive[0] = np.sqrt(var_g) * xi[0]  # start in the stationary state
-        out += np.asarray(scan(jnp.asarray(a), jnp.asarray(drive)))
+        out += _scan_blocks(a, drive)
     return out

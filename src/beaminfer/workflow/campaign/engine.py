@@ -28,35 +28,24 @@ class NutsSettings:
 
 
 def _group_key(model) -> tuple:
-    """The traced program's structure apart from the likelihood lengths (padded in a batch)."""
-    from beaminfer.infer.programs import structure
+    """The traced program's structure apart from what a batch pads (the likelihood lengths
+    and a correlated model's ring-block shapes)."""
+    from beaminfer.infer.batched import batch_key
 
-    key = list(structure(model))
-    del key[8]  # the likelihood sample counts: the batched sampler pads them
-    return tuple(key)
+    return batch_key(model)
 
 
 def _length_key(model) -> tuple:
-    """The padded lengths (:func:`~beaminfer.infer.batched.bucket_length`) of each transit.
+    """The padded lengths (:func:`~beaminfer.infer.batched.bucket_length`) of each transit,
+    and its ring-block bucket (:func:`~beaminfer.infer.batched.common_blocks`).
 
     NUTS fits sampled together advance in lockstep and are padded to the longest; on a
     CPU fits of different lengths cost more together than apart (docs/campaign.md), so a
     batch holds fits of one bucket only.
     """
-    try:
-        from beaminfer.infer.batched import bucket_length
-    except ImportError:  # pragma: no cover - an installation without the batched sampler
-        return ()
-    return tuple(bucket_length(int(a["obs"].shape[0])) for a in model.likelihood_arrays)
+    from beaminfer.infer.batched import common_blocks, common_lengths
 
-
-def _batched():
-    """(batched sampler, its batch size per device), where the installation has it."""
-    try:
-        from beaminfer.infer.batched import default_batch_size, run_nuts_batched
-    except ImportError:  # pragma: no cover - an installation without the batched sampler
-        return None, None
-    return run_nuts_batched, default_batch_size
+    return tuple(common_lengths([model])), tuple(common_blocks([model]))
 
 
 def fit_batch(models, program_cache=None) -> list:
@@ -77,26 +66,29 @@ def fit_batch(models, program_cache=None) -> list:
         :class:`~beaminfer.errors.BeamInferError` of a failed fit in its place.
     """
     from beaminfer.errors import BeamInferError
+    from beaminfer.infer.batched import default_batch_size, paddable
+    from beaminfer.infer.batched_fit import fit_map_batched
     from beaminfer.infer.fit import fit_map
 
-    try:
-        from beaminfer.infer.batched_fit import fit_map_batched
-    except ImportError:  # pragma: no cover - an installation without the batched fit
-        fit_map_batched = None
     groups: dict[tuple, list[int]] = {}
     for i, m in enumerate(models):
         groups.setdefault(_group_key(m), []).append(i)
     out: list = [None] * len(models)
     for members in groups.values():
-        if fit_map_batched is not None and len(members) > 1:
+        group = [models[i] for i in members]
+        white = all(m.noise == "white" for m in group)
+        if all(paddable(m) for m in group) and (len(members) > 1 or not white):
+            # white: the group in one program; correlated ring blocks: the device's batch
+            # (one fit per program on a CPU), each padded to its bucket's program
+            size = None if white else default_batch_size(len(members))
             res = fit_map_batched(
-                [models[i] for i in members], program_cache=program_cache, errors="return"
+                group, program_cache=program_cache, errors="return", batch_size=size
             )
         else:
             res = []
-            for i in members:
+            for m in group:
                 try:
-                    res.append(fit_map(models[i]))
+                    res.append(fit_map(m))
                 except BeamInferError as exc:
                     res.append(exc)
         for i, r in zip(members, res, strict=True):
@@ -114,9 +106,10 @@ def sample_batch(models, fits, seeds, settings: NutsSettings, program_cache=None
     :func:`~beaminfer.infer.batched.default_batch_size` fits: all of them on a GPU, one on
     a CPU, where NUTS's lockstep trees make a batch cost more than the dispatch it saves
     (6 LFI 70 GHz radiometers: 20.6 s of CPU in one program, 10.2 s one per program,
-    docs/campaign.md). A white-noise model is padded to its length bucket either way, so
-    that detectors of similar length share compiled programs. A correlated-noise model
-    alone in its structure runs through :func:`~beaminfer.infer.sample.run_nuts`.
+    docs/campaign.md). A white-noise model, or a correlated one's ring blocks, is padded
+    to its bucket either way, so that detectors of similar size share compiled programs.
+    An every-circle correlated model (series factors, not padded) alone in its structure
+    runs through :func:`~beaminfer.infer.sample.run_nuts`.
 
     Parameters
     ----------
@@ -136,23 +129,22 @@ def sample_batch(models, fits, seeds, settings: NutsSettings, program_cache=None
     list of tuple
         ``(NutsDraws, info)`` per model, as :func:`~beaminfer.infer.sample.run_nuts`.
     """
+    from beaminfer.infer.batched import default_batch_size, paddable, run_nuts_batched
     from beaminfer.infer.sample import run_nuts
 
     nuts = {"chains": settings.chains, "draws": settings.draws, "warmup": settings.warmup}
     groups: dict[tuple, list[int]] = {}
     for i, m in enumerate(models):
         groups.setdefault((_group_key(m), _length_key(m)), []).append(i)
-    batched, batch_size = _batched()
     out: list = [None] * len(models)
     for members in groups.values():
-        white = all(models[i].noise == "white" for i in members)
-        if batched is not None and (len(members) > 1 or white):
-            res = batched(
+        if len(members) > 1 or all(paddable(models[i]) for i in members):
+            res = run_nuts_batched(
                 [models[i] for i in members],
                 seeds=[int(seeds[i]) for i in members],
                 map_results=[fits[i] for i in members],
                 program_cache=program_cache,
-                batch_size=batch_size(len(members)),
+                batch_size=default_batch_size(len(members)),
                 **nuts,
             )
             for i, r in zip(members, res, strict=True):
