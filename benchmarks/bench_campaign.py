@@ -28,6 +28,14 @@ loaded; ``cache_misses``: compiled from scratch), the seconds spent tracing, low
 compiling (``compile_s``: wall seconds of the worker's one thread, so under load they
 include the other jobs' share), and the NUTS and MAP programs the worker holds.
 
+``python benchmarks/bench_campaign.py litebird --subset 6 --batch 3 --out OUT``: a
+LiteBIRD-like channel (``--subset`` M1-140-like detectors, 30.8' FWHM, 31 Hz, spread 0.5-7
+deg off the boresight; LiteBIRD's precessing scan over two weeks,
+``models/litebird_jupiter.toml``) through the campaign, white noise (the precessing law
+refuses 1/f noise) and the shipped NUTS settings, 4 x (300 + 1000): every detector's
+convergence, the CPU per detector and the projection of all 4508 detectors to a
+100-core Dask cluster.
+
 Each prints one JSON record (and write it to OUT/bench.json).
 """
 
@@ -233,6 +241,83 @@ def synthetic(args) -> dict:
     }
 
 
+#: The LiteBIRD-like channel of the ``litebird`` case: (GHz, FWHM', ellipticity, NET uK_RJ
+#: s^1/2, Hz) as M1-140 in litebird_sim's IMO
+LITEBIRD_M1_140 = {"M1-140": (140.0, 30.8, 1.05, 33.3, 31.0)}
+#: litebird_sim's IMO: all its detectors (the projection's plane)
+LITEBIRD_DETECTORS = 4508
+
+
+def litebird(args) -> dict:
+    """A LiteBIRD-like channel's campaign: convergence, CPU per detector, projection."""
+    from beaminfer.config.focalplane import dumps
+    from beaminfer.workflow.campaign.command import make_config
+    from beaminfer.workflow.campaign.synthetic import synthetic_detectors
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    dets = synthetic_detectors(
+        args.subset,
+        seed=args.seed,
+        channels=LITEBIRD_M1_140,
+        theta_min_deg=0.5,
+        theta_max_deg=7.0,
+    )
+    plane = out / "m1_140.toml"
+    plane.write_text(dumps("litebird-m1-140", "LiteBIRD-like M1-140 channel (synthetic)", dets))
+    cfg = make_config(
+        plane,
+        ROOT / "models" / "litebird_jupiter.toml",
+        chains=args.chains,
+        draws=args.draws,
+        warmup=args.warmup,
+        seed=args.seed,
+        noise="white",
+    )
+    res, wall, rss = _run(cfg, out / "run", args.workers, args.batch)
+    ok = [r for r in res if r.get("status") == "ok"]
+    cpu_s = sum(u["cpu_s"] for u in rss.values())
+    per_det = cpu_s / max(len(ok), 1)
+    return {
+        "case": "litebird",
+        "noise": "white",
+        "detectors": len(res),
+        "ok": len(ok),
+        "converged": sum(bool(r.get("converged")) for r in res),
+        "max_r_hat": max((r["max_r_hat"] for r in ok), default=None),
+        "min_ess": min((min(r["min_ess_bulk"], r["min_ess_tail"]) for r in ok), default=None),
+        "divergences": sum(r["divergences"] for r in ok),
+        "max_abs_z": max((r["max_abs_z"] for r in ok), default=None),
+        "n_passes": [t.get("n_passes") for r in ok for t in r["transits"]],
+        "nuts": cfg.nuts.to_dict(),
+        "workers": args.workers,
+        "batch": args.batch,
+        "wall_s": wall,
+        "workers_usage": rss,
+        "worker_cpu_s": cpu_s,
+        "compiles": sum(u.get("compiles", 0) for u in rss.values()),
+        "compile_s": sum(u.get("compile_s", 0.0) for u in rss.values()),
+        "cpu_s_per_detector": per_det,
+        "mean_detector_timing_s": {
+            k: sum(r["timing_s"].get(k, 0.0) for r in ok) / max(len(ok), 1)
+            for k in ("simulate", "map", "nuts")
+        },
+        "per_detector": {
+            r["name"]: {
+                "max_r_hat": r.get("max_r_hat"),
+                "min_ess_bulk": r.get("min_ess_bulk"),
+                "min_ess_tail": r.get("min_ess_tail"),
+                "max_abs_z": r.get("max_abs_z"),
+                "converged": r.get("converged"),
+            }
+            for r in res
+        },
+        # every worker pays its detectors' CPU (this run's, compilations included: a
+        # worker compiles its programs once, as here)
+        "projection_4508_on_100_cores_min": LITEBIRD_DETECTORS / 100 * per_det / 60.0,
+    }
+
+
 def engine(args) -> dict:
     """NUTS of a task's detectors in one batched program against one per program (CPU s).
 
@@ -290,7 +375,7 @@ def engine(args) -> dict:
 def main(argv=None) -> int:
     """Run one benchmark case and print its JSON record."""
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("case", choices=("lfi", "synthetic", "engine"))
+    p.add_argument("case", choices=("lfi", "synthetic", "engine", "litebird"))
     p.add_argument("--out", required=True)
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--batch", type=int, default=11, help="detectors per Dask task")
@@ -319,7 +404,8 @@ def main(argv=None) -> int:
     from beaminfer.runtime import enable_float64
 
     enable_float64()
-    rec = {"lfi": lfi, "synthetic": synthetic, "engine": engine}[args.case](args)
+    cases = {"lfi": lfi, "synthetic": synthetic, "engine": engine, "litebird": litebird}
+    rec = cases[args.case](args)
     rec["machine"] = f"{os.cpu_count()} cores"
     rec["date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     Path(args.out).mkdir(parents=True, exist_ok=True)

@@ -15,6 +15,9 @@ import os
 
 import numpy as np
 import pytest
+from helpers import IMO_DETECTORS as DETECTORS
+from helpers import imo_quat as _quat
+from helpers import write_imo as _imo
 from scipy.spatial.transform import Rotation
 
 from beaminfer.config.focalplane import load as load_focal_plane
@@ -22,89 +25,6 @@ from beaminfer.errors import BeamInferError, ScenarioError
 from beaminfer.ingest.imo import cmb_to_rj, imo_focal_plane, quaternion_offsets
 
 H, K_B, T_CMB = 6.62607015e-34, 1.380649e-23, 2.7255
-
-
-def _quat(theta_deg, phi_deg, psi_deg):
-    """A detector theta from the boresight towards azimuth phi, turned by psi about z_D."""
-    return Rotation.from_euler("ZYZ", [phi_deg, theta_deg, psi_deg], degrees=True).as_quat()
-
-
-DETECTORS = [
-    # name, channel, nu, fwhm, ell, psi_rad, net, fknee_mhz, alpha, quat
-    ("001_M1_140_T", "M1-140", 140.0, 30.8, 1.0, 0.0, 54.0, 20.0, 1.0, [0.0, 0.0, 0.0, 1.0]),
-    ("001_M1_140_B", "M1-140", 140.0, 30.8, 1.05, 0.4, 54.0, 20.0, 1.0, list(_quat(3, 30, 10))),
-    ("002_M1_140_T", "M1-140", 140.0, 31.2, 1.1, -0.7, 55.5, 25.0, 1.2, list(_quat(7, 200, -40))),
-    ("003_L1_040_T", "L1-040", 40.0, 70.5, 1.0, 0.0, 114.6, 20.0, 1.0, list(_quat(9, 90, 0))),
-]
-
-
-def _imo(tmp_path, *, superseded: bool = True, gz: bool = False):
-    """An IMO flat file: satellite/{MFT,LFT}/channel/detector, one release (and an older one)."""
-    files, quantities, children = [], [], {}
-    for i, (name, ch, nu, fwhm, ell, psi, net, fk, alpha, q) in enumerate(DETECTORS):
-        ent, qty = f"ent-{i}", f"qty-{i}"
-        children.setdefault(ch, []).append({"uuid": ent, "name": name})
-        quantities.append({"uuid": qty, "name": "detector_info", "entity": ent})
-        meta = {
-            "name": name,
-            "wafer": "W00",
-            "channel": ch,
-            "bandcenter_ghz": nu,
-            "bandwidth_ghz": 0.3 * nu,
-            "fwhm_arcmin": fwhm,
-            "ellipticity": ell,
-            "psi_rad": psi,
-            "pol_angle_rad": 0.25 * i,
-            "net_ukrts": net,
-            "fknee_mhz": fk,
-            "fmin_hz": 1e-5,
-            "alpha": alpha,
-            "sampling_rate_hz": 31.0 if ch.startswith("M") else 19.0,
-            "quat": [float(v) for v in q],
-        }
-        files.append(
-            {
-                "uuid": f"df-{i}",
-                "name": "detector_info",
-                "upload_date": "2024-01-02 00:00:00+00:00",
-                "metadata": meta,
-                "quantity": qty,
-                "spec_version": "1.0",
-                "dependencies": [],
-            }
-        )
-    if superseded:  # an older version of detector 0, in the older release only
-        old = json.loads(json.dumps(files[0]))
-        old.update(uuid="df-old", upload_date="2023-01-01 00:00:00+00:00")
-        old["metadata"]["fwhm_arcmin"] = 40.0
-        files.append(old)
-    tree = {
-        "uuid": "sat",
-        "name": "satellite",
-        "children": [
-            {"uuid": f"tel-{ch}", "name": ch, "children": [{"uuid": f"c-{ch}", "children": d}]}
-            for ch, d in children.items()
-        ],
-    }
-    imo = {
-        "instrumentdb": {"version": "1.0.0"},
-        "entities": [tree],
-        "format_specifications": [],
-        "quantities": quantities,
-        "data_files": files,
-        "releases": [
-            {"tag": "v0.9", "data_files": ["df-old"] + [f"df-{i}" for i in range(1, 4)]},
-            {"tag": "v1.0", "data_files": [f"df-{i}" for i in range(4)]},
-        ],
-    }
-    path = tmp_path / ("imo.json.gz" if gz else "imo.json")
-    text = json.dumps(imo)
-    if gz:
-        with gzip.open(path, "wt") as f:
-            f.write(text)
-    else:
-        path.write_text(text)
-    return path
 
 
 def test_values_equal_the_imo_and_the_net_is_converted(tmp_path):

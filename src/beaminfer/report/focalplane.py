@@ -90,7 +90,8 @@ def pulls_figure(results: list[dict], names=("sigma_arcmin", "r", "eps_deg", "x_
         ax.set_title(f"{n}: z", fontsize=9)
         ax.set_aspect("equal")
         ax.tick_params(labelsize=6)
-    fig.colorbar(sc, ax=axes.tolist(), shrink=0.8)
+    if names:  # no detector fitted: an empty figure, no colour scale
+        fig.colorbar(sc, ax=axes.tolist(), shrink=0.8)
     return fig
 
 
