@@ -25,10 +25,12 @@ import glob
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from beaminfer.constants import SECONDS_PER_DAY
 from beaminfer.errors import BeamInferError
+from beaminfer.formats.ephemeris_tables import read_state_table
 from beaminfer.formats.files import atomic_group, refuse_existing, sha256_file
 from beaminfer.formats.tod import write_tod
 from beaminfer.geometry.ephemeris import tabulate_body
@@ -39,6 +41,7 @@ from beaminfer.ingest.convert import (
     TRANSIT_GAP_DAYS,
     Cut,
     Kept,
+    check_gap_days,
     cut_samples,
     kept_datasets,
     no_transit_error,
@@ -46,6 +49,8 @@ from beaminfer.ingest.convert import (
 )
 from beaminfer.ingest.external import ExternalTOD
 from beaminfer.ingest.geometry import spacecraft, spacecraft_source
+from beaminfer.ingest.litebird import _epoch
+from beaminfer.ingest.read import read_external
 from beaminfer.ingest.timescale import to_jd_tdb
 
 __all__ = [
@@ -145,10 +150,6 @@ def _generic_span(path: Path):
 
 
 def _litebird_span(path: Path):
-    import h5py
-
-    from beaminfer.ingest.litebird import _epoch
-
     where = str(path)
     try:
         f = h5py.File(path, "r")
@@ -394,11 +395,9 @@ def import_timeline(
         A gap, an unreconcilable overlap, a file of another detector or noise level, no
         transit; nothing is written then.
     """
-    from beaminfer.formats.ephemeris_tables import read_state_table
-    from beaminfer.ingest.read import read_external
-
     if not chunk_s > 0:
         raise BeamInferError("--chunk-s must be > 0")
+    check_gap_days(gap_days, None)
     if cut is None and radius_deg is not None:
         cut = Cut.make(half_width_deg, radius_deg=radius_deg)
     if cut is None:  # the options checked before any file is read; the FWHM comes later
@@ -416,6 +415,7 @@ def import_timeline(
         ext = read_external(fmt, f.path, detector)
         if first is None:
             first = ext
+            check_gap_days(gap_days, ext.sample_rate_hz)  # before the files are cut
             jd0, jd1 = ext.jd_epoch_tdb, files[-1].jd_last_tdb
             body = tabulate_body(planet, jd0, jd1, ephemeris)
             if cut is None:

@@ -6,10 +6,16 @@ command line maps them to its flags.
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import os
+import sys
 from pathlib import Path
 
 from beaminfer.constants import ESS_MIN, NUTS_CHAINS, NUTS_DRAWS, NUTS_WARMUP, R_HAT_MAX
-from beaminfer.formats.files import refuse_existing
+from beaminfer.errors import BeamInferError
+from beaminfer.formats.diagnostics import converged
+from beaminfer.formats.files import atomic_group, refuse_existing, sha256_file
 from beaminfer.formats.posterior import write_posterior
 from beaminfer.formats.products import (
     fit_path,
@@ -21,6 +27,9 @@ from beaminfer.formats.products import (
     write_summary,
 )
 from beaminfer.formats.provenance import inputs_record
+from beaminfer.formats.tod import load_transits, read_tod
+from beaminfer.products.noise import estimate_dataset, noise_path, read_noise
+from beaminfer.workflow.rundir import products_state, write_product_record
 from beaminfer.workflow.settings import require_at_least
 
 
@@ -47,10 +56,6 @@ def noise_estimates(tods, files=None) -> list | None:
         A file is not a noise estimate, their number is not the TODs', or an estimate
         was made of another TOD (its recorded SHA-256 differs).
     """
-    from beaminfer.errors import BeamInferError
-    from beaminfer.formats.files import sha256_file
-    from beaminfer.products.noise import noise_path, read_noise
-
     if files and len(files) != len(tods):
         raise BeamInferError(f"{len(files)} --noise-estimate files for {len(tods)} TOD files")
     out = []
@@ -73,7 +78,10 @@ def correlated_estimates(tods, estimates, noise, scenario=None) -> list | None:
     A TOD with no ``beaminfer noise`` estimate whose attributes record no 1/f noise
     (no ``f_knee_hz``, or 0: imported data, a white simulation) gets its estimate made
     here (:func:`beaminfer.products.noise.estimate_dataset`, in memory), and a line on
-    stderr says so; where none can be made the error says how to make one.
+    stderr says so; where none can be made the error says how to make one. With
+    ``--noise auto`` (or none) nothing is estimated: a TOD with no estimate that records
+    no ``f_knee_hz`` at all (imported data) is fitted white, and one line on stderr says
+    so and how to make an estimate.
 
     Parameters
     ----------
@@ -97,15 +105,10 @@ def correlated_estimates(tods, estimates, noise, scenario=None) -> list | None:
     BeamInferError
         No estimate can be made (the message names ``beaminfer noise`` and its options).
     """
-    import dataclasses
-    import math
-    import sys
-
-    from beaminfer.errors import BeamInferError
-    from beaminfer.formats.tod import load_transits, read_tod
     from beaminfer.infer.products import priors_for
-    from beaminfer.products.noise import estimate_dataset
 
+    if noise in (None, "auto"):
+        _say_auto_white(tods, estimates)
     if noise != "correlated":
         return estimates
     out = list(estimates) if estimates else [None] * len(tods)
@@ -136,6 +139,28 @@ def correlated_estimates(tods, estimates, noise, scenario=None) -> list | None:
         doc = {"estimate": dataclasses.asdict(est), "selection": data.selection()}
         out[k] = (f"estimated now ({est.method})", doc)
     return out
+
+
+def _say_auto_white(tods, estimates) -> None:
+    """``--noise auto``: one stderr line per TOD fitted white for want of a noise estimate."""
+    import xarray as xr
+
+    for k, tod in enumerate(tods):
+        if estimates and estimates[k] is not None:
+            continue
+        try:  # the attributes only (the fit reads and checks the whole TOD)
+            with xr.open_dataset(tod, engine="h5netcdf") as ds:
+                f_knee = ds.attrs.get("f_knee_hz")
+        except (OSError, ValueError):
+            continue  # the fit's own read names the problem
+        if f_knee is not None and math.isfinite(float(f_knee)):
+            continue  # the TOD says what its noise is (0: white)
+        print(
+            f"beaminfer: --noise auto: {tod} has no noise estimate and records no f_knee_hz: "
+            f"fitting white noise; `beaminfer noise {tod}` makes an estimate (--noise auto "
+            "then uses it: correlated where its f_knee > 0), or --noise correlated makes one now",
+            file=sys.stderr,
+        )
 
 
 def fit_products(
@@ -256,15 +281,36 @@ def sample_products(
         A NUTS setting is out of range (it names ``chains``, ``draws``, ``warmup`` or
         ``seed``).
     """
-    from beaminfer.formats.diagnostics import converged
     from beaminfer.infer.fisher import fisher_bounds
     from beaminfer.infer.fit import fit_map, format_table, truth_from_attrs
     from beaminfer.infer.products import build_model, enable_compile_cache
     from beaminfer.infer.sample import run_nuts, summarize, to_inference_data
 
     require_at_least(chains=(chains, 1), draws=(draws, 10), warmup=(warmup, 10), seed=(seed, 0))
-    paths = sample_paths(out_dir, stem or product_stem(kind, pointing, smearing))
-    refuse_existing(paths.values(), force)
+    stem = stem or product_stem(kind, pointing, smearing)
+    paths = sample_paths(out_dir, stem)
+    identity = _sample_identity(
+        tods,
+        kind=kind,
+        pointing=pointing,
+        smearing=smearing,
+        scenario=scenario,
+        chains=chains,
+        draws=draws,
+        warmup=warmup,
+        seed=seed,
+        noise=noise,
+        noise_estimate=noise_estimate,
+        noise_offset_sd_mk=noise_offset_sd_mk,
+    )
+    state = products_state(out_dir, "sample", stem, identity, paths.values())
+    if state == "up to date" and not force:
+        names = ", ".join(p.name for p in paths.values())
+        print(f"resuming: sample {stem} is up to date ({names}), skipped")
+        return paths
+    if state == "killed":
+        print(f"sample {stem}: redoing the products of a sample run that was killed")
+    refuse_existing(paths.values(), force or state == "killed")
     program_cache = enable_compile_cache()
     model = build_model(
         tods,
@@ -309,10 +355,33 @@ def sample_products(
         "noise": model.noise_record(),
         "inputs": inputs,
     }
-    write_posterior(idata, paths["posterior"], force=True)
-    write_summary(df, diag, info, header, paths["summary"], paths["summary_json"], force=True)
-    write_fit(paths["fit"], fit, inputs, table, force=True)
-    write_fisher(paths["fisher"], fisher, header, force=True)
     signals = model.model_signal(fit["_vec"])
-    write_map_model(paths["map_model"], model.transits, signals, truth, force=True)
+    # all or nothing: the products are written to temporaries, then renamed together
+    # (signals held back), between a record that they are being written and one of
+    # their checksums, so that a rerun resumes, or redoes what a killed run left
+    write_product_record(
+        out_dir, "sample", stem, {"identity": identity, "writer": os.getpid(), "outputs": None}
+    )
+    with atomic_group(list(paths.values())) as tmps:
+        tmp = dict(zip(paths, tmps, strict=True))
+        write_posterior(idata, tmp["posterior"], force=True)
+        write_summary(df, diag, info, header, tmp["summary"], tmp["summary_json"], force=True)
+        write_fit(tmp["fit"], fit, inputs, table, force=True)
+        write_fisher(tmp["fisher"], fisher, header, force=True)
+        write_map_model(tmp["map_model"], model.transits, signals, truth, force=True)
+    outputs = {p.name: sha256_file(p) for p in paths.values()}
+    write_product_record(out_dir, "sample", stem, {"identity": identity, "outputs": outputs})
     return paths
+
+
+def _sample_identity(tods, **settings) -> dict:
+    """What makes a sample run this one: its settings, its input files by SHA-256."""
+
+    def value(v):
+        if isinstance(v, list | tuple):
+            return [value(x) for x in v]
+        if isinstance(v, str | Path) and Path(v).is_file():
+            return {"sha256": sha256_file(v)}
+        return v
+
+    return {"tods": value(list(tods)), **{k: value(v) for k, v in settings.items()}}

@@ -5,13 +5,18 @@ and returns one set of NUTS draws per model. Models that share a compiled progra
 structure and padded lengths go through the batched sampler
 (:func:`beaminfer.infer.batched.run_nuts_batched`), all in one vectorized program on a
 GPU and one per program on a CPU (:func:`~beaminfer.infer.batched.default_batch_size`);
-a correlated-noise model alone through :func:`beaminfer.infer.sample.run_nuts`.
-:func:`fit_batch` fits the MAP of models of one structure in one vectorized program.
+a correlated-noise model's ring blocks are padded to a bucket there too, so that detectors
+of similar size share one compiled program; an every-circle (series) correlated model
+alone through :func:`beaminfer.infer.sample.run_nuts`. :func:`fit_batch` fits the MAP of
+models of one structure in one vectorized program (a correlated one: one fit per program
+on a CPU, padded to its bucket, so that the program serves every detector of the bucket).
 Nothing else in the campaign knows which."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+from beaminfer.errors import BeamInferError
 
 
 @dataclass(frozen=True)
@@ -65,7 +70,6 @@ def fit_batch(models, program_cache=None) -> list:
         One :func:`~beaminfer.infer.fit.fit_map` record per model, or the
         :class:`~beaminfer.errors.BeamInferError` of a failed fit in its place.
     """
-    from beaminfer.errors import BeamInferError
     from beaminfer.infer.batched import default_batch_size, paddable
     from beaminfer.infer.batched_fit import fit_map_batched
     from beaminfer.infer.fit import fit_map
