@@ -17,7 +17,24 @@ in one process (the campaign's engine on a CPU takes one per program).
 
 The campaigns run white noise by default (``--noise white``, the campaign the acceptance and the
 3-minute target were measured on); ``--noise auto`` simulates each detector's 1/f noise
-and fits it with the correlated likelihood (one program per detector, no batching).
+and fits it with the correlated likelihood (the shipped ``beaminfer campaign``'s default),
+its ring blocks padded to buckets so that detectors of similar size share programs.
+
+``python benchmarks/bench_campaign.py lfi --noise auto --batch 8 --cache-dir DIR --out OUT``
+(issue 32): the campaign as ``beaminfer campaign lfi`` ships it, with JAX's and the NUTS
+programs' caches in ``DIR`` (an empty folder: a cold run; run again: warm). The record
+then also holds, per worker, the XLA compilations (``compiles``: programs compiled or
+loaded; ``cache_misses``: compiled from scratch), the seconds spent tracing, lowering and
+compiling (``compile_s``: wall seconds of the worker's one thread, so under load they
+include the other jobs' share), and the NUTS and MAP programs the worker holds.
+
+``python benchmarks/bench_campaign.py litebird --subset 6 --batch 3 --out OUT``: a
+LiteBIRD-like channel (``--subset`` M1-140-like detectors, 30.8' FWHM, 31 Hz, spread 0.5-7
+deg off the boresight; LiteBIRD's precessing scan over two weeks,
+``models/litebird_jupiter.toml``) through the campaign, white noise (the precessing law
+refuses 1/f noise) and the shipped NUTS settings, 4 x (300 + 1000): every detector's
+convergence, the CPU per detector and the projection of all 4508 detectors to a
+100-core Dask cluster.
 
 Each prints one JSON record (and write it to OUT/bench.json).
 """
@@ -50,6 +67,57 @@ def _worker_usage(client) -> dict:
     return client.run(usage)
 
 
+#: JAX's monitoring events counted per worker (:func:`_count_compiles`)
+COMPILE_EVENTS = {
+    "/jax/core/compile/backend_compile_duration": "backend_s",
+    "/jax/core/compile/jaxpr_trace_duration": "trace_s",
+    "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower_s",
+}
+
+
+def _count_compiles() -> None:
+    """In a worker: count JAX's compilations and their seconds from now on (idempotent)."""
+    import builtins
+
+    from jax import monitoring
+
+    if getattr(builtins, "_beaminfer_compiles", None) is not None:
+        return
+    tally = {"compiles": 0, "cache_misses": 0, "cache_hits": 0}
+    tally.update(dict.fromkeys(COMPILE_EVENTS.values(), 0.0))
+    builtins._beaminfer_compiles = tally
+
+    def on_duration(name, secs, **_):
+        if name in COMPILE_EVENTS:
+            tally[COMPILE_EVENTS[name]] += secs
+            tally["compiles"] += name.endswith("backend_compile_duration")
+
+    def on_event(name, **_):
+        if name.endswith("cache_misses"):
+            tally["cache_misses"] += 1
+        elif name.endswith("cache_hits"):
+            tally["cache_hits"] += 1
+
+    monitoring.register_event_duration_secs_listener(on_duration)
+    monitoring.register_event_listener(on_event)
+
+
+def _compile_tally(dask_worker=None) -> dict:
+    """In a worker: the tally of :func:`_count_compiles` and the programs its runner holds."""
+    import builtins
+
+    tally = dict(getattr(builtins, "_beaminfer_compiles", None) or {})
+    tally["compile_s"] = sum(tally.get(k, 0.0) for k in COMPILE_EVENTS.values())
+    kinds: dict[str, int] = {}
+    for plugin in dask_worker.plugins.values() if dask_worker is not None else ():
+        cache = getattr(getattr(plugin, "runner", None), "_program_cache", None)
+        for key in getattr(cache, "programs", {}):
+            kind = key[0] if isinstance(key[0], str) else "nuts"
+            kinds[kind] = kinds.get(kind, 0) + 1
+    tally["programs_held"] = kinds
+    return tally
+
+
 def _run(cfg, out, workers: int, batch: int) -> tuple[list, float, dict]:
     from distributed import Client
 
@@ -60,12 +128,15 @@ def _run(cfg, out, workers: int, batch: int) -> tuple[list, float, dict]:
     try:
         with Client(cluster) as c:
             c.wait_for_workers(workers, timeout=120)
+            c.run(_count_compiles)
             t0 = time.perf_counter()
             res = run_campaign(
                 cfg, out, scheduler=cluster.scheduler_address, batch_size=batch, progress=True
             )
             wall = time.perf_counter() - t0
             rss = _worker_usage(c)
+            for addr, tally in c.run(_compile_tally).items():
+                rss.setdefault(addr, {}).update(tally)
     finally:
         try:
             cluster.close(timeout=60)
@@ -115,6 +186,11 @@ def lfi(args) -> dict:
         "all_converged": all(r["converged"] for r in res),
         "tb_covers_input_95": covers,
         "workers_usage": rss,
+        "worker_cpu_s": sum(u["cpu_s"] for u in rss.values()),
+        "compiles": sum(u.get("compiles", 0) for u in rss.values()),
+        "cache_misses": sum(u.get("cache_misses", 0) for u in rss.values()),
+        "compile_s": sum(u.get("compile_s", 0.0) for u in rss.values()),
+        "cache_dir": os.environ.get("XDG_CACHE_HOME", ""),
         "mean_detector_timing_s": {
             k: sum(r["timing_s"][k] for r in ok) / max(len(ok), 1)
             for k in ("simulate", "map", "nuts")
@@ -162,6 +238,83 @@ def synthetic(args) -> dict:
         "fits_per_cpu_minute": per_cpu_min,
         "projection_100_cores_min": args.n / (per_min_core * 100.0),
         "projection_100_cores_min_from_cpu": args.n / (per_cpu_min * 100.0),
+    }
+
+
+#: The LiteBIRD-like channel of the ``litebird`` case: (GHz, FWHM', ellipticity, NET uK_RJ
+#: s^1/2, Hz) as M1-140 in litebird_sim's IMO
+LITEBIRD_M1_140 = {"M1-140": (140.0, 30.8, 1.05, 33.3, 31.0)}
+#: litebird_sim's IMO: all its detectors (the projection's plane)
+LITEBIRD_DETECTORS = 4508
+
+
+def litebird(args) -> dict:
+    """A LiteBIRD-like channel's campaign: convergence, CPU per detector, projection."""
+    from beaminfer.config.focalplane import dumps
+    from beaminfer.workflow.campaign.command import make_config
+    from beaminfer.workflow.campaign.synthetic import synthetic_detectors
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    dets = synthetic_detectors(
+        args.subset,
+        seed=args.seed,
+        channels=LITEBIRD_M1_140,
+        theta_min_deg=0.5,
+        theta_max_deg=7.0,
+    )
+    plane = out / "m1_140.toml"
+    plane.write_text(dumps("litebird-m1-140", "LiteBIRD-like M1-140 channel (synthetic)", dets))
+    cfg = make_config(
+        plane,
+        ROOT / "models" / "litebird_jupiter.toml",
+        chains=args.chains,
+        draws=args.draws,
+        warmup=args.warmup,
+        seed=args.seed,
+        noise="white",
+    )
+    res, wall, rss = _run(cfg, out / "run", args.workers, args.batch)
+    ok = [r for r in res if r.get("status") == "ok"]
+    cpu_s = sum(u["cpu_s"] for u in rss.values())
+    per_det = cpu_s / max(len(ok), 1)
+    return {
+        "case": "litebird",
+        "noise": "white",
+        "detectors": len(res),
+        "ok": len(ok),
+        "converged": sum(bool(r.get("converged")) for r in res),
+        "max_r_hat": max((r["max_r_hat"] for r in ok), default=None),
+        "min_ess": min((min(r["min_ess_bulk"], r["min_ess_tail"]) for r in ok), default=None),
+        "divergences": sum(r["divergences"] for r in ok),
+        "max_abs_z": max((r["max_abs_z"] for r in ok), default=None),
+        "n_passes": [t.get("n_passes") for r in ok for t in r["transits"]],
+        "nuts": cfg.nuts.to_dict(),
+        "workers": args.workers,
+        "batch": args.batch,
+        "wall_s": wall,
+        "workers_usage": rss,
+        "worker_cpu_s": cpu_s,
+        "compiles": sum(u.get("compiles", 0) for u in rss.values()),
+        "compile_s": sum(u.get("compile_s", 0.0) for u in rss.values()),
+        "cpu_s_per_detector": per_det,
+        "mean_detector_timing_s": {
+            k: sum(r["timing_s"].get(k, 0.0) for r in ok) / max(len(ok), 1)
+            for k in ("simulate", "map", "nuts")
+        },
+        "per_detector": {
+            r["name"]: {
+                "max_r_hat": r.get("max_r_hat"),
+                "min_ess_bulk": r.get("min_ess_bulk"),
+                "min_ess_tail": r.get("min_ess_tail"),
+                "max_abs_z": r.get("max_abs_z"),
+                "converged": r.get("converged"),
+            }
+            for r in res
+        },
+        # every worker pays its detectors' CPU (this run's, compilations included: a
+        # worker compiles its programs once, as here)
+        "projection_4508_on_100_cores_min": LITEBIRD_DETECTORS / 100 * per_det / 60.0,
     }
 
 
@@ -222,7 +375,7 @@ def engine(args) -> dict:
 def main(argv=None) -> int:
     """Run one benchmark case and print its JSON record."""
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("case", choices=("lfi", "synthetic", "engine"))
+    p.add_argument("case", choices=("lfi", "synthetic", "engine", "litebird"))
     p.add_argument("--out", required=True)
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--batch", type=int, default=11, help="detectors per Dask task")
@@ -239,11 +392,20 @@ def main(argv=None) -> int:
     p.add_argument("--detectors", nargs="*", default=(), help="lfi: a subset of radiometers")
     p.add_argument("--n", type=int, default=1000, help="synthetic: plane size")
     p.add_argument("--subset", type=int, default=24, help="synthetic: detectors run")
+    p.add_argument(
+        "--cache-dir",
+        default=None,
+        help="the compile caches' folder (XDG_CACHE_HOME of the workers): an empty one "
+        "gives a cold run, a used one a warm run",
+    )
     args = p.parse_args(argv)
+    if args.cache_dir:  # before any worker starts: they inherit it
+        os.environ["XDG_CACHE_HOME"] = str(Path(args.cache_dir).resolve())
     from beaminfer.runtime import enable_float64
 
     enable_float64()
-    rec = {"lfi": lfi, "synthetic": synthetic, "engine": engine}[args.case](args)
+    cases = {"lfi": lfi, "synthetic": synthetic, "engine": engine, "litebird": litebird}
+    rec = cases[args.case](args)
     rec["machine"] = f"{os.cpu_count()} cores"
     rec["date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     Path(args.out).mkdir(parents=True, exist_ok=True)
