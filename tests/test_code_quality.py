@@ -355,3 +355,37 @@ def test_tests_mirror_the_source_folders():
     repeated = sorted({n for n in names if names.count(n) > 1})
     assert not repeated, f"test file names used twice: {repeated}"
     assert not list((ROOT / "tests").rglob("__init__.py")), "tests/ holds no __init__.py"
+
+
+#: keyword arguments with which ``Client(...)`` or ``LocalCluster(...)`` starts a cluster
+_STARTS_A_CLUSTER = {"n_workers", "processes", "threads_per_worker"}
+
+
+def test_no_cluster_binds_the_fixed_dashboard_port():
+    """Every Dask cluster the tests and benchmarks start listens on a free port.
+
+    ``dashboard_address=None`` in ``LocalCluster`` or ``Client`` still serves Dask's HTTP
+    endpoints, on the fixed port 8787: two pytest-xdist workers (or a user's own cluster)
+    then fight over it and Dask's "Port 8787 is already in use" warning fails the test
+    (a clean CI clone failed so). The package's ``local_cluster`` maps None to a free port.
+    """
+    bad = []
+    for path in [*(ROOT / "tests").rglob("*.py"), *(ROOT / "benchmarks").rglob("*.py")]:
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            if not isinstance(node, ast.Call):
+                continue
+            name = getattr(node.func, "id", getattr(node.func, "attr", ""))
+            keywords = {k.arg: k.value for k in node.keywords}
+            if name not in {"Client", "LocalCluster"}:
+                continue
+            if name == "Client" and not _STARTS_A_CLUSTER & set(keywords):
+                continue  # connects to a running scheduler or cluster
+            address = keywords.get("dashboard_address")
+            free = (
+                isinstance(address, ast.Constant)
+                and isinstance(address.value, str)
+                and address.value.endswith(":0")
+            )
+            if not free:
+                bad.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+    assert not bad, f"Dask clusters without dashboard_address='127.0.0.1:0': {bad}"

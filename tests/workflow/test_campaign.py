@@ -190,7 +190,7 @@ def test_campaign_loses_a_worker_keeps_every_detector_once_and_resumes(tmp_path)
             threads_per_worker=1,
             processes=True,
             host="127.0.0.1",
-            dashboard_address=None,
+            dashboard_address="127.0.0.1:0",
         ) as cluster,
         Client(cluster) as c,
     ):

@@ -329,7 +329,7 @@ text = open({str(tmp_path / "s.toml")!r}).read()
 cfg = EnsembleConfig(text, mode="sbc", model="circular", n_sims=2, chains=2, draws=50,
                      warmup=50, n_ranks=19)
 with LocalCluster(n_workers=0, processes=False, protocol="tcp", host="127.0.0.1",
-                  dashboard_address=None) as c:
+                  dashboard_address="127.0.0.1:0") as c:
     try:
         run_ensemble(cfg, {str(tmp_path / "out")!r}, scheduler=c.scheduler_address,
                      progress=False, worker_timeout_s=2)
@@ -363,7 +363,11 @@ def test_all_workers_lost_fails_and_leaves_no_temporary_folder(tmp_path):
     wtmp.mkdir()
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path), TMPDIR=str(wtmp))
     with LocalCluster(
-        n_workers=0, processes=False, protocol="tcp", host="127.0.0.1", dashboard_address=None
+        n_workers=0,
+        processes=False,
+        protocol="tcp",
+        host="127.0.0.1",
+        dashboard_address="127.0.0.1:0",
     ) as cluster:
         addr = cluster.scheduler_address
         worker = subprocess.Popen(

@@ -89,7 +89,9 @@ def test_collect_keeps_failures_and_waits_for_follow_ups():
             raise ValueError("bad input 2")
         return x * 10
 
-    with Client(processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None) as c:
+    with Client(
+        processes=False, n_workers=1, threads_per_worker=2, dashboard_address="127.0.0.1:0"
+    ) as c:
         got = []
 
         def on_result(fut, res):
