@@ -3,12 +3,20 @@
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
-import pytest
-from helpers import MODELS, simulate_one
-
+# One BLAS/OpenMP thread per test process, set before numpy is first imported: the tiers
+# run as ``-n 2`` on 2 cores, so a second BLAS thread only competes with the other
+# worker, and on a busy machine OpenBLAS's spinning threads made one scipy ``eigh`` of the
+# windows' rank-3 521 x 521 covariance take 2.7 s of CPU instead of 0.016 s (issue 27;
+# the window test files 80 s of CPU -> 31 s). setdefault: a run may still ask for more.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=1")
+
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+from helpers import MODELS, simulate_one  # noqa: E402
 
 from beaminfer.runtime import enable_float64, use_agg_backend  # noqa: E402
 
