@@ -63,12 +63,14 @@ def test_ring_averaged_noise_matches_explicit_average_of_every_circle_noise():
     m = 2000
     rng = np.random.default_rng(3)
     explicit = _average((chol @ rng.standard_normal((raw_t.size, m))).T, ring)
-    sim = np.array(
-        [
-            ring_averaged_one_over_f(first, ring, N, T, SIGMA_RAW, FS, FK, SLOPE, rng, f_min)
-            for _ in range(m)
-        ]
-    )
+    # the m simulator draws in one call: the three rings repeated m times, a gap after each
+    # repetition over which every OU component forgets (exp(-lambda gap) < 4e-31; the
+    # simulator is exact across gaps), so the repetitions are m independent draws
+    gap = 3 * N * T + 70.0 / lam.min()  # about 16000 s: the times stay exact to 1e-8 s
+    reps = np.arange(m)[:, None]
+    first_m, ring_m = (first[None, :] + gap * reps).ravel(), (ring[None, :] + 3 * reps).ravel()
+    sim = ring_averaged_one_over_f(first_m, ring_m, N, T, SIGMA_RAW, FS, FK, SLOPE, rng, f_min)
+    sim = sim.reshape(m, first.size)
     c_sim, c_exp = np.cov(sim.T), np.cov(explicit.T)
     truth = _average(_average(raw_cov, ring).T, ring)  # the averaged raw covariance
     se = np.sqrt((np.outer(np.diag(truth), np.diag(truth)) + truth**2) / m)
