@@ -9,8 +9,8 @@ the matrices the reader uses.
 
 from __future__ import annotations
 
-import subprocess
-import sys
+import contextlib
+import io
 
 import astropy.units as u
 import numpy as np
@@ -19,6 +19,7 @@ from astropy.coordinates import ICRS, BarycentricMeanEcliptic, CartesianRepresen
 from astropy.time import Time
 from helpers import MODELS
 
+from beaminfer.cli import main
 from beaminfer.config.scenario import loads
 from beaminfer.errors import EphemerisError
 from beaminfer.formats.ephemeris_tables import (
@@ -310,18 +311,20 @@ def test_bad_horizons_tables_are_refused(case, lissajous, tmp_path):
 
 
 def test_bad_horizons_files_exit_2_and_write_nothing(lissajous, tmp_path):
-    """simulate with a bad table: one line naming the problem, exit 2, no output."""
+    """simulate with a bad table: one line naming the problem, exit 2, no output. In this
+    process (``beaminfer.cli.main``, as ``python -m beaminfer.cli`` calls it; a fresh
+    interpreter per table cost 3 s each, and tests/cli/test_cli_errors.py runs the command
+    as a real process)."""
     for case, (path, needle) in _bad_tables(tmp_path, lissajous).items():
         sc = tmp_path / f"s_{case.replace(' ', '_')}.toml"
         sc.write_text(_scenario(f'spacecraft_ephemeris = "{path.name}"'))
         out = tmp_path / f"out_{case.replace(' ', '_')}"
-        r = subprocess.run(
-            [sys.executable, "-m", "beaminfer.cli", "simulate", str(sc), "--out", str(out)],
-            capture_output=True,
-            text=True,
-        )
-        assert r.returncode == 2, (case, r.stderr)
-        assert needle in r.stderr and r.stderr.strip().count("\n") == 0, (case, r.stderr)
+        stdout, stderr = io.StringIO(), io.StringIO()
+        with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+            code = main(["simulate", str(sc), "--out", str(out)])
+        err = stderr.getvalue()
+        assert code == 2, (case, err)
+        assert needle in err and err.strip().count("\n") == 0, (case, err)
         assert not out.exists()
 
 
