@@ -105,25 +105,38 @@ def test_batched_ensemble_has_every_simulation_once_and_resumes(tmp_path):
     """Blocks of 2: every simulation exactly once; a deleted result is recomputed in its
     block, the same to the bit, and the block's other result is left as it was."""
     # the bookkeeping does not depend on the chains' length: 50 + 50 steps, not KW's 150 + 150
+    from distributed import LocalCluster
+
     cfg = tiny_config(n_sims=3, chains=2, draws=50, warmup=50)
     assert blocks(3, 2, [2]) == [[2]] and blocks(5, 2, [0, 3]) == [[0, 1], [2, 3]]
-    res = run_ensemble(cfg, tmp_path, n_workers=1, progress=False, batch=2, nuts_batch=2)
-    assert [r["index"] for r in res] == [0, 1, 2]
-    assert all(r["status"] == "ok" and r["batch"] == 2 for r in res), res
-    files = sorted((tmp_path / "sims").glob("sim_*.json"))
-    assert [p.name for p in files] == [f"sim_{i:05d}.json" for i in range(3)]
-    assert [json.loads(p.read_text())["index"] for p in files] == [0, 1, 2]
-    timeline = json.loads((tmp_path / "timeline.json").read_text())  # per-block timings
-    assert [(b["first"], b["size"]) for b in timeline["blocks"]] == [(0, 2), (2, 1)]
-    assert timeline["config_digest"] == cfg.digest() and "beaminfer_version" in timeline
-    assert all(0 <= b["start_s"] <= b["end_s"] <= b["arrived_s"] for b in timeline["blocks"])
-    kept = files[0].stat().st_mtime_ns
-    files[1].unlink()
-    again = run_ensemble(cfg, tmp_path, n_workers=1, progress=False, batch=2, nuts_batch=2)
-    assert again[1]["params"] == res[1]["params"]
-    assert files[0].stat().st_mtime_ns == kept
-    with pytest.raises(BeamInferError, match="--batch must be >= 1"):
-        run_ensemble(cfg, tmp_path, progress=False, batch=0)
+    # both runs on one worker thread in this process (run_ensemble's own LocalCluster is
+    # tested in tests/workflow/test_validate.py): no worker process imports JAX twice
+    with LocalCluster(
+        n_workers=1,
+        processes=False,
+        threads_per_worker=1,
+        protocol="tcp",
+        host="127.0.0.1",
+        dashboard_address="127.0.0.1:0",
+    ) as cluster:
+        addr = cluster.scheduler_address
+        res = run_ensemble(cfg, tmp_path, scheduler=addr, progress=False, batch=2, nuts_batch=2)
+        assert [r["index"] for r in res] == [0, 1, 2]
+        assert all(r["status"] == "ok" and r["batch"] == 2 for r in res), res
+        files = sorted((tmp_path / "sims").glob("sim_*.json"))
+        assert [p.name for p in files] == [f"sim_{i:05d}.json" for i in range(3)]
+        assert [json.loads(p.read_text())["index"] for p in files] == [0, 1, 2]
+        timeline = json.loads((tmp_path / "timeline.json").read_text())  # per-block timings
+        assert [(b["first"], b["size"]) for b in timeline["blocks"]] == [(0, 2), (2, 1)]
+        assert timeline["config_digest"] == cfg.digest() and "beaminfer_version" in timeline
+        assert all(0 <= b["start_s"] <= b["end_s"] <= b["arrived_s"] for b in timeline["blocks"])
+        kept = files[0].stat().st_mtime_ns
+        files[1].unlink()
+        again = run_ensemble(cfg, tmp_path, scheduler=addr, progress=False, batch=2, nuts_batch=2)
+        assert again[1]["params"] == res[1]["params"]
+        assert files[0].stat().st_mtime_ns == kept
+        with pytest.raises(BeamInferError, match="--batch must be >= 1"):
+            run_ensemble(cfg, tmp_path, progress=False, batch=0)
 
 
 def test_batched_map_is_fit_map(three_fits):
