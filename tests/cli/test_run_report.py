@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import contextlib
 import hashlib
 import io
 import json
@@ -16,6 +17,7 @@ import tempfile
 import time
 from html.parser import HTMLParser
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -71,10 +73,22 @@ def beaminfer(*args, **kw):
     )
 
 
+def in_process(*args):
+    """``beaminfer ARGS`` in this process (``beaminfer.cli.main``, as the entry point calls
+    it): no fresh interpreter importing JAX, NumPyro and matplotlib again (issue 27; the
+    SIGINT, second-run and report-without-JAX tests run the command as a real process)."""
+    from beaminfer.cli import main
+
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        code = main([str(a) for a in args])
+    return SimpleNamespace(returncode=code, stdout=stdout.getvalue(), stderr=stderr.getvalue())
+
+
 @pytest.fixture(scope="session")
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("run") / "default"
-    res = beaminfer("run", SCENARIO, "--out", out, *TINY)
+    res = in_process("run", SCENARIO, "--out", out, *TINY)
     assert res.returncode == 0, res.stderr[-3000:]
     return out
 
@@ -265,7 +279,7 @@ def test_report_renders_in_headless_chromium(run_dir, tmp_path):
 
 def test_rerun_resumes_every_step(run_dir):
     before = hashlib.sha256((run_dir / f"posterior_{STEM}.nc").read_bytes()).hexdigest()
-    res = beaminfer("run", SCENARIO, "--out", run_dir, *TINY)
+    res = in_process("run", SCENARIO, "--out", run_dir, *TINY)
     assert res.returncode == 0, res.stderr[-2000:]
     for step in ("simulate", "sample", "budget", "window", "ppc", "report"):
         assert f"resuming: {step} is up to date" in res.stdout
