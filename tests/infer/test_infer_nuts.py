@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
-import subprocess
-import sys
 
 import arviz as az
 import numpy as np
@@ -22,32 +22,20 @@ NAMES = ("sigma_arcmin", "r", "x_star", "y_star", "r_k_mk")
 
 @pytest.fixture(scope="module")
 def jupiter_cli_run(tods, tmp_path_factory):
+    """``beaminfer sample`` of Jupiter I, in this process (``beaminfer.cli.main``; the
+    command's own process is tested in tests/cli), 4 chains x (400 + 600) as the other
+    paper cases here: ESS >= 400 is still required, and the 15 % sd checks are 4 times
+    the Monte Carlo error of an sd at that ESS (issue 27: 4 x (500 + 1000) before)."""
+    from beaminfer.cli import main
+
     out = tmp_path_factory.mktemp("nuts")
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "beaminfer.cli",
-            "sample",
-            str(tods[("elliptical", "jupiter", 1)]),
-            "--model",
-            "elliptical",
-            "--chains",
-            "4",
-            "--draws",
-            "1000",
-            "--warmup",
-            "500",
-            "--seed",
-            "3",
-            "--out",
-            str(out),
-            "--quiet",
-        ],
-        capture_output=True,
-        text=True,
-    )
-    assert r.returncode == 0, r.stderr
+    tod = tods[("elliptical", "jupiter", 1)]
+    argv = ["sample", str(tod), "--model", "elliptical", "--chains", "4", "--draws", "600"]
+    argv += ["--warmup", "400", "--seed", "3", "--out", str(out), "--quiet"]
+    err = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+        code = main(argv)
+    assert code == 0, err.getvalue()
     return out
 
 
