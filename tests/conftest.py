@@ -18,10 +18,16 @@ from pathlib import Path  # noqa: E402
 import pytest  # noqa: E402
 from helpers import MODELS, simulate_one  # noqa: E402
 
-from beaminfer.runtime import enable_float64, use_agg_backend  # noqa: E402
+from beaminfer.runtime import enable_compile_cache, enable_float64, use_agg_backend  # noqa: E402
 
 enable_float64()
 use_agg_backend()
+# JAX's persistent compilation cache in the user's cache folder, as every command uses it,
+# from the session's first compile on (before, a worker switched it on only once a test ran
+# a command or asked for a ProgramCache in process): a program compiled by an earlier run
+# is loaded, not compiled again (issue 27; tests/beams/test_beam_models.py and
+# tests/infer/test_infer_map.py 36 s of CPU -> 20 s, warm). XDG_CACHE_HOME moves it.
+enable_compile_cache()
 
 
 @pytest.fixture(scope="session")
