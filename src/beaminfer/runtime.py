@@ -15,12 +15,32 @@ import tempfile
 import time
 from pathlib import Path
 
+from threadpoolctl import threadpool_limits
+
 
 def enable_float64() -> None:
     """Switch JAX to 64-bit floats (idempotent)."""
     import jax
 
     jax.config.update("jax_enable_x64", True)
+
+
+def single_threaded_blas():
+    """A context in which BLAS and LAPACK run on one thread (threadpoolctl).
+
+    For loops of many small factorisations (a few hundred rows each: the noise blocks
+    of rings and crossings). A multi-threaded OpenBLAS spends more time handing such
+    small matrices between its threads than computing, and far more on a loaded
+    machine: 200 blocks of 170 rows took 3.2 s wall with OpenBLAS's 2 threads and
+    0.07 s on one (2 cores, load 5; side by side: ``benchmarks/bench_small_blas.py``).
+
+    Returns
+    -------
+    contextlib.AbstractContextManager
+        ``threadpoolctl.threadpool_limits(1, "blas")``; the previous limits come back
+        on exit.
+    """
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def use_agg_backend() -> None:

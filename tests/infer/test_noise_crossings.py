@@ -66,9 +66,10 @@ def test_one_crossing_given_everything_is_the_exact_conditional():
     assert np.allclose(grads[0], grads[1], rtol=1e-10, atol=1e-12)
     assert np.abs(grads[0]).max() > 0
     # two crossings 104 off-beam samples apart: two blocks when that screens them
-    # (near 50), one block when it does not (near 192); too long a block is refused
+    # (screen 50), one block when it does not (screen 192, the default); too long a
+    # block is refused
     two = np.r_[kept, np.arange(300, 310)]
-    split = noise_crossings.crossing_whiteners(spec, t, two, r, near=50)
+    split = noise_crossings.crossing_whiteners(spec, t, two, r, screen=50)
     assert np.count_nonzero(split["w_count"]) == 2
     merged = noise_crossings.crossing_whiteners(spec, t, two, r)
     assert np.count_nonzero(merged["w_count"]) == 1 and merged["w_count"][0] == two.size

@@ -340,3 +340,32 @@ def test_fit_command_records_the_noise_model(ring_tods, tmp_path):
     bad = tmp_path / "noise_x.json"
     bad.write_text(json.dumps({"format": "other"}))
     assert main(["fit", tod, "--out", str(tmp_path), "--force", "--noise-estimate", str(bad)]) == 2
+
+
+def test_full_rate_likelihood_is_named_as_the_sampler_ran_it():
+    """A full-rate transit whose crossings were cut into blocks is named for the crossings;
+    one that kept the exact series (crossings too close, e.g. in-patch arcs only) is named
+    for the series, never for the crossings; a joint fit of both says which."""
+    from beaminfer.infer.likelihood import NoiseLikelihood
+    from beaminfer.infer.noise_crossings import NAME
+
+    spec = nc.NoiseSpec(0.5, 0.1, 1.0, 32.5, 1e-3, 1, 60.0, "circle", "imported")
+    lik = NoiseLikelihood("correlated", (spec, spec), 0.0)
+    blocks, series = {"w_inv": np.eye(2)}, {"q_d": np.ones(2)}
+    both = lik.name([blocks, blocks])
+    assert NAME in both and "series" not in both.split(",")[0]
+    alone = lik.name([series, series])
+    assert NAME not in alone and "exact O(N) series" in alone and "too close" in alone
+    mixed = lik.name([blocks, series])
+    assert "1 of 2 transits" in mixed and "exact O(N) series" in mixed
+    assert "exact O(N) series" in lik.line([series, series])
+    assert lik.record([series, series])["likelihood"] == alone
+    # not yet whitened: the plan, both ways
+    plan = lik.name()
+    assert NAME in plan and "exact O(N) series" in plan
+    ring = nc.NoiseSpec(0.5, 0.1, 1.0, 32.5, 1e-3, 50, 60.0, "ring", "tod")
+    assert (
+        NoiseLikelihood("correlated", (ring,), 0.0)
+        .name([blocks])
+        .endswith("per-ring Gaussian blocks")
+    )

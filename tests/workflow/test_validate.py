@@ -418,3 +418,36 @@ def test_all_workers_lost_fails_and_leaves_no_temporary_folder(tmp_path):
     assert worker.returncode == -signal.SIGKILL
     assert not list(wtmp.glob("beaminfer-*")), list(wtmp.iterdir())
     assert not (tmp_path / "out" / "ensemble.json").exists()
+
+
+@pytest.mark.slow
+def test_every_circle_one_over_f_simulation_is_fitted_and_named_right():
+    """An every-circle simulation with 1/f noise (f_knee 0.1 Hz, 59,400 samples) goes
+    through the ensemble's simulate-fit-sample step with the correlated likelihood. Its
+    in-patch arcs leave too few off-beam samples between crossings for blocks, so MAP and
+    sampler run the exact O(N) series, and the record says so (not "crossings")."""
+    from beaminfer.infer.noise_crossings import NAME
+    from beaminfer.products.calibration.config import EnsembleConfig
+    from beaminfer.workflow.validate.simulation import SimulationRunner
+
+    text = tiny_scenario()
+    for old, new in (
+        ('sampling = "ring"', 'sampling = "circle"'),
+        ("sample_step_arcmin = 5.0", "sample_step_arcmin = 10.0"),
+        ("white_sigma_mk = 0.17", "white_sigma_mk = 0.17\nf_knee_hz = 0.1\nslope = 1.0"),
+    ):
+        assert old in text
+        text = text.replace(old, new)
+    cfg = EnsembleConfig(
+        text, mode="sbc", model="circular", n_sims=1, chains=2, draws=50, warmup=50,
+        n_ranks=19, noise="correlated",
+    )  # fmt: skip
+    rec = SimulationRunner(cfg).run(0)
+    assert rec["status"] == "ok", rec.get("error")
+    assert rec["n_samples"] > 50_000
+    assert "exact O(N) series" in rec["likelihood"] and NAME not in rec["likelihood"]
+    assert "exact O(N) series" in rec["map_likelihood"]
+    assert 0.95 < rec["chi2_dof_map"] < 1.05
+    assert rec["max_r_hat"] < 1.1
+    for name, p in rec["params"].items():  # the correlated posterior holds the truth
+        assert abs(p["mean"] - p["truth"]) < 4 * p["sd"], (name, p)

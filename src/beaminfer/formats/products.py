@@ -161,7 +161,8 @@ def write_summary(df, diag: dict, info: dict, header: dict, csv_path, json_path,
     diag : dict
         Divergences, max R-hat, min ESS.
     info : dict
-        The sampler's ``seed``, ``chains``, ``draws``, ``warmup`` and ``timing``.
+        The sampler's ``seed``, ``chains``, ``draws``, ``warmup``, ``timing`` and, where
+        known, ``likelihood`` (in words).
     header : dict
         ``model``, ``pointing`` and ``inputs``, written after the version.
     csv_path, json_path : path-like
@@ -179,6 +180,7 @@ def write_summary(df, diag: dict, info: dict, header: dict, csv_path, json_path,
         **version_record(),
         **header,
         **{k: info[k] for k in ("seed", "chains", "draws", "warmup", "timing")},
+        **({"likelihood": info["likelihood"]} if "likelihood" in info else {}),
         "diagnostics": diag,
         "parameters": {idx: {c: float(df.loc[idx, c]) for c in df.columns} for idx in df.index},
     }

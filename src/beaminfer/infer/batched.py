@@ -546,6 +546,7 @@ def _run_group(whitened, seeds, fits, n_real, chains, draws, warmup, accept, pad
             "warmup": warmup,
             "batch_size": len(padded),
             "batch_nuts_s": wall,
+            "likelihood": padded[i].noise_likelihood_name(),
         }
         result = NutsDraws(z[i], {k: v[i] for k, v in stats.items()}, padded[i].whitening)
         result.timing = per_fit

@@ -159,32 +159,62 @@ class NoiseLikelihood:
             offset_sd_mk=self.offset_sd_mk,
         )
 
-    def record(self) -> dict:
-        """The noise model and its fixed parameters, JSON-able (every output records it)."""
+    def record(self, likelihood_arrays=None) -> dict:
+        """The noise model and its fixed parameters, JSON-able (every output records it;
+        ``likelihood_arrays``: as :meth:`name`)."""
         return {
             "model": self.kind,
-            "likelihood": self.name(),
+            "likelihood": self.name(likelihood_arrays),
             "offset_sd_mk": self.offset_sd_mk,
             "transits": [s.record() for s in self.specs],
         }
 
-    def name(self) -> str:
-        """The likelihood used, in words (products and reports record it)."""
+    def name(self, likelihood_arrays=None) -> str:
+        """The likelihood used, in words (products and reports record it).
+
+        Parameters
+        ----------
+        likelihood_arrays : sequence of dict, optional
+            The sampler's arrays (a whitened model's): at the full rate they say, per
+            transit, whether its crossings were cut into blocks (``w_inv``) or it kept
+            the exact series (crossings too close together, e.g. a TOD of in-patch arcs
+            only). None: a model not yet whitened, which blocks where it can.
+        """
         if self.kind == "white":
             return "white: independent Gaussian samples"
         if self.specs[0].sampling == "ring":
             return "correlated: per-ring Gaussian blocks"
-        return f"correlated: {noise_crossings.NAME} (MAP, sampler), chi2 on the exact O(N) series"
+        return f"correlated: {self._full_rate_mode(likelihood_arrays)}"
 
-    def line(self) -> str:
-        """One line naming the noise model, for tables and reports."""
+    @staticmethod
+    def _full_rate_mode(likelihood_arrays) -> str:
+        """The full-rate likelihood in words: the crossings' blocks, the series, or both."""
+        series = "the exact O(N) series (celerite)"
+        if likelihood_arrays is None:
+            return (
+                f"{noise_crossings.NAME} where the crossings are apart, else {series} "
+                "(MAP, sampler); chi2 on the exact O(N) series"
+            )
+        blocked = sum("w_inv" in a for a in likelihood_arrays)
+        if blocked == len(likelihood_arrays):
+            return f"{noise_crossings.NAME} (MAP, sampler), chi2 on the exact O(N) series"
+        if blocked == 0:
+            return f"{series} (MAP, sampler): the crossings are too close for blocks"
+        return (
+            f"{noise_crossings.NAME} for {blocked} of {len(likelihood_arrays)} transits, "
+            f"{series} for the others (crossings too close for blocks)"
+        )
+
+    def line(self, likelihood_arrays=None) -> str:
+        """One line naming the noise model, for tables and reports (``likelihood_arrays``:
+        as :meth:`name`)."""
         if self.kind == "white":
             return "noise: white (independent samples, sigma from the TOD)"
         s = self.specs[0]
         mode = (
             "per-ring blocks"
             if s.sampling == "ring"
-            else f"full rate: {noise_crossings.NAME}, chi2 on the O(N) celerite series"
+            else f"full rate: {self._full_rate_mode(likelihood_arrays)}"
         )
         off = f", per-ring offset sd {self.offset_sd_mk:g} mK" if self.offset_sd_mk else ""
         return (

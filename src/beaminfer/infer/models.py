@@ -189,17 +189,21 @@ class BeamModel:
         """The numpy factors of one transit's correlated likelihood (``keep``: pruned)."""
         return self.likelihood.transit_factors(t, spec, keep)
 
+    def _sampler_arrays(self):
+        """The sampler's likelihood arrays once whitened (None before: not yet chosen)."""
+        return self.likelihood_arrays if self.whitening is not None else None
+
     def noise_record(self) -> dict:
         """The noise model and its fixed parameters, JSON-able (every output records it)."""
-        return self.likelihood.record()
+        return self.likelihood.record(self._sampler_arrays())
 
     def noise_likelihood_name(self) -> str:
         """The likelihood used, in words (products and reports record it)."""
-        return self.likelihood.name()
+        return self.likelihood.name(self._sampler_arrays())
 
     def noise_line(self) -> str:
         """One line naming the noise model, for tables and reports."""
-        return self.likelihood.line()
+        return self.likelihood.line(self._sampler_arrays())
 
     def noise_key(self) -> tuple:
         """What the traced likelihood depends on beyond the white model's structure."""

@@ -60,6 +60,7 @@ from beaminfer.instrument.noise_psd import (
     ou_variances,
     refit_variances,
 )
+from beaminfer.runtime import single_threaded_blas
 
 #: the likelihood's noise models (``--noise``)
 NOISE_MODELS = ("white", "correlated")
@@ -446,26 +447,27 @@ def ring_whiteners(
         "w_half_logdet": np.zeros(n_rings),
         "w_count": np.zeros(n_rings),
     }
-    for r, idx in enumerate(members):
-        k_idx, p_idx = idx[kept[idx]], idx[~kept[idx]]
-        if k_idx.size == 0:
-            continue
-        cov = ring_block_covariance(spec, np.asarray(time_s)[idx], offset_sd_mk)
-        ki, pi = np.flatnonzero(kept[idx]), np.flatnonzero(~kept[idx])
-        c_kk, shift = cov[np.ix_(ki, ki)], np.zeros(ki.size)
-        if pi.size:
-            c_kp, c_pp = cov[np.ix_(ki, pi)], cov[np.ix_(pi, pi)]
-            gain = cho_solve(cho_factor(c_pp, lower=True), c_kp.T).T
-            c_kk = c_kk - gain @ c_kp.T
-            shift = gain @ np.asarray(fixed_resid)[p_idx]
-        chol = np.linalg.cholesky(0.5 * (c_kk + c_kk.T))
-        j = k_idx.size
-        out["w_index"][r, :j] = pos[k_idx]
-        out["w_mask"][r, :j] = 1.0
-        out["w_inv"][r, :j, :j] = solve_triangular_np(chol, np.eye(j), lower=True)
-        out["w_shift"][r, :j] = shift
-        out["w_half_logdet"][r] = np.sum(np.log(np.diag(chol)))
-        out["w_count"][r] = j
+    with single_threaded_blas():  # many small factorisations
+        for r, idx in enumerate(members):
+            k_idx, p_idx = idx[kept[idx]], idx[~kept[idx]]
+            if k_idx.size == 0:
+                continue
+            cov = ring_block_covariance(spec, np.asarray(time_s)[idx], offset_sd_mk)
+            ki, pi = np.flatnonzero(kept[idx]), np.flatnonzero(~kept[idx])
+            c_kk, shift = cov[np.ix_(ki, ki)], np.zeros(ki.size)
+            if pi.size:
+                c_kp, c_pp = cov[np.ix_(ki, pi)], cov[np.ix_(pi, pi)]
+                gain = cho_solve(cho_factor(c_pp, lower=True), c_kp.T).T
+                c_kk = c_kk - gain @ c_kp.T
+                shift = gain @ np.asarray(fixed_resid)[p_idx]
+            chol = np.linalg.cholesky(0.5 * (c_kk + c_kk.T))
+            j = k_idx.size
+            out["w_index"][r, :j] = pos[k_idx]
+            out["w_mask"][r, :j] = 1.0
+            out["w_inv"][r, :j, :j] = solve_triangular_np(chol, np.eye(j), lower=True)
+            out["w_shift"][r, :j] = shift
+            out["w_half_logdet"][r] = np.sum(np.log(np.diag(chol)))
+            out["w_count"][r] = j
     if subset:  # a ring with no sample kept adds a constant: left out of the blocks
         rows = np.flatnonzero(out["w_count"] > 0)
         out = {k: v[rows] for k, v in out.items()}

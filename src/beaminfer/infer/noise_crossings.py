@@ -43,6 +43,7 @@ from scipy.linalg import solve_triangular as solve_triangular_np
 from beaminfer.constants import RAD_PER_ARCMIN
 from beaminfer.errors import BeamInferError
 from beaminfer.instrument.noise_psd import noise_covariance
+from beaminfer.runtime import single_threaded_blas
 
 
 class CrossingsTooLong(BeamInferError):
@@ -55,6 +56,10 @@ JOIN_S = 2.0
 NEAR = 192
 #: ... and this many more, spread geometrically out to CONTEXT_S
 FAR = 64
+#: crossings fewer off-beam samples than this apart are one block (merge_unscreened): a
+#: TOD of in-patch arcs only (60 s apart, ~20 off-beam samples each side) cut at a screen
+#: of 8 moves MAP means by up to 2.3 sd (benchmarks/bench_crossings_screen.py)
+SCREEN = 192
 #: the farthest context sample (s) on each side
 CONTEXT_S = 600.0
 
@@ -136,7 +141,7 @@ def context_of(
     return np.sort(np.r_[_side(left, near, far), _side(right, near, far)])
 
 
-def merge_unscreened(groups: list[np.ndarray], near: int = NEAR) -> list[np.ndarray]:
+def merge_unscreened(groups: list[np.ndarray], near: int = SCREEN) -> list[np.ndarray]:
     """Join consecutive crossings that fewer than ``near`` off-beam samples separate.
 
     A crossing is taken as independent of the others given its context; that holds
@@ -186,7 +191,8 @@ def crossing_whiteners(
         The longest block allowed (:func:`merge_unscreened`); the padded factors may
         hold at most :data:`MAX_ENTRIES` entries.
     **context
-        ``near``, ``far``, ``context_s``, ``join_s`` (module docstring).
+        ``near``, ``far``, ``context_s``, ``join_s`` (module docstring) and ``screen``
+        (:data:`SCREEN`).
 
     Returns
     -------
@@ -205,6 +211,7 @@ def crossing_whiteners(
         When a block is longer than ``max_block``, or the factors too large.
     """
     join_s = context.pop("join_s", JOIN_S)
+    screen = context.pop("screen", SCREEN)
     t = np.asarray(time_s, dtype=float)
     keep = np.asarray(keep)
     if keep.size == 0:
@@ -220,12 +227,11 @@ def crossing_whiteners(
     pos_sorted = np.full(t.size, -1)
     pos_sorted[rank[keep]] = np.arange(keep.size)
     k_sorted = np.flatnonzero(kept_sorted)
-    near = context.get("near", NEAR)
-    groups = merge_unscreened([k_sorted[g] for g in crossings(t_sorted[k_sorted], join_s)], near)
+    groups = merge_unscreened([k_sorted[g] for g in crossings(t_sorted[k_sorted], join_s)], screen)
     big = max(g.size for g in groups)
     if big > max_block or len(groups) * big * big > MAX_ENTRIES:
         raise CrossingsTooLong(
-            f"a block of {big} samples near the planet with fewer than {near} off-beam "
+            f"a block of {big} samples near the planet with fewer than {screen} off-beam "
             f"samples between its crossings (at most {max_block}, and {len(groups)} blocks "
             f"x {big}^2 at most {MAX_ENTRIES:.3g} entries): the exact series is used"
         )
@@ -246,17 +252,18 @@ def crossing_whiteners(
     ]
     kernel = _GridKernel(spec, t_sorted, groups, contexts)
     r_sorted = r[order]
-    for x, (g, s) in enumerate(zip(groups, contexts, strict=True)):
-        chol, shift = _conditional(kernel, g, s, r_sorted)
-        j = g.size
-        inv = solve_triangular_np(chol, np.eye(j), lower=True)
-        out["w_index"][x, :j] = pos_sorted[g]
-        out["w_mask"][x, :j] = 1.0
-        out["w_inv"][x, :j, :j] = inv
-        out["w_prec"][x, :j, :j] = inv.T @ inv
-        out["w_shift"][x, :j] = shift
-        out["w_half_logdet"][x] = float(np.sum(np.log(np.diag(chol))))
-        out["w_count"][x] = j
+    with single_threaded_blas():  # many small factorisations
+        for x, (g, s) in enumerate(zip(groups, contexts, strict=True)):
+            chol, shift = _conditional(kernel, g, s, r_sorted)
+            j = g.size
+            inv = solve_triangular_np(chol, np.eye(j), lower=True)
+            out["w_index"][x, :j] = pos_sorted[g]
+            out["w_mask"][x, :j] = 1.0
+            out["w_inv"][x, :j, :j] = inv
+            out["w_prec"][x, :j, :j] = inv.T @ inv
+            out["w_shift"][x, :j] = shift
+            out["w_half_logdet"][x] = float(np.sum(np.log(np.diag(chol))))
+            out["w_count"][x] = j
     return out
 
 

@@ -166,6 +166,7 @@ def run_nuts(
     )
     info = {
         "n_likelihood_samples": int(sum(a["obs"].size for a in whitened.likelihood_arrays)),
+        "likelihood": whitened.noise_likelihood_name(),
         "timing": result.timing or {"nuts_s_including_compile": time.perf_counter() - t0},
         "engine": engine,
         "map": map_result,
@@ -304,7 +305,13 @@ def to_inference_data(model: BeamModel, result: NutsDraws, info: dict, extra_att
         "disc_area_km2": [float(t.attrs.get("disc_area_km2", np.nan)) for t in model.transits],
         "noise_sigma_mk": [t.sigma_mk for t in model.transits],
         "noise_model": model.noise,
-        "noise_json": json.dumps(model.noise_record()),
+        "noise_json": json.dumps(
+            {
+                **model.noise_record(),
+                "likelihood": info.get("likelihood", model.noise_likelihood_name()),
+            }
+        ),
+        "likelihood": info.get("likelihood", model.noise_likelihood_name()),
         "x_star_nominal": model.x_star_nominal,
         "y_star_nominal": model.y_star_nominal,
         "seed": info["seed"],
@@ -316,7 +323,7 @@ def to_inference_data(model: BeamModel, result: NutsDraws, info: dict, extra_att
         "tod_seeds": [int(t.attrs.get("seed", -1)) for t in model.transits],
         "scenario_toml": str(model.transits[0].attrs.get("scenario_toml", "")),
         "log_likelihood_note": "per ring: the sum over each ring's samples"
-        + ("" if model.noise == "white" else f" ({model.noise_line()})"),
+        + ("" if model.noise == "white" else f" ({info.get('likelihood', model.noise_line())})"),
     }
     attrs.update(_check_attrs(model, posterior, info))
     attrs.update(extra_attrs or {})

@@ -375,6 +375,14 @@ def build_report(run_dir, *, manifest: dict | None = None) -> list[Path]:
         ("pointing model", settings["pointing"]),
         ("smearing model", settings["smearing"]),
         ("noise model", fit.get("noise_line", "noise: white (independent samples)")),
+        *[
+            (label, value)  # runs made before these were recorded have neither
+            for label, value in (
+                ("MAP likelihood", fit.get("map_likelihood")),
+                ("sampler likelihood", summary.get("likelihood")),
+            )
+            if value
+        ],
         ("chains", summary.get("chains")),
         ("warmup / chain", summary.get("warmup")),
         ("draws / chain", summary.get("draws")),

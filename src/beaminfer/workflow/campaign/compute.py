@@ -358,6 +358,8 @@ class DetectorRunner:
                 else:
                     rec.update(summarise(model, fit, out[0], sc))
                     rec["nuts_batch_size"] = int(out[1].get("batch_size", 1))
+                    rec["likelihood"] = out[1]["likelihood"]
+                    rec["map_likelihood"] = fit.get("map_likelihood", "")
                 rec["wall_s"] = sum(rec["timing_s"].values())
         return [recs[n] for n in names]
 

@@ -307,7 +307,7 @@ class SimulationRunner:
         rec = {"index": int(index), "config_digest": cfg.digest()}
         try:
             truth, td, sim_seed, model, fit, seed = self._fit(index)
-            mcmc, _ = run_nuts(
+            mcmc, info = run_nuts(
                 model,
                 chains=cfg.chains,
                 draws=cfg.draws,
@@ -317,7 +317,7 @@ class SimulationRunner:
                 map_result=fit,
                 program_cache=program_cache,
             )
-            rec.update(self._record(truth, td, sim_seed, model, fit, mcmc))
+            rec.update(self._record(truth, td, sim_seed, model, fit, mcmc, info["likelihood"]))
         except _FAILURES as exc:
             rec.update(_failed(exc))
         rec["wall_s"] = time.perf_counter() - t0
@@ -431,15 +431,18 @@ class SimulationRunner:
             if res is None:
                 continue
             try:
-                rec.update(self._record(truth, td, sim_seed, model, fit, res[0]))
+                rec.update(
+                    self._record(truth, td, sim_seed, model, fit, res[0], res[1]["likelihood"])
+                )
             except _FAILURES as exc:
                 rec.update(_failed(exc))
             rec["batch"] = res[1]["batch_size"]
         clock.lap("record_s")
         return clock.stamp(recs)
 
-    def _record(self, truth, td, sim_seed, model, fit, mcmc) -> dict:
-        """The result fields of a sampled simulation: ranks, R-hat, ESS, convergence."""
+    def _record(self, truth, td, sim_seed, model, fit, mcmc, likelihood: str) -> dict:
+        """The result fields of a sampled simulation: ranks, R-hat, ESS, convergence
+        (``likelihood``: the sampler's, in words)."""
         import arviz as az
 
         from beaminfer.infer.sample import posterior_draws
@@ -475,7 +478,7 @@ class SimulationRunner:
             sim_seed=sim_seed,
             n_samples=int(td.n),
             chi2_dof_map=float(fit["chi2_dof"]),
-            likelihood=model.noise_likelihood_name(),
+            likelihood=likelihood,
             map_likelihood=fit.get("map_likelihood", model.noise_likelihood_name()),
             params=params,
         )
