@@ -389,3 +389,27 @@ def test_no_cluster_binds_the_fixed_dashboard_port():
             if not free:
                 bad.append(f"{path.relative_to(ROOT)}:{node.lineno}")
     assert not bad, f"Dask clusters without dashboard_address='127.0.0.1:0': {bad}"
+
+
+def test_tests_do_not_import_each_other():
+    """A test module imports no other test module: shared code lives in tests/helpers.py or a
+    named module beside it (ensembles, psd_synthesis, horizons_tables, litebird_files).
+
+    pytest puts a test file's folder on sys.path only when it collects that file, so
+    ``from test_x import ...`` across folders works in a full run and fails when one folder
+    runs alone (``pytest tests/cli`` failed so).
+    """
+    bad = []
+    for path in (ROOT / "tests").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            names = []
+            if isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            bad += [
+                f"{path.relative_to(ROOT)}:{node.lineno} {n}"
+                for n in names
+                if n.startswith("test_")
+            ]
+    assert not bad, f"test modules imported by others: {bad}"

@@ -119,7 +119,8 @@ def test_focalplane_detectors_and_a_refused_overwrite(written, tmp_path, capsys)
 
 def test_a_spacecraft_table_that_misses_the_mission(tmp_path, capsys):
     """mission.spacecraft_ephemeris covering 5 of the 40 days: one line, exit 2, no file."""
-    from test_ephemeris_files import _to_icrs, write_horizons
+    from horizons_tables import to_icrs as _to_icrs
+    from horizons_tables import write_horizons
 
     sc0 = loads(_scenario_text())
     geom = build_geometry(sc0)

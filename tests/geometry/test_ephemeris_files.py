@@ -15,9 +15,10 @@ import sys
 import astropy.units as u
 import numpy as np
 import pytest
-from astropy.coordinates import ICRS, BarycentricMeanEcliptic, CartesianRepresentation
 from astropy.time import Time
 from helpers import MODELS
+from horizons_tables import to_icrs as _to_icrs
+from horizons_tables import write_horizons
 
 from beaminfer.config.scenario import loads
 from beaminfer.errors import EphemerisError
@@ -57,64 +58,10 @@ def lissajous():
     return build_geometry(loads(_scenario()))
 
 
-def _to_icrs(ecl_km):
-    rep = CartesianRepresentation(ecl_km.T * u.km)
-    c = BarycentricMeanEcliptic(rep, equinox="J2000").transform_to(ICRS())
-    return c.cartesian.xyz.to_value(u.km).T
-
-
 def _horizons_ecliptic(icrs):
     e = np.radians(84381.448 / 3600.0)
     x, y, z = icrs.T
     return np.stack([x, np.cos(e) * y + np.sin(e) * z, -np.sin(e) * y + np.cos(e) * z], -1)
-
-
-def write_horizons(
-    path,
-    jd,
-    pos_km,
-    vel_km_s=None,
-    *,
-    frame="ICRF",
-    centre="Solar System Barycenter (0)",
-    units="KM-S",
-    time_col="JDTDB",
-):
-    """A Horizons VECTORS CSV table, in its layout."""
-    scale_km, scale_s = {"KM-S": (1, 1), "KM-D": (1, 86400), "AU-D": (AU_KM, 86400)}[units]
-    head = [
-        "*" * 79,
-        "Ephemeris / WWW_USER Wed Dec 23 20:00:00 2026 Pasadena, USA      / Horizons",
-        "*" * 79,
-        "Target body name: Test spacecraft (-999)         {source: beaminfer}",
-        f"Center body name: {centre}     {{source: DE441}}",
-        "Center-site name: BODY CENTER",
-        "*" * 79,
-        f"Start time      : A.D. {Time(jd[0], format='jd', scale='tdb').isot} TDB",
-        "*" * 79,
-        f"Output units    : {units}",
-        "Calendar mode   : Mixed Julian/Gregorian",
-        "Output type     : GEOMETRIC cartesian states",
-        "Output format   : 2 (position and velocity)",
-        f"Reference frame : {frame}",
-        "*" * 79,
-        f"{time_col}, Calendar Date (TDB), X, Y, Z, VX, VY, VZ,"
-        if vel_km_s is not None
-        else f"{time_col}, Calendar Date (TDB), X, Y, Z,",
-        "*" * 79,
-        "$$SOE",
-    ]
-    rows = []
-    cal = Time(jd, format="jd", scale="tdb").strftime("A.D. %Y-%b-%d %H:%M:%S.0000")
-    for i in range(len(jd)):
-        cells = [f"{jd[i]:.9f}", cal[i]]
-        cells += [f"{v / scale_km:.16E}" for v in pos_km[i]]
-        if vel_km_s is not None:
-            cells += [f"{v / scale_km * scale_s:.16E}" for v in vel_km_s[i]]
-        rows.append(", ".join(cells) + ",")
-    tail = ["$$EOE", "*" * 79, "Coordinate system description: ..."]
-    path.write_text("\n".join(head + rows + tail) + "\n")
-    return path
 
 
 def _hourly(geom, days=DAYS):

@@ -173,7 +173,8 @@ def test_a_file_of_another_detector_is_refused(raster, tmp_path, capsys):
 def test_spacecraft_ephemeris_given_to_import(whole, raster, tmp_path):
     """A Horizons VECTORS table of the L2 orbit gives the L2 model's geometry; recorded."""
     from astropy.time import Time
-    from test_ephemeris_files import _to_icrs, write_horizons
+    from horizons_tables import to_icrs as _to_icrs
+    from horizons_tables import write_horizons
 
     from beaminfer.geometry.ephemeris import L2_ORIGIN_BODY, Orbit, tabulate_body
 
@@ -212,7 +213,8 @@ def test_bad_horizons_files_given_to_import(case, whole, tmp_path, capsys):
     """Wrong frame, wrong time scale, times out of order, a span that misses the transit:
     one line, exit 2, nothing written."""
     from astropy.time import Time
-    from test_ephemeris_files import _to_icrs, write_horizons
+    from horizons_tables import to_icrs as _to_icrs
+    from horizons_tables import write_horizons
 
     from beaminfer.geometry.ephemeris import L2_ORIGIN_BODY, Orbit, tabulate_body
 
@@ -242,7 +244,7 @@ def test_bad_horizons_files_given_to_import(case, whole, tmp_path, capsys):
 def test_the_files_own_positions_are_used_and_recorded(whole, raster, tmp_path):
     """A file with spacecraft_position_km uses them (even with --spacecraft-ephemeris)."""
     from astropy.time import Time, TimeDelta
-    from test_ephemeris_files import write_horizons
+    from horizons_tables import write_horizons
 
     from beaminfer.geometry.ephemeris import L2_ORIGIN_BODY, Orbit, tabulate_body
 
@@ -284,7 +286,7 @@ def test_litebird_observations_in_several_files(raster, tmp_path):
     """litebird_sim writes one file per observation: three files, each with its own
     start time, import as the one file does (times to the MJD epochs' microsecond)."""
     from astropy.time import Time, TimeDelta
-    from test_ingest import _litebird_file
+    from litebird_files import litebird_file as _litebird_file
 
     det = "000_000_003_QA_040_T"
     whole = _litebird_file(tmp_path / "all.h5", raster, with_pointings=False)
