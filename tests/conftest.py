@@ -5,10 +5,11 @@ from __future__ import annotations
 import os
 
 # One BLAS/OpenMP thread per test process, set before numpy is first imported: the tiers
-# run as ``-n 2`` on 2 cores, so a second BLAS thread only competes with the other
-# worker, and on a busy machine OpenBLAS's spinning threads made one scipy ``eigh`` of the
-# windows' rank-3 521 x 521 covariance take 2.7 s of CPU instead of 0.016 s (issue 27;
-# the window test files 80 s of CPU -> 31 s). setdefault: a run may still ask for more.
+# run as ``-n 2`` on 2 cores, so a second BLAS thread only competes with the other worker,
+# and on a busy machine OpenBLAS's spinning threads made the windows' ``eigh`` many times
+# dearer (issue 27: test_window_envelope.py + test_window.py 80 s of user CPU -> 31 s at
+# load 3.8; benchmarks/bench_window_eigh.py, docs/benchmarks.md). setdefault: a run may
+# still ask for more.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=1")
@@ -25,8 +26,9 @@ use_agg_backend()
 # JAX's persistent compilation cache in the user's cache folder, as every command uses it,
 # from the session's first compile on (before, a worker switched it on only once a test ran
 # a command or asked for a ProgramCache in process): a program compiled by an earlier run
-# is loaded, not compiled again (issue 27; tests/beams/test_beam_models.py and
-# tests/infer/test_infer_map.py 36 s of CPU -> 20 s, warm). XDG_CACHE_HOME moves it.
+# is loaded, not compiled again (issue 27; with the BLAS thread above,
+# tests/beams/test_beam_models.py + tests/infer/test_infer_map.py 41.6 s of CPU -> 20.1 s,
+# warm, benchmarks/bench_test_tier.py). XDG_CACHE_HOME moves it.
 enable_compile_cache()
 
 
