@@ -65,7 +65,12 @@ def parse(argv=None):
     p.add_argument("--ranks", type=int, default=99, help="L: thinned draws per simulation")
     p.add_argument("--out", type=Path, default=Path("sbc_fullrate.json"))
     p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--table", type=Path, help="print the table of a (partial) run's JSON, only")
+    p.add_argument(
+        "--table",
+        type=Path,
+        nargs="+",
+        help="print the table of (partial) runs' JSON, only; several: each, then all pooled",
+    )
     return p.parse_args(argv)
 
 
@@ -121,7 +126,7 @@ def one(i: int, args, cache) -> dict:
     t1 = time.perf_counter()
     fit = fit_map(model, strict=False)
     t2 = time.perf_counter()
-    res, _ = run_nuts(
+    res, info = run_nuts(
         model,
         chains=args.chains,
         draws=args.draws,
@@ -149,7 +154,7 @@ def one(i: int, args, cache) -> dict:
         "chi2_dof": fit["chi2_dof"],
         "divergences": int(np.sum(np.asarray(res.stats["diverging"]))),
         "steps_per_draw": float(np.mean(np.asarray(res.stats["n_steps"]))),
-        "likelihood": model.noise_likelihood_name(),
+        "likelihood": info["likelihood"],  # the sampler's, from its own arrays
         "simulate_build_s": t1 - t0,
         "map_s": t2 - t1,
         "nuts_s": t3 - t2,
@@ -212,6 +217,27 @@ def totals(doc: dict) -> str:
     )
 
 
+def pooled(docs: list[dict]) -> dict:
+    """The ensembles' simulations as one (same settings but the seed): the table, printed.
+
+    The seeds must differ (the same simulations twice would count as twice the evidence).
+    """
+    seeds = [d["settings"]["seed"] for d in docs]
+    if len(set(seeds)) != len(seeds):
+        raise SystemExit(f"the same seed twice among {seeds}")
+    keys = ("n_sims", "circles", "f_knee", "likelihood", "chains", "warmup", "draws", "ranks")
+    first = {k: docs[0]["settings"].get(k) for k in keys}
+    for d in docs[1:]:
+        other = {k: d["settings"].get(k) for k in keys}
+        if other != first:
+            raise SystemExit(f"ensembles of different settings: {first} vs {other}")
+    sims = [s for d in docs for s in d["sims"]]
+    summ = summary(sims, docs[0]["parameters"], int(first["ranks"]))
+    print(f"pooled: {len(sims)} simulations of seeds {seeds}")
+    print(table(summ))
+    return {"seeds": seeds, "n": len(sims), "summary": summ}
+
+
 def cpu_s() -> float:
     r = resource.getrusage(resource.RUSAGE_SELF)
     return r.ru_utime + r.ru_stime
@@ -231,10 +257,14 @@ def main(argv=None) -> dict:
 
     args = parse(argv)
     if args.table:
-        doc = json.loads(args.table.read_text())
-        print(table(doc["summary"]))
-        print(totals(doc))
-        return doc
+        docs = [json.loads(p.read_text()) for p in args.table]
+        for path, doc in zip(args.table, docs, strict=True):
+            print(f"{path} (seed {doc['settings']['seed']}):")
+            print(table(doc["summary"]))
+            print(totals(doc))
+        if len(docs) > 1:
+            return pooled(docs)
+        return docs[0]
     configure(compile_cache=False)
     names = parameter_names(simulate(0, args, "elliptical")[2])
     doc = {
