@@ -45,7 +45,8 @@ def jupiter1(models_dir):
 
 
 def _sim_fit(sc, geom, rings, number, seed, path, t_b_k, f_sl):
-    """Simulate one transit with the given T_b and sidelobe fraction, MAP-fit it."""
+    """Simulate one transit with the given T_b and sidelobe fraction, MAP-fit it; the TOD
+    is written to ``path`` and read back, or (``path`` None) fitted from memory."""
     from beaminfer.config.scenario import with_overrides
     from beaminfer.formats.tod import load_transits, write_tod
     from beaminfer.infer.fit import fit_map
@@ -53,25 +54,27 @@ def _sim_fit(sc, geom, rings, number, seed, path, t_b_k, f_sl):
     from beaminfer.simulate.run import simulate_transit
 
     sc = with_overrides(sc, beam={"sidelobe_fraction": f_sl}, targets={"t_b_k": {"jupiter": t_b_k}})
-    write_tod(simulate_transit(sc, geom, "jupiter", number, rings, seed), path, force=True)
-    model = BeamModel("elliptical", load_transits([path]))
+    ds = simulate_transit(sc, geom, "jupiter", number, rings, seed)
+    if path is not None:
+        write_tod(ds, path, force=True)
+    model = BeamModel("elliptical", load_transits([ds if path is None else path]))
     return model, fit_map(model)
 
 
 @pytest.fixture(scope="module")
-def coverage_sims(jupiter1, tmp_path_factory):
+def coverage_sims(jupiter1):
     """20 seeded Jupiter I simulations. Each draws its true calibration correction c_i
     and sidelobe fraction f_i from the distributions the budget assumes (the data are
     simulated with T_b / c_i and f_i; the truth is T_b = 152 K), then MAP-fits; the beam
     posterior is its Laplace approximation."""
     sc, geom, found = jupiter1
-    out = tmp_path_factory.mktemp("budget_cov")
     rng = np.random.default_rng(2000)
     sims = []
     for i in range(N_SIMS):
         c_i = 1.0 + CAL * rng.standard_normal()
         f_i = F_SL * (1.0 + F_SL_REL * rng.standard_normal())
-        model, fit = _sim_fit(sc, geom, found[0], 1, 500 + i, out / f"j{i}.nc", T_B_TRUE / c_i, f_i)
+        # from memory: the TOD files' round trip is the formats tests' (5 of 13 s here)
+        model, fit = _sim_fit(sc, geom, found[0], 1, 500 + i, None, T_B_TRUE / c_i, f_i)
         sims.append(
             {
                 "c": c_i,
