@@ -149,8 +149,9 @@ def run_nuts(
     Returns
     -------
     tuple
-        ``(NutsDraws, info)``, info with the timing, the MAP used to start and the
-        settings.
+        ``(NutsDraws, info)``, info with the timing, the MAP used to start, the
+        settings and ``likelihood``: the sampler's likelihood in words, from the
+        whitened model's own arrays (:meth:`BeamModel.noise_likelihood_name`).
     """
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
