@@ -30,11 +30,11 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 
 def main() -> None:
-    from helpers import MODELS, simulate_one
+    from bench_every_circle import simulate
 
     from beaminfer.infer import noise_crossings
     from beaminfer.infer.fit import fit_map
@@ -50,16 +50,7 @@ def main() -> None:
     cuts = [tuple(map(int, c.split(","))) for c in (args.cut or ["8,48,16", "8,192,64"])]
     configure()
     with tempfile.TemporaryDirectory() as tmp:
-        tod = simulate_one(
-            MODELS / "paper_jupiter1_elliptical.toml",
-            Path(tmp),
-            scanning={
-                "sampling": "circle",
-                "patch_half_width_deg": args.patch_deg,
-                "sample_step_arcmin": args.step_arcmin,
-            },
-            noise={"white_sigma_mk": 0.17, "f_knee_hz": args.f_knee, "slope": 1.0},
-        )[0]
+        tod = simulate(args, Path(tmp))  # the every-circle benchmark's TOD, smaller patch
         model = build_model([tod], "elliptical", noise="correlated")
         c0 = time.process_time()
         exact = fit_map(model, strict=False, likelihood="exact")
