@@ -64,6 +64,9 @@ def _run_blocks(blocks, run, monkeypatch) -> dict:
     return namespace
 
 
+# slow (issue 27, ~5 s): the page's examples end to end (healpy, ducc0 on a run folder);
+# the block parser stays fast above, the exports' formats in tests/products/test_export.py
+@pytest.mark.slow
 def test_every_python_block_of_the_pipelines_page_runs(tmp_path, monkeypatch):
     run = _run_dir(tmp_path)
     blocks = python_blocks(DOC.read_text())

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,6 +40,39 @@ def _lines(stderr: str) -> list[str]:
     return [line for line in stderr.splitlines() if "cache" in line.lower()]
 
 
+def test_unreadable_entries_are_found_and_removed_with_their_access_times(tmp_path):
+    """The check itself, in this process (the end-to-end run below takes three fresh
+    interpreters): entries that do not decompress go, with their ``-atime`` files; good
+    ones stay; an entry older than the last check is not read again."""
+    from jax._src.compilation_cache import compress_executable
+
+    from beaminfer.runtime import CHECKED_STAMP, _remove_unreadable_entries
+
+    folder = tmp_path / "jax"
+    folder.mkdir()
+    rng = np.random.default_rng(0)
+    good = [compress_executable(rng.bytes(4000)) for _ in range(3)]
+    for k, blob in enumerate(good):
+        (folder / f"good{k}-cache").write_bytes(blob)
+        (folder / f"good{k}-atime").write_bytes(b"1")
+    for k, blob in enumerate(good[:2]):  # cut short, as by a kill mid-write
+        (folder / f"cut{k}-cache").write_bytes(blob[: len(blob) // 2])
+        (folder / f"cut{k}-atime").write_bytes(b"1")
+    (folder / "tiny-cache").write_bytes(b"x")
+    assert _remove_unreadable_entries(folder) == 3
+    assert sorted(p.name for p in folder.iterdir()) == sorted(
+        [CHECKED_STAMP] + [f"good{k}-{s}" for k in range(3) for s in ("atime", "cache")]
+    )
+    old = folder / "old-cache"  # damaged, but written before the last check: not read
+    old.write_bytes(b"damaged")
+    past = (folder / CHECKED_STAMP).stat().st_mtime - 60.0
+    os.utime(old, (past, past))
+    assert _remove_unreadable_entries(folder) == 0 and old.exists()
+
+
+# slow (issue 27, ~9 s): three fresh interpreters each importing JAX and compiling; the
+# check itself stays fast above
+@pytest.mark.slow
 def test_truncated_entries_are_removed_with_one_line(tmp_path):
     first = _run(tmp_path)
     assert first.returncode == 0, first.stderr[-2000:]

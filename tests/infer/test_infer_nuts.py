@@ -77,6 +77,9 @@ def test_cli_posterior_file_and_convergence(jupiter_cli_run, tods):
     assert abs(eps.mean()) < 3 * eps.std()
 
 
+# slow (issue 27, ~3 s each): the paper's other cases through NUTS, 4 x (400 + 600); the
+# Jupiter I elliptical case above keeps the claim in the fast tier
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "case,planet,kind",
     [("circular", "jupiter", "circular"), ("elliptical", "saturn", "elliptical")],

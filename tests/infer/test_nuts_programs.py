@@ -33,6 +33,9 @@ def test_chunk_length():
     assert programs.chunk_length(3, 4) == 1
 
 
+# slow (issue 27, ~9 s): two engines x 4 chains x 800 steps; numpyro's MCMC engine serves only
+# the benchmark; the scan engine's draws are checked fast by the tests below
+@pytest.mark.slow
 def test_scan_engine_matches_numpyro_mcmc(jupiter):
     """Both engines drive the same NUTS kernel: posteriors agree within Monte Carlo error."""
     m, fit = jupiter

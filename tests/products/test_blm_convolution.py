@@ -93,6 +93,9 @@ def _frames(n: int, seed: int):
     return x, np.cross(z, x), z
 
 
+# slow (issue 27, ~5 s): a HEALPix pixel sum at nside 1024 per pointing; the export's
+# formats and m = 0 stay fast in test_export.py
+@pytest.mark.slow
 def test_exported_blm_convolve_the_sky_as_the_cmb_study_does(tmp_path):
     """Paper Table 2 elliptical beam off axis: the real-space sum with the exported b_lm
     equals run_study's TOD within 1e-3 of the TOD's rms at six arbitrary telescope

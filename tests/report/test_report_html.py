@@ -76,8 +76,8 @@ _PNG = b"\x89PNG\r\n\x1a\n"
 @pytest.fixture
 def unrendered_figures(monkeypatch):
     """The page without drawing its figures (about 5 s of CPU a page): the same figure
-    names, each a stand-in PNG. The figures are drawn by the converged case of
-    test_report_from_products and by tests/cli/test_run_report.py, which decodes them."""
+    names, each a stand-in PNG. The figures are drawn by tests/cli/test_run_report.py
+    (``beaminfer run``, then ``beaminfer report``), which decodes them."""
     from beaminfer.report import html
 
     def names_only(idata, transits, post, truth, ppc):
@@ -89,11 +89,9 @@ def unrendered_figures(monkeypatch):
 
 
 @pytest.mark.parametrize("r_hat,verdict", [(1.0, "converged:"), (1.2, "NOT converged")])
-def test_report_from_products(tmp_path, r_hat, verdict, request):
+def test_report_from_products(tmp_path, r_hat, verdict, unrendered_figures):
     from beaminfer.report.html import build_report
 
-    if r_hat > 1.01:  # the verdict and the cell's class; the figures are the first case's
-        request.getfixturevalue("unrendered_figures")
     manifest, fit = _products(tmp_path, r_hat=r_hat)
     written = build_report(tmp_path, manifest=manifest)
     assert written[-1] == tmp_path / REPORT

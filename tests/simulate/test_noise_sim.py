@@ -86,16 +86,20 @@ def test_ring_averaged_noise_matches_explicit_average_of_every_circle_noise():
 
 def test_simulated_ring_mode_offsets_are_the_ring_average_of_the_raw_process():
     """Jupiter I, ring mode, f_knee 0.1 Hz: the ring offsets have the variance of the
-    ring-averaged raw process (sigma_raw = sigma sqrt(N)), ~N times the old draw's."""
+    ring-averaged raw process (sigma_raw = sigma sqrt(N)), ~N times the old draw's. A
+    2 deg patch (59 rings, 2655 samples; the paper's 4.15 deg simulates 4.5x the raw
+    samples for the same claim, issue 27)."""
     from beaminfer.config.scenario import load, with_overrides
     from beaminfer.simulate.mission import build_geometry
     from beaminfer.simulate.run import simulate_transit
     from beaminfer.simulate.transits import find_transits
 
     sc = load(MODELS / "paper_jupiter1_elliptical.toml")
-    sc = with_overrides(sc, noise={"f_knee_hz": 0.1, "slope": 1.0})
+    sc = with_overrides(
+        sc, noise={"f_knee_hz": 0.1, "slope": 1.0}, scanning={"patch_half_width_deg": 2.0}
+    )
     geom = build_geometry(sc)
-    rings = find_transits(geom, "jupiter", sc.beam.x_star, math.radians(4.15))[0]
+    rings = find_transits(geom, "jupiter", sc.beam.x_star, math.radians(2.0))[0]
     ds = simulate_transit(sc, geom, "jupiter", 1, rings, 7)
     a = ds.attrs
     n_c = a["circles_per_ring"]

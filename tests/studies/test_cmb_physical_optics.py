@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from helpers import MODELS
 
 
@@ -25,6 +26,8 @@ def test_physical_optics_realistic_beam_is_wired(tmp_path):
     assert real.theta_max_rad > 1.5 * math.radians(33 / 60)
 
 
+# slow (issue 27, ~4 s): the Sect. 3.3 ordering end to end; the beam's wiring stays fast above
+@pytest.mark.slow
 def test_study_with_physical_optics_beam_orders_as_the_paper(tmp_path):
     """Sect. 3.3 with the default realistic beam and its Sect. 3.2 fits (one circle, lmax 700)."""
     import json

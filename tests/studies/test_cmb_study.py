@@ -45,6 +45,9 @@ def test_pairs_follow_the_paper():
     assert difference_pairs(["circular", "elliptical"]) == [("elliptical", "circular")]
 
 
+# slow (issue 27, ~8 s): lmax 1000 on three circles; the study's wiring stays fast through
+# test_identical_beams_give_zero_difference and tests/cli/test_cmb_cli.py
+@pytest.mark.slow
 def test_study_rms_ordered_as_in_paper_and_near_ensemble_value():
     # lmax 1000 / mmax 6 changes the TODs by < 0.03 uK from lmax 2000 (docs/cmb_convolution.md).
     cl = load_cl()

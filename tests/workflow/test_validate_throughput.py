@@ -116,12 +116,26 @@ def test_tail_blocks_cover_small_ensembles(n):
 
 
 def test_two_task_threads_in_one_worker_give_the_recorded_ranks(tmp_path):
-    """One worker process, two task threads sharing its runner and programs: every
-    simulation once, with the ranks recorded before (blocks of 2, then the tail of 1, 1)."""
+    """One worker, two task threads sharing its runner and programs: every simulation
+    once, with the ranks recorded before (blocks of 2, then the tail of 1, 1). The worker
+    runs in this process (its threads share this process's runner exactly as a worker
+    process's do; starting one costs ~8 s of imports and program loads, issue 27)."""
+    from distributed import LocalCluster
+
     from beaminfer.workflow.validate.ensemble import run_ensemble
 
     cfg = tiny_config(n_sims=4)
-    res = run_ensemble(cfg, tmp_path, n_workers=1, threads_per_worker=2, progress=False, batch=2)
+    with LocalCluster(
+        n_workers=1,
+        threads_per_worker=2,
+        processes=False,
+        protocol="tcp",
+        host="127.0.0.1",
+        dashboard_address="127.0.0.1:0",
+    ) as cluster:
+        res = run_ensemble(
+            cfg, tmp_path, scheduler=cluster.scheduler_address, progress=False, batch=2
+        )
     assert [r["index"] for r in res] == [0, 1, 2, 3]
     got = {
         r["index"]: tuple((r["params"][p]["rank"], round(r["params"][p]["u"], 6)) for p in PARAMS)

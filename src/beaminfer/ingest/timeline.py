@@ -69,6 +69,11 @@ OVERLAP_TOLERANCE_S = 1e-6
 #: stay ~150 MB); the kept samples do not depend on it (the directions of the candidates
 #: are computed exactly).
 CUT_BLOCK = 500_000
+#: The files' buffers are collected (``gc.collect``: the readers' xarray objects hold
+#: cycles) once this many samples were read since the last collection, so that a long
+#: timeline holds about one file at a time; a full collection costs ~0.2 s in a process
+#: that has JAX loaded, which dominated the import of many small files.
+COLLECT_EVERY_SAMPLES = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -409,6 +414,7 @@ def import_timeline(
     table = read_state_table(spacecraft_ephemeris) if spacecraft_ephemeris else None
     first = body = orbit = tail = last_sc = None
     pieces, sources = [], []
+    uncollected = 0
     for k, f in enumerate(files):
         if check is not None:
             check()
@@ -450,8 +456,11 @@ def import_timeline(
             # keep the first file's metadata and end times, not its samples (memory), and
             # no positions: the orbit of later files without positions is not the file's
             first = take(first, np.array([0, first.n - 1]))
+        uncollected += ext.n
         del ext
-        gc.collect()  # the reader's xarray objects hold cycles: free the file's buffers now
+        if uncollected >= COLLECT_EVERY_SAMPLES:
+            gc.collect()
+            uncollected = 0
     kept = _concat(pieces, first)
     if kept.ext.n == 0:
         days = files[-1].jd_last_tdb - files[0].jd_first_tdb
