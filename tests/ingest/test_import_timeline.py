@@ -208,6 +208,26 @@ def test_blocks_of_a_file_do_not_change_the_import(whole, monkeypatch, tmp_path)
     _same_tod(read_tod(tmp_path / "out" / "jupiter_1_det_a.nc"), whole[0])
 
 
+def test_the_files_are_collected_every_million_samples_not_every_file(
+    whole, raster, monkeypatch, tmp_path
+):
+    """The import frees the readers' buffers by samples read, not per file: ten small
+    files (1700 samples) run no full collection (each costs ~0.2 s with JAX loaded); with
+    a threshold of 400 samples, one collection each time 400 were read, and the same TOD."""
+    import beaminfer.ingest.timeline as timeline
+
+    calls = []
+    monkeypatch.setattr(timeline.gc, "collect", lambda *a: calls.append(a) or 0)
+    _, paths = _split(tmp_path, raster)
+    assert _import(paths, tmp_path / "out") == 0
+    assert calls == []
+    monkeypatch.setattr(timeline, "COLLECT_EVERY_SAMPLES", 400)
+    assert _import(paths, tmp_path / "out2") == 0
+    # files of 170 samples: the running count passes 400 after files 3, 6 and 9
+    assert len(calls) == raster["t"].size // 170 // 3
+    _same_tod(read_tod(tmp_path / "out2" / "jupiter_1_det_a.nc"), whole[0])
+
+
 @pytest.mark.parametrize("case", ["frame", "time scale", "order", "span"])
 def test_bad_horizons_files_given_to_import(case, whole, tmp_path, capsys):
     """Wrong frame, wrong time scale, times out of order, a span that misses the transit:
