@@ -413,3 +413,38 @@ def test_tests_do_not_import_each_other():
                 if n.startswith("test_")
             ]
     assert not bad, f"test modules imported by others: {bad}"
+
+
+def _marks_slow(decorators) -> bool:
+    """Whether a decorator list holds ``pytest.mark.slow`` (bare or called)."""
+    for dec in decorators:
+        target = dec.func if isinstance(dec, ast.Call) else dec
+        if isinstance(target, ast.Attribute) and target.attr == "slow":
+            return True
+    return False
+
+
+def test_the_fast_tier_keeps_a_test_of_every_module():
+    """Every test module has a test outside ``@pytest.mark.slow`` (CONTRIBUTING.md): the
+    fast tier still runs each module's code, and a module whose only test is slow gets
+    a cheaper check of its claim."""
+    only_slow = []
+    for path in sorted((ROOT / "tests").rglob("test_*.py")):
+        tree = ast.parse(path.read_text(), filename=str(path))
+        if any(
+            isinstance(node, ast.Assign)
+            and any(getattr(t, "id", None) == "pytestmark" for t in node.targets)
+            and "slow" in ast.unparse(node.value)
+            for node in tree.body
+        ):
+            only_slow.append(str(path.relative_to(ROOT)))
+            continue
+        tests = [
+            node
+            for node in ast.walk(tree)
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef)
+            and node.name.startswith("test_")
+        ]
+        if tests and all(_marks_slow(t.decorator_list) for t in tests):
+            only_slow.append(str(path.relative_to(ROOT)))
+    assert not only_slow, f"test modules with slow tests only: {only_slow}"

@@ -64,3 +64,31 @@ def test_a_litebird_channel_campaign_converges_on_every_detector(tmp_path):
     assert summary["n_converged"] == len(recs)
     tb = summary["tb"]["M1-140"]["jupiter"]
     assert tb["input_in_ci95"], tb
+
+
+def test_the_channel_is_planned_as_one_task_and_its_one_over_f_refused_per_detector(tmp_path):
+    """The campaign's set-up of the channel, without sampling (the fast part of the check
+    above): the IMO's M1-140 detectors, planned as one task (one channel, one sample
+    rate); each detector's white-noise scenario keeps the precessing law, and its 1/f
+    noise (f_knee 20-25 mHz in the fixture) is refused with that law by a message naming
+    the way out."""
+    from beaminfer.errors import BeamInferError
+    from beaminfer.workflow.campaign.compute import CampaignConfig
+    from beaminfer.workflow.campaign.detector import detector_scenario
+    from beaminfer.workflow.campaign.plan import plan_tasks
+
+    with open(SCENARIO) as fh:
+        scenario_text = fh.read()
+    cfg = CampaignConfig(_plane(tmp_path).read_text(), scenario_text, noise="white")
+    dets = cfg.focal_plane.detectors
+    names = [d.name for d in dets]
+    assert len(names) >= 3 and {d.channel for d in dets} == {"M1-140"}
+    assert len({d.sample_rate_hz for d in dets}) == 1
+    tasks = plan_tasks(cfg, names, batch_size=8)
+    assert len(tasks) == 1 and sorted(tasks[0][1]) == sorted(names)
+    for det in dets:
+        white = detector_scenario(cfg.scenario, det, one_over_f=False)
+        assert white.noise.f_knee_hz == 0.0 and white.scanning.spin_axis_law == "precessing"
+        assert det.f_knee_hz > 0
+        with pytest.raises(BeamInferError, match="campaign --noise white"):
+            detector_scenario(cfg.scenario, det, one_over_f=True)
