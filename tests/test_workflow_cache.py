@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from beaminfer.runtime import compile_cache_folder
+
 ROOT = Path(__file__).resolve().parents[1]
 PROGRAM = """
 import sys
@@ -76,7 +78,7 @@ def test_unreadable_entries_are_found_and_removed_with_their_access_times(tmp_pa
 def test_truncated_entries_are_removed_with_one_line(tmp_path):
     first = _run(tmp_path)
     assert first.returncode == 0, first.stderr[-2000:]
-    entries = sorted((tmp_path / "jax").glob("*-cache"))
+    entries = sorted(compile_cache_folder(tmp_path).glob("*-cache"))
     assert len(entries) >= 5
     for e in entries:  # cut short, as by a kill mid-write
         e.write_bytes(e.read_bytes()[: max(1, e.stat().st_size // 2)])
@@ -85,7 +87,7 @@ def test_truncated_entries_are_removed_with_one_line(tmp_path):
     assert "Error reading persistent compilation cache" not in second.stderr
     assert _lines(second.stderr) == [
         f"beaminfer: removed {len(entries)} unreadable entries from the compile cache "
-        f"{tmp_path / 'jax'}"
+        f"{compile_cache_folder(tmp_path)}"
     ]
     third = _run(tmp_path)  # repaired: rewritten by the second run, read cleanly now
     assert _lines(third.stderr) == [], third.stderr[-2000:]
@@ -97,7 +99,7 @@ def test_a_cache_folder_that_cannot_be_made_switches_the_cache_off(tmp_path):
     assert res.returncode == 0, res.stderr[-2000:]
     assert "cache: None" in res.stdout
     assert _lines(res.stderr) == [
-        f"beaminfer: the compile cache {tmp_path / 'jax'} cannot be written; "
+        f"beaminfer: the compile cache {compile_cache_folder(tmp_path)} cannot be written; "
         "compiling without it (slower)"
     ]
 
@@ -106,11 +108,30 @@ def test_a_cache_folder_that_cannot_be_made_switches_the_cache_off(tmp_path):
 def test_a_read_only_cache_folder_switches_the_cache_off(tmp_path):
     first = _run(tmp_path)
     assert first.returncode == 0, first.stderr[-2000:]
-    (tmp_path / "jax").chmod(0o555)
+    folder = compile_cache_folder(tmp_path)
+    folder.chmod(0o555)
     try:
         res = _run(tmp_path)
     finally:
-        (tmp_path / "jax").chmod(0o755)
+        folder.chmod(0o755)
     assert res.returncode == 0 and "cache: None" in res.stdout, res.stderr[-2000:]
     assert "Error" not in res.stderr
     assert len(_lines(res.stderr)) == 1 and "cannot be written" in res.stderr
+
+
+def test_each_kind_of_machine_has_its_own_cache_folder(tmp_path):
+    """XLA's CPU code is for the host's instruction set, and JAX's cache key does not name
+    it: the folder does (architecture, CPU model, feature flags; their order is no
+    difference, a flag more is)."""
+    from beaminfer.runtime import host_tag
+
+    amd = "processor\t: 0\nmodel name\t: AMD EPYC\nflags\t\t: fpu sse2 avx2\n"
+    same = "processor\t: 1\nmodel name\t: AMD EPYC\nflags\t\t: avx2 fpu sse2\n"
+    avx512 = "processor\t: 0\nmodel name\t: AMD EPYC\nflags\t\t: fpu sse2 avx2 avx512f\n"
+    intel = "processor\t: 0\nmodel name\t: Intel Xeon\nflags\t\t: fpu sse2 avx2\n"
+    arm = "processor\t: 0\nFeatures\t: fp asimd sve\nCPU implementer\t: 0x41\nCPU part\t: 0xd40\n"
+    tags = [host_tag(t) for t in (amd, same, avx512, intel, arm)]
+    assert tags[0] == tags[1] and len(set(tags)) == 4
+    assert all(t.split("-")[-1].isalnum() and len(t.split("-")[-1]) == 12 for t in tags)
+    folder = compile_cache_folder(tmp_path)
+    assert folder.parent == tmp_path / "jax" and folder.name == host_tag()

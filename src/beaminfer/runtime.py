@@ -9,7 +9,9 @@ just :func:`enable_float64`).
 
 from __future__ import annotations
 
+import hashlib
 import os
+import platform
 import sys
 import tempfile
 import time
@@ -55,17 +57,76 @@ def cache_root() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "beaminfer"
 
 
+def host_tag(cpuinfo: str | None = None) -> str:
+    """The kind of machine a compiled program was built for: ``<arch>-<12 hex digits>``.
+
+    XLA compiles CPU programs for the host's instruction set, and JAX's cache key
+    does not name it (platform "cpu", the jaxlib version, the device topology). A
+    home folder shared by nodes of different CPUs (a cluster's network file system)
+    would then hand one node another's code: rejected with an error line per entry
+    and compiled again (and written back, for the other kind to reject in turn), or,
+    with a mismatched runtime, a crash. The tag hashes the architecture, the CPU
+    model and its feature flags (``/proc/cpuinfo`` on Linux, else
+    :func:`platform.processor`), so each kind of machine keeps its own entries.
+
+    Parameters
+    ----------
+    cpuinfo : str, optional
+        The text of ``/proc/cpuinfo`` (read when None; absent off Linux).
+
+    Returns
+    -------
+    str
+        E.g. ``x86_64-3f2a9c1b7e0d``.
+    """
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path("/proc/cpuinfo").read_text(errors="replace")
+        except OSError:
+            cpuinfo = ""
+    keys = ("model name", "flags", "features", "cpu part", "cpu implementer", "hardware")
+    first = {}
+    for line in cpuinfo.splitlines():
+        key, sep, value = line.partition(":")
+        key = key.strip().lower()
+        if sep and key in keys and key not in first:
+            value = value.strip()
+            flags = key in ("flags", "features")
+            first[key] = " ".join(sorted(value.split())) if flags else value
+    described = "\n".join(f"{k}={first[k]}" for k in sorted(first)) or platform.processor()
+    digest = hashlib.sha256(f"{platform.machine()}\n{described}".encode()).hexdigest()[:12]
+    return f"{platform.machine() or 'unknown'}-{digest}"
+
+
+def compile_cache_folder(root: Path | None = None) -> Path:
+    """The folder of this machine's JAX compilation cache: ``root/jax/<host_tag()>``.
+
+    Parameters
+    ----------
+    root : pathlib.Path, optional
+        Cache folder; :func:`cache_root` by default.
+
+    Returns
+    -------
+    pathlib.Path
+        The folder (not created).
+    """
+    root = cache_root() if root is None else Path(root)
+    return root / "jax" / host_tag()
+
+
 #: Cache folders this process has checked, and the answer (the root or None).
 _CHECKED: dict = {}
 
 
 def enable_compile_cache(root: Path | None = None) -> Path | None:
-    """JAX's persistent compilation cache under ``root / "jax"``, checked first.
+    """JAX's persistent compilation cache in :func:`compile_cache_folder`, checked first.
 
-    A cache folder that cannot be written switches the cache off, and entries that
-    cannot be read (truncated or damaged files) are deleted, each with one line on
-    stderr, instead of JAX warning about every entry on every run. The check runs
-    once per folder and process.
+    The folder is this kind of machine's own (:func:`host_tag`). A cache folder that
+    cannot be written switches the cache off, and entries that cannot be read
+    (truncated or damaged files) are deleted, each with one line on stderr, instead of
+    JAX warning about every entry on every run. The check runs once per folder and
+    process.
 
     Parameters
     ----------
@@ -83,7 +144,7 @@ def enable_compile_cache(root: Path | None = None) -> Path | None:
     root = cache_root() if root is None else Path(root)
     if root in _CHECKED:
         return _CHECKED[root]
-    folder = root / "jax"
+    folder = compile_cache_folder(root)
     usable = _writable(folder)
     if not usable:
         _say(f"the compile cache {folder} cannot be written; compiling without it (slower)")
