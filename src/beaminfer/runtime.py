@@ -63,11 +63,11 @@ def host_tag(cpuinfo: str | None = None) -> str:
     XLA compiles CPU programs for the host's instruction set, and JAX's cache key
     does not name it (platform "cpu", the jaxlib version, the device topology). A
     home folder shared by nodes of different CPUs (a cluster's network file system)
-    would then hand one node another's code: rejected with an error line per entry
-    and compiled again (and written back, for the other kind to reject in turn), or,
-    with a mismatched runtime, a crash. The tag hashes the architecture, the CPU
-    model and its feature flags (``/proc/cpuinfo`` on Linux, else
-    :func:`platform.processor`), so each kind of machine keeps its own entries.
+    would then hand one node another's code: at best rejected by XLA's loader with an
+    error line per entry and compiled again (then written back, for the other kind to
+    reject in turn), at worst run with instructions the CPU lacks. The tag hashes the
+    architecture, the CPU model and its feature flags (``/proc/cpuinfo`` on Linux,
+    else :func:`platform.processor`), so each kind of machine keeps its own entries.
 
     Parameters
     ----------
