@@ -269,3 +269,33 @@ def test_atomic_group_is_all_or_nothing(tmp_path):
             t.write_text(text)
     assert [p.read_text() for p in paths] == ["A", "B"]
     assert _parts(tmp_path) == []
+
+
+def test_a_signal_after_the_work_ends_the_executable_with_one_line(capsys):
+    """A Ctrl-C that comes once the command has finished, while the interpreter shuts
+    down, ends ``beaminfer`` with 130 and the one line, not with Python's KeyboardInterrupt
+    at exit (a traceback and a process killed by SIGINT, exit -2: what the kill study met
+    when a signal's moment fell at the end of a run). A library caller of ``main`` gets its
+    own handler back."""
+    script = (
+        "import os, signal, sys, time\n"
+        "from beaminfer.cli import main\n"
+        "code = main(['--version'], process=True)\n"
+        "os.kill(os.getpid(), signal.SIGINT)\n"
+        "time.sleep(10)\n"
+        "sys.exit(code)\n"
+    )
+    res = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, env=_env(), timeout=120
+    )
+    assert res.returncode == 130, (res.returncode, res.stderr[-2000:])
+    assert "Traceback" not in res.stderr
+    assert res.stderr.strip().splitlines()[-1] == (
+        "beaminfer: interrupted; no half-written file was left (rerun to resume)"
+    )
+    from beaminfer.cli import main
+
+    before = signal.getsignal(signal.SIGINT)
+    assert main(["--version"]) == 0
+    assert signal.getsignal(signal.SIGINT) is before
+    assert capsys.readouterr().out.startswith("beaminfer ")

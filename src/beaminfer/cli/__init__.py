@@ -53,19 +53,27 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv=None) -> int:
+def main(argv=None, *, process: bool = False) -> int:
     """Run one command; returns its exit code (2 for a user error, 130 when interrupted).
 
     See :func:`beaminfer.workflow.command.execute`. SIGINT and SIGTERM are handled
-    from here on, before any heavy import (:mod:`beaminfer.workflow.interrupt`).
+    from here on, before any heavy import (:mod:`beaminfer.workflow.interrupt`);
+    ``process`` (:func:`entry`) keeps them handled until the process has ended.
     """
     from beaminfer.workflow.interrupt import handling
 
-    with handling():
+    with handling(process=process):
         from beaminfer.workflow.command import execute
 
         return execute(build_parser, argv)
 
 
+def entry() -> None:
+    """The ``beaminfer`` executable (and ``python -m beaminfer.cli``): :func:`main`, then
+    exit with its code. A signal that comes after the command's work, while the
+    interpreter shuts down, ends the process with the signal's code and one line."""
+    sys.exit(main(process=True))
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    entry()

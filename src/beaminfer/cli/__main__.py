@@ -1,7 +1,5 @@
 """``python -m beaminfer.cli``: the command line."""
 
-import sys
+from beaminfer.cli import entry
 
-from beaminfer.cli import main
-
-sys.exit(main())
+entry()

@@ -45,6 +45,7 @@ class _State:
         self.signum: int | None = None
         self.name = "beaminfer"
         self.lock = threading.Lock()
+        self.sockets = ()
 
 
 _STATE = _State()
@@ -125,12 +126,20 @@ def _watch(sock: socket.socket) -> None:
 
 
 @contextlib.contextmanager
-def handling():
+def handling(*, process: bool = False):
     """Handle SIGINT and SIGTERM inside the block (see the module docstring).
 
-    Installed on the main thread only, with cheap imports only; the previous handlers
-    are restored on leaving, so a library caller of ``beaminfer.cli.main`` (the test
-    suite) keeps its own.
+    Installed on the main thread only, with cheap imports only.
+
+    Parameters
+    ----------
+    process : bool
+        The block is the whole process (the ``beaminfer`` executable): on leaving, the
+        handlers stay, disarmed, so that a signal that comes while the interpreter shuts
+        down (the command's work done) still ends the process with the signal's code
+        and one line, instead of Python's KeyboardInterrupt at exit killing it by the
+        signal. False: the previous handlers are restored on leaving, so that a library
+        caller of ``beaminfer.cli.main`` (the test suite) keeps its own.
     """
     if _STATE.installed or threading.current_thread() is not threading.main_thread():
         yield
@@ -153,13 +162,17 @@ def handling():
     try:
         yield
     finally:
-        if sockets:
-            signal.set_wakeup_fd(old_fd)
-            for s in sockets:
-                s.close()
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-        _STATE.__init__()
+        if process:  # the work is over: a signal now ends the process at once
+            _STATE.armed = False
+            _STATE.sockets = sockets  # the wakeup fd's socket lives as long as the process
+        else:
+            if sockets:
+                signal.set_wakeup_fd(old_fd)
+                for s in sockets:
+                    s.close()
+            for signum, handler in previous.items():
+                signal.signal(signum, handler)
+            _STATE.__init__()
 
 
 def arm(name: str) -> None:
