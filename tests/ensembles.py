@@ -19,6 +19,22 @@ r_k_log_sd = 0.1
 """
 
 
+def tcp_cluster_in_this_process(n_workers: int, threads_per_worker: int = 1):
+    """A LocalCluster whose workers are threads of this process, reachable over TCP on
+    loopback (so that ``scheduler=ADDRESS`` and outside ``dask worker`` processes can
+    join), its dashboard on a free port."""
+    from distributed import LocalCluster
+
+    return LocalCluster(
+        n_workers=n_workers,
+        threads_per_worker=threads_per_worker,
+        processes=False,
+        protocol="tcp",
+        host="127.0.0.1",
+        dashboard_address="127.0.0.1:0",
+    )
+
+
 def tiny_scenario() -> str:
     text = (MODELS / "paper_jupiter1_elliptical.toml").read_text()
     text = text.replace("patch_half_width_deg = 4.15", "patch_half_width_deg = 1.2")

@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 import pytest
-from ensembles import tiny_scenario
+from ensembles import tcp_cluster_in_this_process, tiny_scenario
 from ensembles import tiny_validate_config as tiny_config
 from scipy import stats
 
@@ -355,20 +355,14 @@ def test_all_workers_lost_fails_and_leaves_no_temporary_folder(tmp_path):
     import signal
     import threading
 
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     from beaminfer.errors import BeamInferError
 
     wtmp = tmp_path / "worker_tmp"
     wtmp.mkdir()
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path), TMPDIR=str(wtmp))
-    with LocalCluster(
-        n_workers=0,
-        processes=False,
-        protocol="tcp",
-        host="127.0.0.1",
-        dashboard_address="127.0.0.1:0",
-    ) as cluster:
+    with tcp_cluster_in_this_process(0) as cluster:
         addr = cluster.scheduler_address
         worker = subprocess.Popen(
             [

@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from ensembles import tcp_cluster_in_this_process
 from ensembles import tiny_validate_config as tiny_config
 
 from beaminfer.infer.first_use import FirstUse
@@ -120,19 +121,10 @@ def test_two_task_threads_in_one_worker_give_the_recorded_ranks(tmp_path):
     once, with the ranks recorded before (blocks of 2, then the tail of 1, 1). The worker
     runs in this process (its threads share this process's runner exactly as a worker
     process's do; starting one costs ~8 s of imports and program loads, issue 27)."""
-    from distributed import LocalCluster
-
     from beaminfer.workflow.validate.ensemble import run_ensemble
 
     cfg = tiny_config(n_sims=4)
-    with LocalCluster(
-        n_workers=1,
-        threads_per_worker=2,
-        processes=False,
-        protocol="tcp",
-        host="127.0.0.1",
-        dashboard_address="127.0.0.1:0",
-    ) as cluster:
+    with tcp_cluster_in_this_process(1, threads_per_worker=2) as cluster:
         res = run_ensemble(
             cfg, tmp_path, scheduler=cluster.scheduler_address, progress=False, batch=2
         )
